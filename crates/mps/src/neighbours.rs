@@ -1,0 +1,198 @@
+//! Neighbour search: a uniform cell grid with a counting sort by cell, and the O(N²) oracle.
+//!
+//! The list is stored in compressed rows (`offsets`, `indices`): the neighbours of particle `i` are
+//! `indices[offsets[i]..offsets[i + 1]]`, in the order in which the cells are scanned, so the order —
+//! and every sum taken over it — is the same for any number of threads.
+
+use rayon::prelude::*;
+
+/// Particles per parallel task in the neighbour build. Fixed, so that the layout never depends on the
+/// number of threads.
+const CHUNK: usize = 256;
+
+/// Neighbour lists of all particles for one search radius, with the cell grid that built them.
+#[derive(Debug, Clone, Default)]
+pub struct NeighbourList {
+    /// Search radius (m): every pair with 0 < r < radius (and no other) is listed.
+    pub radius: f64,
+    /// Row offsets, length `n + 1`.
+    pub offsets: Vec<u32>,
+    /// Neighbour indices.
+    pub indices: Vec<u32>,
+    grid: CellGrid,
+}
+
+impl NeighbourList {
+    /// Neighbours of particle `i`.
+    #[inline(always)]
+    pub fn of(&self, i: usize) -> &[u32] {
+        &self.indices[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+    }
+
+    /// Number of particles the list was built for.
+    pub fn len(&self) -> usize {
+        self.offsets.len().saturating_sub(1)
+    }
+
+    /// True when built for no particle.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Rebuilds the list for the particles at (`x`, `y`) for which `active[i]` is true; inactive
+    /// particles get an empty list and appear in no other list.
+    pub fn rebuild(&mut self, x: &[f64], y: &[f64], active: &[bool], radius: f64) {
+        debug_assert!(radius > 0.0);
+        self.radius = radius;
+        self.grid.rebuild(x, y, active, radius);
+        let grid = &self.grid;
+        let r2 = radius * radius;
+        let n = x.len();
+        let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let start = c * CHUNK;
+                let end = (start + CHUNK).min(n);
+                let mut counts = Vec::with_capacity(end - start);
+                let mut found = Vec::with_capacity((end - start) * 24);
+                for i in start..end {
+                    let before = found.len();
+                    if active[i] {
+                        let (xi, yi) = (x[i], y[i]);
+                        grid.for_each_candidate(xi, yi, |j| {
+                            let dx = x[j] - xi;
+                            let dy = y[j] - yi;
+                            let d2 = dx * dx + dy * dy;
+                            if d2 < r2 && j != i {
+                                found.push(j as u32);
+                            }
+                        });
+                    }
+                    counts.push((found.len() - before) as u32);
+                }
+                (counts, found)
+            })
+            .collect();
+        self.offsets.clear();
+        self.offsets.reserve(n + 1);
+        self.offsets.push(0);
+        self.indices.clear();
+        let mut total = 0u32;
+        for (counts, found) in &chunks {
+            for &c in counts {
+                total += c;
+                self.offsets.push(total);
+            }
+            self.indices.extend_from_slice(found);
+        }
+    }
+}
+
+/// Uniform grid of square cells of side ≥ the search radius; particles sorted by cell (counting sort,
+/// stable in particle index).
+#[derive(Debug, Clone, Default)]
+struct CellGrid {
+    origin: [f64; 2],
+    inverse_cell: f64,
+    columns: usize,
+    rows: usize,
+    /// `cell_start[c]..cell_start[c + 1]` indexes `sorted` for cell `c`.
+    cell_start: Vec<u32>,
+    sorted: Vec<u32>,
+    cell_of: Vec<u32>,
+}
+
+impl CellGrid {
+    fn rebuild(&mut self, x: &[f64], y: &[f64], active: &[bool], cell: f64) {
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for i in 0..x.len() {
+            if active[i] {
+                x0 = x0.min(x[i]);
+                x1 = x1.max(x[i]);
+                y0 = y0.min(y[i]);
+                y1 = y1.max(y[i]);
+            }
+        }
+        if x0 > x1 {
+            (x0, y0, x1, y1) = (0.0, 0.0, 0.0, 0.0);
+        }
+        self.origin = [x0, y0];
+        self.inverse_cell = 1.0 / cell;
+        self.columns = ((x1 - x0) * self.inverse_cell) as usize + 1;
+        self.rows = ((y1 - y0) * self.inverse_cell) as usize + 1;
+        let cells = self.columns * self.rows;
+        self.cell_start.clear();
+        self.cell_start.resize(cells + 1, 0);
+        self.cell_of.clear();
+        self.cell_of.resize(x.len(), u32::MAX);
+        for i in 0..x.len() {
+            if active[i] {
+                let c = self.cell_index(x[i], y[i]);
+                self.cell_of[i] = c as u32;
+                self.cell_start[c + 1] += 1;
+            }
+        }
+        for c in 0..cells {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        let mut next: Vec<u32> = self.cell_start[..cells].to_vec();
+        self.sorted.clear();
+        self.sorted.resize(self.cell_start[cells] as usize, 0);
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            if c != u32::MAX {
+                let slot = &mut next[c as usize];
+                self.sorted[*slot as usize] = i as u32;
+                *slot += 1;
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn cell_coords(&self, x: f64, y: f64) -> (usize, usize) {
+        let cx = (((x - self.origin[0]) * self.inverse_cell) as usize).min(self.columns - 1);
+        let cy = (((y - self.origin[1]) * self.inverse_cell) as usize).min(self.rows - 1);
+        (cx, cy)
+    }
+
+    #[inline(always)]
+    fn cell_index(&self, x: f64, y: f64) -> usize {
+        let (cx, cy) = self.cell_coords(x, y);
+        cy * self.columns + cx
+    }
+
+    /// Calls `f` for every particle in the 3 × 3 cells around (x, y), cell rows bottom to top.
+    #[inline(always)]
+    fn for_each_candidate(&self, x: f64, y: f64, mut f: impl FnMut(usize)) {
+        let (cx, cy) = self.cell_coords(x, y);
+        let x_lo = cx.saturating_sub(1);
+        let x_hi = (cx + 1).min(self.columns - 1);
+        for row in cy.saturating_sub(1)..=(cy + 1).min(self.rows - 1) {
+            // Cells of one row are contiguous in `sorted`.
+            let first = self.cell_start[row * self.columns + x_lo] as usize;
+            let last = self.cell_start[row * self.columns + x_hi + 1] as usize;
+            for &j in &self.sorted[first..last] {
+                f(j as usize);
+            }
+        }
+    }
+}
+
+/// The O(N²) oracle: for each active particle, every other active particle with 0 < r < radius,
+/// by increasing index.
+pub fn naive_neighbours(x: &[f64], y: &[f64], active: &[bool], radius: f64) -> Vec<Vec<u32>> {
+    let r2 = radius * radius;
+    (0..x.len())
+        .map(|i| {
+            if !active[i] {
+                return Vec::new();
+            }
+            (0..x.len())
+                .filter(|&j| {
+                    let (dx, dy) = (x[j] - x[i], y[j] - y[i]);
+                    j != i && active[j] && dx * dx + dy * dy < r2
+                })
+                .map(|j| j as u32)
+                .collect()
+        })
+        .collect()
+}

@@ -1,0 +1,169 @@
+//! The MPS differential operators for one particle i over its neighbour list (d = 2):
+//!
+//! * number density n_i = Σ_{j≠i} w(r_ij);
+//! * gradient ⟨∇φ⟩_i = (d/n0) Σ (φ_j − φ_i)/r_ij² · r_ij · w(r_ij);
+//! * divergence ⟨∇·u⟩_i = (d/n0) Σ (u_j − u_i)·r_ij / r_ij² · w(r_ij);
+//! * Laplacian ⟨∇²φ⟩_i = (2d/(λ n0)) Σ (φ_j − φ_i) w(r_ij)
+//!
+//! (Koshizuka & Oka 1996), each with its own [`LatticeConstants`]. `include(j)` selects the neighbours
+//! that take part (e.g. only particles that carry a pressure).
+
+use crate::kernel::{LatticeConstants, weight};
+
+/// Space dimension d.
+pub const DIM: f64 = 2.0;
+
+/// Read-only view of positions for the operators.
+#[derive(Debug, Clone, Copy)]
+pub struct Positions<'a> {
+    /// x (m).
+    pub x: &'a [f64],
+    /// y (m).
+    pub y: &'a [f64],
+}
+
+impl Positions<'_> {
+    /// Offset r_j − r_i and its squared length.
+    #[inline(always)]
+    pub fn offset(&self, i: usize, j: usize) -> (f64, f64, f64) {
+        let (dx, dy) = (self.x[j] - self.x[i], self.y[j] - self.y[i]);
+        (dx, dy, dx * dx + dy * dy)
+    }
+}
+
+/// n_i and the number of neighbours with w > 0.
+#[inline]
+pub fn number_density(
+    at: Positions<'_>,
+    i: usize,
+    neighbours: &[u32],
+    c: &LatticeConstants,
+    include: impl Fn(usize) -> bool,
+) -> (f64, usize) {
+    let (mut sum, mut count) = (0.0, 0);
+    for &j in neighbours {
+        let j = j as usize;
+        if include(j) {
+            let (_, _, r2) = at.offset(i, j);
+            let w = weight(r2.sqrt(), c.re);
+            if w > 0.0 {
+                sum += w;
+                count += 1;
+            }
+        }
+    }
+    (sum, count)
+}
+
+/// ⟨∇φ⟩_i with φ_i replaced by `reference` (φ_i itself for the plain gradient, the minimum
+/// neighbourhood value for the Koshizuka–Nobe–Oka pressure gradient).
+#[inline]
+pub fn gradient(
+    at: Positions<'_>,
+    i: usize,
+    neighbours: &[u32],
+    c: &LatticeConstants,
+    phi: &[f64],
+    reference: f64,
+    include: impl Fn(usize) -> bool,
+) -> [f64; 2] {
+    let (mut gx, mut gy) = (0.0, 0.0);
+    for &j in neighbours {
+        let j = j as usize;
+        if include(j) {
+            let (dx, dy, r2) = at.offset(i, j);
+            let w = weight(r2.sqrt(), c.re);
+            let s = (phi[j] - reference) / r2 * w;
+            gx += s * dx;
+            gy += s * dy;
+        }
+    }
+    [DIM / c.n0 * gx, DIM / c.n0 * gy]
+}
+
+/// The smallest φ over i and its included neighbours within re (the minimum pressure p̂_i).
+#[inline]
+pub fn neighbourhood_minimum(
+    at: Positions<'_>,
+    i: usize,
+    neighbours: &[u32],
+    c: &LatticeConstants,
+    phi: &[f64],
+    include: impl Fn(usize) -> bool,
+) -> f64 {
+    let re2 = c.re * c.re;
+    let mut minimum = phi[i];
+    for &j in neighbours {
+        let j = j as usize;
+        if include(j) && at.offset(i, j).2 < re2 {
+            minimum = minimum.min(phi[j]);
+        }
+    }
+    minimum
+}
+
+/// ⟨∇·u⟩_i.
+#[inline]
+pub fn divergence(
+    at: Positions<'_>,
+    i: usize,
+    neighbours: &[u32],
+    c: &LatticeConstants,
+    (ux, uy): (&[f64], &[f64]),
+    include: impl Fn(usize) -> bool,
+) -> f64 {
+    let mut sum = 0.0;
+    for &j in neighbours {
+        let j = j as usize;
+        if include(j) {
+            let (dx, dy, r2) = at.offset(i, j);
+            let w = weight(r2.sqrt(), c.re);
+            sum += ((ux[j] - ux[i]) * dx + (uy[j] - uy[i]) * dy) / r2 * w;
+        }
+    }
+    DIM / c.n0 * sum
+}
+
+/// ⟨∇²φ⟩_i for a scalar field.
+#[inline]
+pub fn laplacian(
+    at: Positions<'_>,
+    i: usize,
+    neighbours: &[u32],
+    c: &LatticeConstants,
+    phi: &[f64],
+    include: impl Fn(usize) -> bool,
+) -> f64 {
+    let mut sum = 0.0;
+    for &j in neighbours {
+        let j = j as usize;
+        if include(j) {
+            let w = weight(at.offset(i, j).2.sqrt(), c.re);
+            sum += (phi[j] - phi[i]) * w;
+        }
+    }
+    2.0 * DIM / (c.lambda * c.n0) * sum
+}
+
+/// ⟨∇²u⟩_i for a vector field, both components in one pass.
+#[inline]
+pub fn laplacian_vector(
+    at: Positions<'_>,
+    i: usize,
+    neighbours: &[u32],
+    c: &LatticeConstants,
+    (ux, uy): (&[f64], &[f64]),
+    include: impl Fn(usize) -> bool,
+) -> [f64; 2] {
+    let (mut sx, mut sy) = (0.0, 0.0);
+    for &j in neighbours {
+        let j = j as usize;
+        if include(j) {
+            let w = weight(at.offset(i, j).2.sqrt(), c.re);
+            sx += (ux[j] - ux[i]) * w;
+            sy += (uy[j] - uy[i]) * w;
+        }
+    }
+    let k = 2.0 * DIM / (c.lambda * c.n0);
+    [k * sx, k * sy]
+}

@@ -1,0 +1,245 @@
+//! Solver settings: typed, documented (SI unit and default) and validated once.
+
+use crate::error::{MpsError, Result};
+use serde::{Deserialize, Serialize};
+
+/// Largest particle count a run may have (all kinds). It keeps one run within a worker's memory and a
+/// few hours of compute; the flume at l0 = 0.005 m has about 70 000.
+pub const MAX_PARTICLES: usize = 2_000_000;
+
+/// Source term of the pressure Poisson equation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SourceTerm {
+    /// Koshizuka & Oka (1996), textbook form: S = γ (n* − n0) / (n0 Δt²).
+    Pnd,
+    /// Tanaka & Masunaga (2010): S = −(1 − γ) ∇·u* / Δt + γ (n* − n0) / (n0 Δt²), γ small.
+    #[default]
+    Mixed,
+}
+
+impl SourceTerm {
+    /// Default relaxation γ of each source: 0.2 for `pnd` (textbook), 0.01 for `mixed`.
+    pub fn default_gamma(self) -> f64 {
+        match self {
+            Self::Pnd => 0.2,
+            Self::Mixed => 0.01,
+        }
+    }
+}
+
+/// Linear solver of the pressure Poisson equation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PressureSolver {
+    /// Conjugate gradient with a Jacobi preconditioner, warm-started from the last pressure.
+    #[default]
+    ConjugateGradient,
+    /// Sparse Cholesky factorisation (faer, AMD ordering), refactorised every step.
+    Cholesky,
+}
+
+/// Every setting of the solver. Lengths in m, times in s, SI throughout.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverParams {
+    /// Initial particle spacing l0 (m). Default 0.02 m, the study's resolution.
+    pub particle_spacing: f64,
+    /// Fluid density ρ (kg/m³). Default 1000.
+    pub density: f64,
+    /// Kinematic viscosity ν (m²/s). Default 1.0e-6 (water at 20 °C).
+    pub kinematic_viscosity: f64,
+    /// Gravitational acceleration g (m/s²), acting in −y. Default 9.81.
+    pub gravity: f64,
+    /// Effective radius of the number density, as a multiple of l0. Default 2.1.
+    pub radius_number_density: f64,
+    /// Effective radius of the gradient, as a multiple of l0. Default 2.1.
+    pub radius_gradient: f64,
+    /// Effective radius of the Laplacian, as a multiple of l0. Default 2.1 (textbook: 3.1).
+    pub radius_laplacian: f64,
+    /// PPE source term. Default `mixed` (measured: less pressure noise at rest; see the crate docs).
+    pub source: SourceTerm,
+    /// Relaxation γ of the source term; `None` takes the source's default (0.2 `pnd`, 0.01 `mixed`).
+    pub source_gamma: Option<f64>,
+    /// Compressibility α (1/Pa) in the PPE's diagonal term α p / Δt². Default 0.45e-9 (water).
+    pub compressibility: f64,
+    /// Free surface where n* < β n0. Default β = 0.97.
+    pub surface_beta: f64,
+    /// Optional second criterion: also surface where the neighbour count is below this fraction of the
+    /// lattice count. Default none.
+    pub surface_neighbour_ratio: Option<f64>,
+    /// Collision guard distance as a multiple of l0. Default 0.5.
+    pub collision_distance: f64,
+    /// Coefficient of restitution e of the collision guard. Default 0.2.
+    pub restitution: f64,
+    /// Courant number C: Δt ≤ C l0 / |u|max. Default 0.2.
+    pub courant: f64,
+    /// Upper bound of Δt (s). Default 1.0e-3.
+    pub dt_max: f64,
+    /// A fixed Δt (s) instead of the Courant rule (benchmarks). Default none.
+    pub dt_fixed: Option<f64>,
+    /// Linear solver of the PPE. Default conjugate gradient.
+    pub pressure_solver: PressureSolver,
+    /// Relative residual ‖b − Ax‖ / ‖b‖ at which the conjugate gradient stops. Default 1.0e-8.
+    pub pressure_tolerance: f64,
+    /// Iteration cap of the conjugate gradient. Default 5000.
+    pub pressure_max_iterations: usize,
+}
+
+impl Default for SolverParams {
+    fn default() -> Self {
+        Self {
+            particle_spacing: 0.02,
+            density: 1000.0,
+            kinematic_viscosity: 1.0e-6,
+            gravity: 9.81,
+            radius_number_density: 2.1,
+            radius_gradient: 2.1,
+            radius_laplacian: 2.1,
+            source: SourceTerm::default(),
+            source_gamma: None,
+            compressibility: 0.45e-9,
+            surface_beta: 0.97,
+            surface_neighbour_ratio: None,
+            collision_distance: 0.5,
+            restitution: 0.2,
+            courant: 0.2,
+            dt_max: 1.0e-3,
+            dt_fixed: None,
+            pressure_solver: PressureSolver::default(),
+            pressure_tolerance: 1.0e-8,
+            pressure_max_iterations: 5000,
+        }
+    }
+}
+
+/// Checks that `value` is finite and within `[lo, hi]` (or `(lo, hi]` when `open_low`).
+pub(crate) fn check_range(name: &str, value: f64, lo: f64, hi: f64, open_low: bool) -> Result<()> {
+    let low_ok = if open_low { value > lo } else { value >= lo };
+    if !value.is_finite() || !low_ok || value > hi {
+        let bracket = if open_low { "(" } else { "[" };
+        return Err(MpsError::parameter(
+            name,
+            format!("must be a finite number in {bracket}{lo}, {hi}], got {value}"),
+        ));
+    }
+    Ok(())
+}
+
+impl SolverParams {
+    /// γ in effect.
+    pub fn gamma(&self) -> f64 {
+        self.source_gamma
+            .unwrap_or_else(|| self.source.default_gamma())
+    }
+
+    /// The largest effective radius in m.
+    pub fn re_max(&self) -> f64 {
+        self.particle_spacing
+            * self
+                .radius_number_density
+                .max(self.radius_gradient)
+                .max(self.radius_laplacian)
+    }
+
+    /// Validates every field; the error names the first offending field and its bound.
+    pub fn validate(&self) -> Result<()> {
+        check_range("particle_spacing", self.particle_spacing, 1.0e-4, 1.0, true)?;
+        check_range("density", self.density, 1.0, 1.0e5, true)?;
+        check_range(
+            "kinematic_viscosity",
+            self.kinematic_viscosity,
+            0.0,
+            1.0,
+            false,
+        )?;
+        check_range("gravity", self.gravity, 0.0, 100.0, false)?;
+        for (name, value) in [
+            ("radius_number_density", self.radius_number_density),
+            ("radius_gradient", self.radius_gradient),
+            ("radius_laplacian", self.radius_laplacian),
+        ] {
+            check_range(name, value, 1.0, 5.0, true)?;
+        }
+        check_range("source_gamma", self.gamma(), 0.0, 1.0, false)?;
+        check_range("compressibility", self.compressibility, 0.0, 1.0e-3, false)?;
+        check_range("surface_beta", self.surface_beta, 0.5, 1.0, true)?;
+        if let Some(ratio) = self.surface_neighbour_ratio {
+            check_range("surface_neighbour_ratio", ratio, 0.0, 1.0, true)?;
+        }
+        check_range(
+            "collision_distance",
+            self.collision_distance,
+            0.0,
+            1.0,
+            false,
+        )?;
+        check_range("restitution", self.restitution, 0.0, 1.0, false)?;
+        check_range("courant", self.courant, 0.0, 1.0, true)?;
+        check_range("dt_max", self.dt_max, 1.0e-7, 0.1, true)?;
+        if let Some(dt) = self.dt_fixed {
+            check_range("dt_fixed", dt, 1.0e-7, 0.1, true)?;
+        }
+        check_range(
+            "pressure_tolerance",
+            self.pressure_tolerance,
+            1.0e-15,
+            0.1,
+            true,
+        )?;
+        if !(1..=1_000_000).contains(&self.pressure_max_iterations) {
+            return Err(MpsError::parameter(
+                "pressure_max_iterations",
+                format!(
+                    "must be in [1, 1000000], got {}",
+                    self.pressure_max_iterations
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid() {
+        SolverParams::default().validate().unwrap();
+    }
+
+    #[test]
+    fn errors_name_the_parameter_and_bound() {
+        let bad = SolverParams {
+            particle_spacing: -0.01,
+            ..Default::default()
+        };
+        let err = bad.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("particle_spacing") && err.contains("(0.0001, 1]"),
+            "{err}"
+        );
+        let nan = SolverParams {
+            radius_gradient: f64::NAN,
+            ..Default::default()
+        };
+        assert!(
+            nan.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("radius_gradient")
+        );
+        let small = SolverParams {
+            radius_laplacian: 0.9,
+            ..Default::default()
+        };
+        assert!(
+            small
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("radius_laplacian")
+        );
+    }
+}

@@ -1,0 +1,661 @@
+//! The semi-implicit MPS time step (Koshizuka & Oka 1996; DESIGN §2.3).
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use crate::error::{MpsError, Result};
+use crate::kernel::{LatticeConstants, weight};
+use crate::linear::{self, CgWorkspace, SparseSystem};
+use crate::neighbours::NeighbourList;
+use crate::operators::{
+    DIM, Positions, gradient, laplacian_vector, neighbourhood_minimum, number_density,
+};
+use crate::params::{MAX_PARTICLES, PressureSolver, SolverParams, SourceTerm};
+use crate::particles::{ParticleKind, Particles, STATIC};
+use crate::scenario::{BoundaryMotion, Domain, Scenario};
+
+/// Particles per parallel task in the per-particle loops (results never depend on it).
+const MIN_TASK: usize = 256;
+
+/// Wall-clock seconds spent in each stage since the simulation started.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StageTimes {
+    /// Cell grid and neighbour lists.
+    pub neighbours: f64,
+    /// Viscosity, gravity, advection, moving walls, collisions, number density, surface detection.
+    pub explicit: f64,
+    /// Assembly of the pressure Poisson system (matrix, source, connectivity check).
+    pub ppe_assembly: f64,
+    /// Linear solve of the pressure Poisson system.
+    pub ppe_solve: f64,
+    /// Pressure gradient and the velocity and position correction.
+    pub correction: f64,
+}
+
+impl StageTimes {
+    /// Sum of the stages.
+    pub fn total(&self) -> f64 {
+        self.neighbours + self.explicit + self.ppe_assembly + self.ppe_solve + self.correction
+    }
+}
+
+/// Counters accumulated over a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RunStats {
+    /// Time steps taken.
+    pub steps: u64,
+    /// Smallest Δt used (s).
+    pub dt_min: f64,
+    /// Largest Δt used (s).
+    pub dt_max: f64,
+    /// Conjugate-gradient iterations, summed over steps.
+    pub ppe_iterations: u64,
+    /// Wall time per stage.
+    pub stage_seconds: StageTimes,
+}
+
+/// The three operator constants, one per effective radius.
+#[derive(Debug, Clone, Copy)]
+struct Radii {
+    number_density: LatticeConstants,
+    gradient: LatticeConstants,
+    laplacian: LatticeConstants,
+}
+
+/// A running MPS simulation. Owns the particles; only it reorders or changes them.
+#[derive(Debug)]
+pub struct Simulation {
+    particles: Particles,
+    params: SolverParams,
+    domain: Domain,
+    motions: Vec<Box<dyn BoundaryMotion>>,
+    radii: Radii,
+    time: f64,
+    stats: RunStats,
+    neighbours: NeighbourList,
+    work: Workspace,
+}
+
+/// Per-step scratch arrays, kept to avoid allocation in the loop.
+#[derive(Debug, Default)]
+struct Workspace {
+    active: Vec<bool>,
+    surface: Vec<bool>,
+    new_vx: Vec<f64>,
+    new_vy: Vec<f64>,
+    /// Unknown index of each particle in the PPE, `u32::MAX` where p is not an unknown.
+    unknown: Vec<u32>,
+    /// Particle of each unknown.
+    particle_of: Vec<u32>,
+    system: SparseSystem,
+    solution: Vec<f64>,
+    cg: CgWorkspace,
+    /// Pressure clipped at 0, for the gradient.
+    clipped: Vec<f64>,
+}
+
+impl Simulation {
+    /// Validates the settings and the scenario and prepares the first step.
+    pub fn new(scenario: Scenario, params: SolverParams) -> Result<Self> {
+        params.validate()?;
+        let Scenario {
+            particles,
+            domain,
+            motions,
+        } = scenario;
+        let n = particles.len();
+        if n > MAX_PARTICLES {
+            return Err(MpsError::parameter(
+                "particle_spacing",
+                format!("gives {n} particles, more than the cap of {MAX_PARTICLES}"),
+            ));
+        }
+        if particles.count(ParticleKind::Fluid) == 0 {
+            return Err(MpsError::InvalidScenario(
+                "the domain holds no fluid particle".into(),
+            ));
+        }
+        if let Some(&g) = particles
+            .group
+            .iter()
+            .find(|&&g| g as usize > motions.len())
+        {
+            return Err(MpsError::InvalidScenario(format!(
+                "motion group {g} has no motion"
+            )));
+        }
+        let l0 = params.particle_spacing;
+        let radii = Radii {
+            number_density: LatticeConstants::square_lattice(l0, params.radius_number_density * l0),
+            gradient: LatticeConstants::square_lattice(l0, params.radius_gradient * l0),
+            laplacian: LatticeConstants::square_lattice(l0, params.radius_laplacian * l0),
+        };
+        let mut sim = Self {
+            particles,
+            params,
+            domain,
+            motions,
+            radii,
+            time: 0.0,
+            stats: RunStats {
+                dt_min: f64::INFINITY,
+                ..Default::default()
+            },
+            neighbours: NeighbourList::default(),
+            work: Workspace::default(),
+        };
+        sim.mark_outside();
+        sim.rebuild_neighbours();
+        Ok(sim)
+    }
+
+    /// The particles (read-only: gauges and outputs look, only the simulation changes them).
+    pub fn particles(&self) -> &Particles {
+        &self.particles
+    }
+
+    /// Settings in effect.
+    pub fn params(&self) -> &SolverParams {
+        &self.params
+    }
+
+    /// Domain.
+    pub fn domain(&self) -> &Domain {
+        &self.domain
+    }
+
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> RunStats {
+        self.stats
+    }
+
+    /// Free-surface flags of the last step (fluid and wall particles).
+    pub fn surface(&self) -> &[bool] {
+        &self.work.surface
+    }
+
+    /// Reference number density n0 of the number-density radius.
+    pub fn n0(&self) -> f64 {
+        self.radii.number_density.n0
+    }
+
+    /// Neighbour lists of the last step (radius = the largest effective radius).
+    pub fn neighbours(&self) -> &NeighbourList {
+        &self.neighbours
+    }
+
+    /// The Δt the next step will take (s).
+    pub fn next_dt(&self) -> f64 {
+        if let Some(dt) = self.params.dt_fixed {
+            return dt;
+        }
+        let p = &self.particles;
+        let v2 = (0..p.len())
+            .into_par_iter()
+            .with_min_len(MIN_TASK)
+            .filter(|&i| p.kind[i] == ParticleKind::Fluid)
+            .map(|i| p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i])
+            .reduce(|| 0.0, f64::max);
+        let courant = self.params.courant * self.params.particle_spacing / v2.sqrt().max(1e-12);
+        courant.min(self.params.dt_max)
+    }
+
+    /// Advances to `end_time` (s), calling `observe` after every step; `observe` returning `false`
+    /// stops the run with [`MpsError::Cancelled`].
+    pub fn run_until(
+        &mut self,
+        end_time: f64,
+        mut observe: impl FnMut(&Simulation) -> bool,
+    ) -> Result<()> {
+        while self.time < end_time - 1e-12 {
+            let dt = self.next_dt().min(end_time - self.time).max(1e-9);
+            self.step_with(dt)?;
+            if !observe(self) {
+                return Err(MpsError::Cancelled { time: self.time });
+            }
+        }
+        Ok(())
+    }
+
+    /// One step with the Δt of [`Simulation::next_dt`].
+    pub fn step(&mut self) -> Result<()> {
+        let dt = self.next_dt();
+        self.step_with(dt)
+    }
+
+    fn rebuild_neighbours(&mut self) {
+        let started = Instant::now();
+        let p = &self.particles;
+        self.work.active.clear();
+        self.work
+            .active
+            .extend(p.kind.iter().map(|k| k.is_active()));
+        self.neighbours
+            .rebuild(&p.x, &p.y, &self.work.active, self.params.re_max());
+        self.stats.stage_seconds.neighbours += started.elapsed().as_secs_f64();
+    }
+
+    /// Fluid outside the domain becomes [`ParticleKind::Outside`], at rest, without pressure.
+    fn mark_outside(&mut self) {
+        let p = &mut self.particles;
+        for i in 0..p.len() {
+            if p.kind[i] == ParticleKind::Fluid && !self.domain.contains(p.x[i], p.y[i]) {
+                p.kind[i] = ParticleKind::Outside;
+                p.vx[i] = 0.0;
+                p.vy[i] = 0.0;
+                p.pressure[i] = 0.0;
+            }
+        }
+    }
+
+    /// One semi-implicit step of length `dt` (s).
+    pub fn step_with(&mut self, dt: f64) -> Result<()> {
+        let t0 = self.time;
+        let t1 = t0 + dt;
+        let started = Instant::now();
+        self.explicit_stage(t0, t1, dt);
+        self.mark_outside();
+        self.stats.stage_seconds.explicit += started.elapsed().as_secs_f64();
+
+        self.rebuild_neighbours();
+
+        let started = Instant::now();
+        self.collisions(dt);
+        self.number_density_and_surface();
+        self.stats.stage_seconds.explicit += started.elapsed().as_secs_f64();
+
+        let started = Instant::now();
+        self.assemble_pressure_system(dt);
+        self.stats.stage_seconds.ppe_assembly += started.elapsed().as_secs_f64();
+
+        let started = Instant::now();
+        self.solve_pressure()?;
+        self.stats.stage_seconds.ppe_solve += started.elapsed().as_secs_f64();
+
+        let started = Instant::now();
+        self.correct(dt);
+        self.stats.stage_seconds.correction += started.elapsed().as_secs_f64();
+
+        self.time = t1;
+        self.stats.steps += 1;
+        self.stats.dt_min = self.stats.dt_min.min(dt);
+        self.stats.dt_max = self.stats.dt_max.max(dt);
+        self.check_finite()
+    }
+
+    /// u* = u + Δt (ν ∇²u + g) and r* = r + Δt u* for fluid; walls follow their motion.
+    ///
+    /// The viscous Laplacian uses the neighbour list of the previous step's predicted positions with the
+    /// current distances (pairs that came within reach since then have w ≈ 0 and are left out).
+    fn explicit_stage(&mut self, t0: f64, t1: f64, dt: f64) {
+        let lap = self.radii.laplacian;
+        let nu = self.params.kinematic_viscosity;
+        let g = self.params.gravity;
+        let p = &self.particles;
+        let list = &self.neighbours;
+        let (new_vx, new_vy) = (&mut self.work.new_vx, &mut self.work.new_vy);
+        new_vx.resize(p.len(), 0.0);
+        new_vy.resize(p.len(), 0.0);
+        new_vx
+            .par_iter_mut()
+            .zip(new_vy.par_iter_mut())
+            .enumerate()
+            .with_min_len(MIN_TASK)
+            .for_each(|(i, (ux, uy))| {
+                if p.kind[i] != ParticleKind::Fluid {
+                    return;
+                }
+                let [lx, ly] = if nu > 0.0 {
+                    let at = Positions { x: &p.x, y: &p.y };
+                    laplacian_vector(at, i, list.of(i), &lap, (&p.vx, &p.vy), |_| true)
+                } else {
+                    [0.0, 0.0]
+                };
+                *ux = p.vx[i] + dt * nu * lx;
+                *uy = p.vy[i] + dt * (nu * ly - g);
+            });
+        let p = &mut self.particles;
+        let moves: Vec<([f64; 2], [f64; 2])> = self
+            .motions
+            .iter()
+            .map(|m| {
+                let (d0, d1) = (m.displacement(t0), m.displacement(t1));
+                ([d1[0] - d0[0], d1[1] - d0[1]], m.velocity(t1))
+            })
+            .collect();
+        let (xs, ys, vxs, vys) = (&mut p.x, &mut p.y, &mut p.vx, &mut p.vy);
+        xs.par_iter_mut()
+            .zip(ys.par_iter_mut())
+            .zip(vxs.par_iter_mut().zip(vys.par_iter_mut()))
+            .enumerate()
+            .with_min_len(MIN_TASK)
+            .for_each(|(i, ((x, y), (vx, vy)))| match p.kind[i] {
+                ParticleKind::Fluid => {
+                    *vx = new_vx[i];
+                    *vy = new_vy[i];
+                    *x += dt * *vx;
+                    *y += dt * *vy;
+                }
+                ParticleKind::Wall | ParticleKind::Dummy if p.group[i] != STATIC => {
+                    let (delta, velocity) = moves[p.group[i] as usize - 1];
+                    *x += delta[0];
+                    *y += delta[1];
+                    *vx = velocity[0];
+                    *vy = velocity[1];
+                }
+                _ => {}
+            });
+    }
+
+    /// Collision guard: fluid pairs closer than α_c l0 and approaching exchange momentum with
+    /// restitution e (equal masses), and the position moves with the velocity change.
+    fn collisions(&mut self, dt: f64) {
+        let limit = self.params.collision_distance * self.params.particle_spacing;
+        if limit <= 0.0 {
+            return;
+        }
+        let limit2 = limit * limit;
+        let factor = 0.5 * (1.0 + self.params.restitution);
+        let p = &self.particles;
+        let list = &self.neighbours;
+        let (new_vx, new_vy) = (&mut self.work.new_vx, &mut self.work.new_vy);
+        new_vx
+            .par_iter_mut()
+            .zip(new_vy.par_iter_mut())
+            .enumerate()
+            .with_min_len(MIN_TASK)
+            .for_each(|(i, (ux, uy))| {
+                let (mut vx, mut vy) = (p.vx[i], p.vy[i]);
+                if p.kind[i] == ParticleKind::Fluid {
+                    for &j in list.of(i) {
+                        let j = j as usize;
+                        let (dx, dy) = (p.x[j] - p.x[i], p.y[j] - p.y[i]);
+                        let d2 = dx * dx + dy * dy;
+                        if d2 < limit2 && d2 > 0.0 {
+                            let d = d2.sqrt();
+                            let approach =
+                                ((p.vx[i] - p.vx[j]) * dx + (p.vy[i] - p.vy[j]) * dy) / d;
+                            if approach > 0.0 {
+                                let change = factor * approach / d;
+                                vx -= change * dx;
+                                vy -= change * dy;
+                            }
+                        }
+                    }
+                }
+                *ux = vx;
+                *uy = vy;
+            });
+        let p = &mut self.particles;
+        for i in 0..p.len() {
+            if p.kind[i] == ParticleKind::Fluid {
+                p.x[i] += dt * (new_vx[i] - p.vx[i]);
+                p.y[i] += dt * (new_vy[i] - p.vy[i]);
+                p.vx[i] = new_vx[i];
+                p.vy[i] = new_vy[i];
+            }
+        }
+    }
+
+    /// n* at the predicted positions and the free-surface flags (n* < β n0, and optionally too few
+    /// neighbours).
+    fn number_density_and_surface(&mut self) {
+        let nd = self.radii.number_density;
+        let beta_n0 = self.params.surface_beta * self.radii.number_density.n0;
+        let min_neighbours = self
+            .params
+            .surface_neighbour_ratio
+            .map(|r| r * self.radii.number_density.neighbours as f64);
+        let p = &mut self.particles;
+        let list = &self.neighbours;
+        let surface = &mut self.work.surface;
+        surface.resize(p.len(), false);
+        let (x, y, kind) = (&p.x, &p.y, &p.kind);
+        p.number_density
+            .par_iter_mut()
+            .zip(surface.par_iter_mut())
+            .enumerate()
+            .with_min_len(MIN_TASK)
+            .for_each(|(i, (n, s))| {
+                let (sum, count) = if kind[i].is_active() {
+                    number_density(Positions { x, y }, i, list.of(i), &nd, |_| true)
+                } else {
+                    (0.0, 0)
+                };
+                *n = sum;
+                *s = kind[i].has_pressure()
+                    && (sum < beta_n0 || min_neighbours.is_some_and(|m| (count as f64) < m));
+            });
+    }
+
+    /// Builds −(1/ρ)⟨∇²p⟩ + (α/Δt²) p = S over the fluid and wall particles that are not on the free
+    /// surface (p = 0 there, Dirichlet).
+    fn assemble_pressure_system(&mut self, dt: f64) {
+        let p = &self.particles;
+        let work = &mut self.work;
+        let n = p.len();
+        work.unknown.clear();
+        work.unknown.resize(n, u32::MAX);
+        work.particle_of.clear();
+        for i in 0..n {
+            if p.kind[i].has_pressure() && !work.surface[i] {
+                work.unknown[i] = work.particle_of.len() as u32;
+                work.particle_of.push(i as u32);
+            }
+        }
+        let lap = self.radii.laplacian;
+        let grad = self.radii.gradient;
+        let nd = self.radii.number_density;
+        let coefficient = 2.0 * DIM / (lap.lambda * lap.n0 * self.params.density);
+        let shift = self.params.compressibility / (dt * dt);
+        let gamma = self.params.gamma();
+        let source = self.params.source;
+        let list = &self.neighbours;
+        let unknown = &work.unknown;
+        type Rows = (Vec<u32>, Vec<u32>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<bool>);
+        let rows: Vec<Rows> = work
+            .particle_of
+            .par_chunks(MIN_TASK)
+            .map(|chunk| {
+                let mut counts = Vec::with_capacity(chunk.len());
+                let mut columns = Vec::with_capacity(chunk.len() * 16);
+                let mut values = Vec::with_capacity(chunk.len() * 16);
+                let mut diagonal = Vec::with_capacity(chunk.len());
+                let mut rhs = Vec::with_capacity(chunk.len());
+                let mut grounded = Vec::with_capacity(chunk.len());
+                for &i in chunk {
+                    let mut touches_surface = false;
+                    let i = i as usize;
+                    let (xi, yi) = (p.x[i], p.y[i]);
+                    let mut diag = shift;
+                    let before = columns.len();
+                    let mut divergence = 0.0;
+                    for &j in list.of(i) {
+                        let j = j as usize;
+                        let (dx, dy) = (p.x[j] - xi, p.y[j] - yi);
+                        let r2 = dx * dx + dy * dy;
+                        let r = r2.sqrt();
+                        if p.kind[j].has_pressure() {
+                            let w = weight(r, lap.re);
+                            if w > 0.0 {
+                                let a = coefficient * w;
+                                diag += a;
+                                if unknown[j] != u32::MAX {
+                                    columns.push(unknown[j]);
+                                    values.push(-a);
+                                } else {
+                                    touches_surface = true;
+                                }
+                            }
+                        }
+                        if source == SourceTerm::Mixed {
+                            let w = weight(r, grad.re);
+                            divergence +=
+                                ((p.vx[j] - p.vx[i]) * dx + (p.vy[j] - p.vy[i]) * dy) / r2 * w;
+                        }
+                    }
+                    counts.push((columns.len() - before) as u32);
+                    grounded.push(touches_surface);
+                    diagonal.push(diag);
+                    let compression = (p.number_density[i] - nd.n0) / nd.n0;
+                    rhs.push(match source {
+                        SourceTerm::Pnd => gamma * compression / (dt * dt),
+                        SourceTerm::Mixed => {
+                            -(1.0 - gamma) * DIM / grad.n0 * divergence / dt
+                                + gamma * compression / (dt * dt)
+                        }
+                    });
+                }
+                (counts, columns, values, diagonal, rhs, grounded)
+            })
+            .collect();
+        let system = &mut work.system;
+        system.row_offsets.clear();
+        system.row_offsets.push(0);
+        system.columns.clear();
+        system.values.clear();
+        system.diagonal.clear();
+        system.rhs.clear();
+        let mut total = 0;
+        let mut grounded = Vec::with_capacity(work.particle_of.len());
+        for (counts, columns, values, diagonal, rhs, touches) in &rows {
+            grounded.extend_from_slice(touches);
+            for &c in counts {
+                total += c;
+                system.row_offsets.push(total);
+            }
+            system.columns.extend_from_slice(columns);
+            system.values.extend_from_slice(values);
+            system.diagonal.extend_from_slice(diagonal);
+            system.rhs.extend_from_slice(rhs);
+        }
+        regularise_floating_clusters(system, grounded);
+    }
+
+    fn solve_pressure(&mut self) -> Result<()> {
+        let work = &mut self.work;
+        let p = &mut self.particles;
+        let m = work.particle_of.len();
+        work.solution.clear();
+        work.solution
+            .extend(work.particle_of.iter().map(|&i| p.pressure[i as usize]));
+        let outcome = match self.params.pressure_solver {
+            PressureSolver::ConjugateGradient => linear::conjugate_gradient(
+                &work.system,
+                &mut work.solution,
+                self.params.pressure_tolerance,
+                self.params.pressure_max_iterations,
+                &mut work.cg,
+            ),
+            PressureSolver::Cholesky => linear::cholesky(&work.system, &mut work.solution),
+        };
+        let stats = outcome.map_err(|message| MpsError::PressureSolve {
+            step: self.stats.steps,
+            message,
+        })?;
+        self.stats.ppe_iterations += stats.iterations as u64;
+        p.pressure.fill(0.0);
+        for k in 0..m {
+            p.pressure[work.particle_of[k] as usize] = work.solution[k];
+        }
+        Ok(())
+    }
+
+    /// u = u* − (Δt/ρ)⟨∇p⟩ with the minimum-pressure gradient (Koshizuka, Nobe & Oka 1998) of the
+    /// pressure clipped at 0; r = r* + Δt (u − u*).
+    fn correct(&mut self, dt: f64) {
+        let grad = self.radii.gradient;
+        let factor = dt / self.params.density;
+        let p = &self.particles;
+        let clipped = &mut self.work.clipped;
+        clipped.clear();
+        clipped.extend(p.pressure.iter().map(|&q| q.max(0.0)));
+        let list = &self.neighbours;
+        let (new_vx, new_vy) = (&mut self.work.new_vx, &mut self.work.new_vy);
+        let clipped = &*clipped;
+        new_vx
+            .par_iter_mut()
+            .zip(new_vy.par_iter_mut())
+            .enumerate()
+            .with_min_len(MIN_TASK)
+            .for_each(|(i, (ux, uy))| {
+                if p.kind[i] != ParticleKind::Fluid {
+                    return;
+                }
+                let at = Positions { x: &p.x, y: &p.y };
+                let carries_pressure = |j: usize| p.kind[j].has_pressure();
+                let minimum =
+                    neighbourhood_minimum(at, i, list.of(i), &grad, clipped, carries_pressure);
+                let [gx, gy] =
+                    gradient(at, i, list.of(i), &grad, clipped, minimum, carries_pressure);
+                *ux = -factor * gx;
+                *uy = -factor * gy;
+            });
+        let p = &mut self.particles;
+        let (xs, ys, vxs, vys) = (&mut p.x, &mut p.y, &mut p.vx, &mut p.vy);
+        let kind = &p.kind;
+        xs.par_iter_mut()
+            .zip(ys.par_iter_mut())
+            .zip(vxs.par_iter_mut().zip(vys.par_iter_mut()))
+            .enumerate()
+            .with_min_len(MIN_TASK)
+            .for_each(|(i, ((x, y), (vx, vy)))| {
+                if kind[i] == ParticleKind::Fluid {
+                    *vx += new_vx[i];
+                    *vy += new_vy[i];
+                    *x += dt * new_vx[i];
+                    *y += dt * new_vy[i];
+                }
+            });
+    }
+
+    fn check_finite(&self) -> Result<()> {
+        let p = &self.particles;
+        let bad = (0..p.len())
+            .into_par_iter()
+            .with_min_len(MIN_TASK)
+            .find_first(|&i| {
+                p.kind[i] == ParticleKind::Fluid
+                    && !(p.x[i].is_finite() && p.y[i].is_finite() && p.pressure[i].is_finite())
+            });
+        match bad {
+            None => Ok(()),
+            Some(i) => Err(MpsError::Diverged {
+                time: self.time,
+                step: self.stats.steps,
+                message: format!("particle {} has a non-finite position or pressure", p.id[i]),
+            }),
+        }
+    }
+}
+
+/// Rows of a connected cluster of unknowns with no Dirichlet (free-surface) neighbour would make the
+/// matrix singular when α = 0 and nearly so otherwise; as in the Koshizuka textbook code, such a
+/// cluster's diagonal is doubled, which makes it strictly diagonally dominant. `grounded[k]`: row `k`
+/// has a free-surface neighbour.
+fn regularise_floating_clusters(system: &mut SparseSystem, mut reached: Vec<bool>) {
+    let m = system.len();
+    // Flood from grounded rows along the matrix graph.
+    let mut stack: Vec<u32> = (0..m as u32).filter(|&k| reached[k as usize]).collect();
+    while let Some(k) = stack.pop() {
+        let k = k as usize;
+        for e in system.row_offsets[k] as usize..system.row_offsets[k + 1] as usize {
+            let c = system.columns[e] as usize;
+            if !reached[c] {
+                reached[c] = true;
+                stack.push(c as u32);
+            }
+        }
+    }
+    for (diagonal, reached) in system.diagonal.iter_mut().zip(reached) {
+        if !reached {
+            *diagonal *= 2.0;
+        }
+    }
+}

@@ -1,0 +1,254 @@
+//! Collapse of a water column against a wall (Martin & Moyce 1952, n² = 2): the surge front.
+
+use serde::{Deserialize, Serialize};
+
+use super::{interpolate, largest_fluid_body};
+use crate::error::{MpsError, Result};
+use crate::params::{SolverParams, check_range};
+use crate::particles::{ParticleKind, Particles};
+use crate::scenario::{Domain, LatticeSampler, Scenario, tank_solid_depth};
+use crate::simulation::{RunStats, Simulation};
+
+/// Martin & Moyce (1952), Table 2, n² = 2: (T, Z) with T = t √(2g/a) and Z = x_front / a
+/// (shared data `martin_moyce_1952_n2.csv`).
+pub const MARTIN_MOYCE_N2: [(f64, f64); 15] = [
+    (0.41, 1.11),
+    (0.84, 1.22),
+    (1.19, 1.44),
+    (1.43, 1.67),
+    (1.63, 1.89),
+    (1.83, 2.11),
+    (1.98, 2.33),
+    (2.20, 2.56),
+    (2.32, 2.78),
+    (2.51, 3.00),
+    (2.65, 3.22),
+    (2.83, 3.44),
+    (2.98, 3.67),
+    (3.11, 3.89),
+    (3.33, 4.11),
+];
+
+/// The dam-break case. Lengths in m, times in s.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DamBreakCase {
+    /// Column width a (m). Default 0.146.
+    pub column_width: f64,
+    /// Column height (m). Default 0.292 (2a).
+    pub column_height: f64,
+    /// Tank width between the wall surfaces (m). Default 0.584 (4a).
+    pub width: f64,
+    /// Height of the tank walls (m). Default 0.584.
+    pub tank_height: f64,
+    /// Simulated time (s). Default 0.3 (T ≈ 3.5).
+    pub end_time: f64,
+    /// Interval between front samples (s). Default 0.002.
+    pub sample_interval: f64,
+    /// Gate-release lag: the numerical T is shifted by this before it is compared with the experiment
+    /// (Z_num(T_exp − shift) against Z_exp). Default 0.175, the shift commonly used with this data.
+    pub time_shift: f64,
+}
+
+impl Default for DamBreakCase {
+    fn default() -> Self {
+        Self {
+            column_width: 0.146,
+            column_height: 0.292,
+            width: 0.584,
+            tank_height: 0.584,
+            end_time: 0.3,
+            sample_interval: 0.002,
+            time_shift: 0.175,
+        }
+    }
+}
+
+/// One sample of the surge front.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FrontSample {
+    /// Time (s).
+    pub t: f64,
+    /// Front position (m): the largest x of the connected body.
+    pub x: f64,
+    /// Dimensionless time T = t √(2g/a).
+    #[serde(rename = "T")]
+    pub t_star: f64,
+    /// Dimensionless front Z = x / a.
+    #[serde(rename = "Z")]
+    pub z: f64,
+}
+
+/// One experimental point and the simulation beside it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FrontComparison {
+    /// Experimental T.
+    #[serde(rename = "T")]
+    pub t_star: f64,
+    /// Experimental Z.
+    pub z_experiment: f64,
+    /// Simulated Z at T − shift.
+    pub z_simulation: f64,
+}
+
+/// What the dam-break case measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DamBreakReport {
+    /// The front series.
+    pub front: Vec<FrontSample>,
+    /// Comparison points, 1 ≤ T ≤ 3.
+    pub comparison: Vec<FrontComparison>,
+    /// Mean of |Z_sim − Z_exp| / Z_exp over the comparison points.
+    pub mean_relative_deviation: f64,
+    /// The time shift used.
+    pub time_shift: f64,
+    /// Fluid particles at the start.
+    pub fluid_initial: usize,
+    /// Fluid particles in the domain at the end.
+    pub fluid_final: usize,
+    /// Fluid particles that left the domain.
+    pub particles_lost: usize,
+    /// Particles of all kinds.
+    pub particles_total: usize,
+    /// Solver counters.
+    pub stats: RunStats,
+    /// Wall time of the run (s).
+    pub wall_seconds: f64,
+}
+
+impl DamBreakCase {
+    /// Checks the case's own fields.
+    pub fn validate(&self) -> Result<()> {
+        check_range("column_width", self.column_width, 0.0, 10.0, true)?;
+        check_range("column_height", self.column_height, 0.0, 10.0, true)?;
+        check_range("width", self.width, self.column_width, 100.0, true)?;
+        check_range("tank_height", self.tank_height, 0.0, 100.0, true)?;
+        check_range("end_time", self.end_time, 0.0, 100.0, true)?;
+        check_range(
+            "sample_interval",
+            self.sample_interval,
+            0.0,
+            self.end_time,
+            true,
+        )?;
+        check_range("time_shift", self.time_shift, -10.0, 10.0, false)
+    }
+
+    /// Tank walls at x = 0, x = width, bottom at y = 0; water on the lattice points of
+    /// (0, a] × (0, column height].
+    pub fn scenario(&self, params: &SolverParams) -> Result<Scenario> {
+        self.validate()?;
+        params.validate()?;
+        let l0 = params.particle_spacing;
+        let eps = 1e-9 * l0;
+        let layers = (params.re_max() / l0).ceil() as i64;
+        let columns = (self.width / l0).round() as i64;
+        let width = columns as f64 * l0;
+        let wall_top = (self.tank_height / l0).round() as i64;
+        if (self.column_width / l0) < 1.0 || (self.column_height / l0) < 1.0 {
+            return Err(MpsError::parameter(
+                "particle_spacing",
+                "too coarse: the column holds no fluid",
+            ));
+        }
+        let mut particles = Particles::new();
+        LatticeSampler {
+            l0,
+            re_max: params.re_max(),
+        }
+        .sample(
+            &mut particles,
+            (-layers, columns + layers),
+            (-layers, wall_top),
+            |x, y| tank_solid_depth(x, y, 0.0, width, 0.0, l0),
+            |x, y| x <= self.column_width + eps && y <= self.column_height + eps,
+            crate::particles::STATIC,
+        );
+        let margin = (layers + 1) as f64 * l0;
+        let domain = Domain {
+            x_min: -margin,
+            x_max: width + margin,
+            y_min: -margin,
+            y_max: wall_top as f64 * l0 + 4.0 * self.column_height,
+        };
+        Ok(Scenario {
+            particles,
+            domain,
+            motions: Vec::new(),
+        })
+    }
+
+    /// Runs the case; `progress` is called with the simulated time after each step.
+    pub fn run(
+        &self,
+        params: &SolverParams,
+        mut progress: impl FnMut(f64),
+    ) -> Result<DamBreakReport> {
+        let scenario = self.scenario(params)?;
+        let a = self.column_width;
+        let time_scale = (2.0 * params.gravity / a).sqrt();
+        let l0 = params.particle_spacing;
+        let fluid_initial = scenario.particles.count(ParticleKind::Fluid);
+        let particles_total = scenario.particles.len();
+        let started = std::time::Instant::now();
+        let mut sim = Simulation::new(scenario, params.clone())?;
+        let connect = params.radius_number_density * l0;
+        let front_of = |p: &Particles| {
+            largest_fluid_body(p, connect)
+                .iter()
+                .map(|&i| p.x[i])
+                .fold(f64::MIN, f64::max)
+        };
+        let sample = |t: f64, x: f64| FrontSample {
+            t,
+            x,
+            t_star: t * time_scale,
+            z: x / a,
+        };
+        let mut front = vec![sample(0.0, front_of(sim.particles()))];
+        let mut next_sample = self.sample_interval;
+        sim.run_until(self.end_time, |sim| {
+            if sim.time() >= next_sample - 1e-12 {
+                front.push(sample(sim.time(), front_of(sim.particles())));
+                next_sample += self.sample_interval;
+            }
+            progress(sim.time());
+            true
+        })?;
+        let ts: Vec<f64> = front.iter().map(|s| s.t_star).collect();
+        let zs: Vec<f64> = front.iter().map(|s| s.z).collect();
+        let comparison: Vec<FrontComparison> = MARTIN_MOYCE_N2
+            .iter()
+            .filter(|(t, _)| (1.0..=3.0).contains(t))
+            .filter_map(|&(t, z)| {
+                interpolate(&ts, &zs, t - self.time_shift).map(|z_sim| FrontComparison {
+                    t_star: t,
+                    z_experiment: z,
+                    z_simulation: z_sim,
+                })
+            })
+            .collect();
+        let mean_relative_deviation = if comparison.is_empty() {
+            f64::NAN
+        } else {
+            comparison
+                .iter()
+                .map(|c| (c.z_simulation - c.z_experiment).abs() / c.z_experiment)
+                .sum::<f64>()
+                / comparison.len() as f64
+        };
+        let counts = sim.particles().counts();
+        Ok(DamBreakReport {
+            front,
+            comparison,
+            mean_relative_deviation,
+            time_shift: self.time_shift,
+            fluid_initial,
+            fluid_final: counts.fluid,
+            particles_lost: counts.outside,
+            particles_total,
+            stats: sim.stats(),
+            wall_seconds: started.elapsed().as_secs_f64(),
+        })
+    }
+}
