@@ -9,6 +9,7 @@
 //! [`linear`] (the pressure solvers), [`simulation`] (the semi-implicit step), [`scenario`] (initial
 //! states and moving boundaries) and [`validation`] (still water, dam break).
 
+pub mod bench;
 pub mod error;
 pub mod kernel;
 pub mod linear;

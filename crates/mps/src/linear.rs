@@ -9,7 +9,7 @@ use rayon::prelude::*;
 
 /// Rows per parallel task in vector kernels. Fixed, so that every partial sum — and so every result —
 /// is the same for any number of threads.
-const CHUNK: usize = 1024;
+const CHUNK: usize = 256;
 
 /// A symmetric system A x = b: the diagonal apart, the off-diagonal entries in compressed rows.
 #[derive(Debug, Clone, Default)]
@@ -163,8 +163,23 @@ pub fn conjugate_gradient(
             ));
         }
         iterations += 1;
-        system.multiply(&work.direction, &mut work.product);
-        let pq = dot(&work.direction, &work.product);
+        // q = A p and pᵀq in one pass.
+        let direction = &work.direction;
+        let pq_parts: Vec<f64> = work
+            .product
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .map(|(c, out)| {
+                let start = c * CHUNK;
+                let mut pq = 0.0;
+                for (k, value) in out.iter_mut().enumerate() {
+                    *value = system.row_product(start + k, direction);
+                    pq += *value * direction[start + k];
+                }
+                pq
+            })
+            .collect();
+        let pq: f64 = pq_parts.iter().sum();
         if pq <= 0.0 || !pq.is_finite() {
             return Err(format!("matrix is not positive definite (pᵀAp = {pq:e})"));
         }

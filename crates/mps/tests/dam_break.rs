@@ -46,3 +46,12 @@ fn dam_break_front_follows_martin_moyce_at_a_over_45() {
         report.mean_relative_deviation
     );
 }
+
+#[test]
+#[ignore = "does not hold yet: mean relative deviation 5.25 % at a/64 against 5.01 % at a/45 (mixed source, \
+            T shifted by 0.175); the simulated front stays ahead of the experiment at both spacings"]
+fn dam_break_deviation_shrinks_at_a_finer_spacing() {
+    let coarse = run(45.0, SourceTerm::default());
+    let fine = run(64.0, SourceTerm::default());
+    assert!(fine.mean_relative_deviation < coarse.mean_relative_deviation);
+}

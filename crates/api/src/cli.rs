@@ -1,0 +1,366 @@
+//! Command-line interface. Subcommands map onto library calls; no logic of their own.
+
+use std::io::{IsTerminal, Write};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use overtop_mps::validation::dam_break::DamBreakCase;
+use overtop_mps::validation::still_water::StillWaterCase;
+use overtop_mps::{PressureSolver, SolverParams, SourceTerm};
+
+/// overtop: numerical wave-flume experiments on overtopping breakwaters (2D MPS).
+#[derive(Debug, Parser)]
+#[command(name = "overtop", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run a validation case of the solver and compare it with its reference.
+    Validate {
+        #[command(subcommand)]
+        case: ValidateCase,
+    },
+    /// Benchmark the solver: the dam break with 4050 fluid particles at a fixed Δt.
+    Bench(BenchArgs),
+}
+
+#[derive(Debug, Subcommand)]
+enum ValidateCase {
+    /// Still water in a tank: bottom pressure against ρgh, surface flatness, particles lost.
+    StillWater(StillWaterArgs),
+    /// Dam break against Martin & Moyce (1952), n² = 2.
+    DamBreak(DamBreakArgs),
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Source {
+    Pnd,
+    Mixed,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Solver {
+    Cg,
+    Cholesky,
+}
+
+/// Solver settings shared by the subcommands.
+#[derive(Debug, Args)]
+struct SolverArgs {
+    /// Particle spacing l0 (m); default depends on the case.
+    #[arg(long)]
+    spacing: Option<f64>,
+    /// PPE source term.
+    #[arg(long, value_enum)]
+    source: Option<Source>,
+    /// PPE linear solver.
+    #[arg(long, value_enum)]
+    pressure_solver: Option<Solver>,
+    /// rayon threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print a machine-readable summary as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+impl SolverArgs {
+    fn params(&self, default_spacing: f64) -> SolverParams {
+        let mut params = SolverParams {
+            particle_spacing: self.spacing.unwrap_or(default_spacing),
+            ..Default::default()
+        };
+        if let Some(source) = self.source {
+            params.source = match source {
+                Source::Pnd => SourceTerm::Pnd,
+                Source::Mixed => SourceTerm::Mixed,
+            };
+        }
+        if let Some(solver) = self.pressure_solver {
+            params.pressure_solver = match solver {
+                Solver::Cg => PressureSolver::ConjugateGradient,
+                Solver::Cholesky => PressureSolver::Cholesky,
+            };
+        }
+        params
+    }
+
+    fn pool(&self) -> Result<rayon::ThreadPool> {
+        let mut builder = rayon::ThreadPoolBuilder::new();
+        if let Some(n) = self.threads {
+            anyhow::ensure!(n >= 1, "--threads must be at least 1");
+            builder = builder.num_threads(n);
+        }
+        builder.build().context("starting the thread pool")
+    }
+}
+
+#[derive(Debug, Args)]
+struct StillWaterArgs {
+    /// Water depth h (m).
+    #[arg(long, default_value_t = 0.2)]
+    depth: f64,
+    /// Tank width (m).
+    #[arg(long, default_value_t = 0.8)]
+    width: f64,
+    /// Simulated time (s).
+    #[arg(long, default_value_t = 3.0)]
+    end_time: f64,
+    #[command(flatten)]
+    solver: SolverArgs,
+}
+
+#[derive(Debug, Args)]
+struct DamBreakArgs {
+    /// Column width a (m).
+    #[arg(long, default_value_t = 0.146)]
+    column_width: f64,
+    /// Column height (m); default 2a.
+    #[arg(long)]
+    column_height: Option<f64>,
+    /// Tank width (m); default 4a.
+    #[arg(long)]
+    width: Option<f64>,
+    /// Simulated time (s).
+    #[arg(long, default_value_t = 0.3)]
+    end_time: f64,
+    /// Particle spacing as a fraction of a: l0 = a / divisions (ignored when --spacing is given).
+    #[arg(long, default_value_t = 45.0)]
+    divisions: f64,
+    #[command(flatten)]
+    solver: SolverArgs,
+}
+
+#[derive(Debug, Args)]
+struct BenchArgs {
+    /// Threads to measure; default: 1 and all cores.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Simulated time (s).
+    #[arg(long, default_value_t = 0.2)]
+    end_time: f64,
+    /// PPE linear solver.
+    #[arg(long, value_enum)]
+    pressure_solver: Option<Solver>,
+    /// Print the reports as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Progress on stderr when it is a terminal: simulated time and an ETA.
+struct Progress {
+    end_time: f64,
+    started: std::time::Instant,
+    last: std::time::Instant,
+    enabled: bool,
+}
+
+impl Progress {
+    fn new(end_time: f64, quiet: bool) -> Self {
+        let now = std::time::Instant::now();
+        Self {
+            end_time,
+            started: now,
+            last: now,
+            enabled: !quiet && std::io::stderr().is_terminal(),
+        }
+    }
+
+    fn update(&mut self, t: f64) {
+        if !self.enabled || self.last.elapsed().as_millis() < 200 {
+            return;
+        }
+        self.last = std::time::Instant::now();
+        let fraction = (t / self.end_time).clamp(0.0, 1.0);
+        let elapsed = self.started.elapsed().as_secs_f64();
+        let eta = if fraction > 0.0 {
+            elapsed * (1.0 - fraction) / fraction
+        } else {
+            f64::NAN
+        };
+        let filled = (fraction * 30.0) as usize;
+        eprint!(
+            "\r[{}{}] t = {t:.3} / {:.3} s  {:>5.1} %  ETA {eta:.0} s ",
+            "#".repeat(filled),
+            " ".repeat(30 - filled),
+            self.end_time,
+            100.0 * fraction
+        );
+        let _ = std::io::stderr().flush();
+    }
+
+    fn finish(&self) {
+        if self.enabled {
+            eprintln!();
+        }
+    }
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Validate {
+            case: ValidateCase::StillWater(args),
+        } => still_water(args),
+        Command::Validate {
+            case: ValidateCase::DamBreak(args),
+        } => dam_break(args),
+        Command::Bench(args) => bench(args),
+    }
+}
+
+fn still_water(args: StillWaterArgs) -> Result<()> {
+    let params = args.solver.params(0.02);
+    let case = StillWaterCase {
+        depth: args.depth,
+        width: args.width,
+        end_time: args.end_time,
+        ..Default::default()
+    };
+    let mut progress = Progress::new(case.end_time, args.solver.json);
+    let report = args
+        .solver
+        .pool()?
+        .install(|| case.run(&params, |t| progress.update(t)))?;
+    progress.finish();
+    if args.solver.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "still water: h = {} m, width = {} m, l0 = {} m, source {:?}",
+            case.depth, case.width, params.particle_spacing, params.source
+        );
+        println!(
+            "  bottom pressure mean       {:.1} Pa (ρgh = {:.1} Pa, error {:+.2} %)",
+            report.bottom_pressure_mean,
+            report.hydrostatic_pressure,
+            100.0 * report.bottom_pressure_relative_error
+        );
+        println!(
+            "  bottom pressure std        {:.1} Pa (gauge), {:.1} Pa (one particle)",
+            report.bottom_pressure_std, report.bottom_pressure_point_std
+        );
+        println!(
+            "  surface max deviation      {:.3} l0 (strip gauge), {:.3} l0 (top particle)",
+            report.surface_max_deviation_over_l0,
+            report.surface_top_particle_max_deviation / params.particle_spacing
+        );
+        println!("  particles lost             {}", report.particles_lost);
+        println!(
+            "  steps {}, wall {:.2} s",
+            report.stats.steps, report.wall_seconds
+        );
+    }
+    Ok(())
+}
+
+fn dam_break(args: DamBreakArgs) -> Result<()> {
+    let a = args.column_width;
+    let case = DamBreakCase {
+        column_width: a,
+        column_height: args.column_height.unwrap_or(2.0 * a),
+        width: args.width.unwrap_or(4.0 * a),
+        tank_height: 2.0 * args.column_height.unwrap_or(2.0 * a),
+        end_time: args.end_time,
+        ..Default::default()
+    };
+    let params = args.solver.params(a / args.divisions);
+    let mut progress = Progress::new(case.end_time, args.solver.json);
+    let report = args
+        .solver
+        .pool()?
+        .install(|| case.run(&params, |t| progress.update(t)))?;
+    progress.finish();
+    if args.solver.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "dam break: a = {a} m, l0 = {:.5} m, {} fluid particles, source {:?}",
+            params.particle_spacing, report.fluid_initial, params.source
+        );
+        println!("  {:>6} {:>8} {:>8}", "T", "Z exp", "Z sim");
+        for c in &report.comparison {
+            println!(
+                "  {:>6.2} {:>8.2} {:>8.3}",
+                c.t_star, c.z_experiment, c.z_simulation
+            );
+        }
+        println!(
+            "  mean relative deviation over 1 <= T <= 3: {:.2} % (numerical T shifted by {})",
+            100.0 * report.mean_relative_deviation,
+            report.time_shift
+        );
+        println!(
+            "  particles lost {}, steps {}, wall {:.2} s",
+            report.particles_lost, report.stats.steps, report.wall_seconds
+        );
+    }
+    Ok(())
+}
+
+fn bench(args: BenchArgs) -> Result<()> {
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let thread_counts = match args.threads {
+        Some(n) => vec![n],
+        None if cores > 1 => vec![1, cores],
+        None => vec![1],
+    };
+    let case = overtop_mps::bench::BenchCase {
+        end_time: args.end_time,
+        ..Default::default()
+    };
+    let mut params = SolverParams::default();
+    if let Some(Solver::Cholesky) = args.pressure_solver {
+        params.pressure_solver = PressureSolver::Cholesky;
+    }
+    let mut reports = Vec::new();
+    for threads in thread_counts {
+        let report = overtop_mps::bench::run(&case, &params, threads)?;
+        if !args.json {
+            let s = &report.stages;
+            println!(
+                "dam break, {} particles ({} fluid), {} steps of {} s, {} thread(s): {:.0} particle-steps/s ({:.0} fluid), \
+                 {:.1} PPE iterations/step, wall {:.2} s",
+                report.particles,
+                report.fluid,
+                report.steps,
+                case.dt,
+                report.threads,
+                report.particle_steps_per_second,
+                report.fluid_particle_steps_per_second,
+                report.ppe_iterations_per_step,
+                report.wall_seconds
+            );
+            let per_step = |x: f64| 1e3 * x / report.steps as f64;
+            println!(
+                "  per step (ms): neighbours {:.3}, explicit {:.3}, PPE assembly {:.3}, PPE solve {:.3}, correction {:.3}",
+                per_step(s.neighbours),
+                per_step(s.explicit),
+                per_step(s.ppe_assembly),
+                per_step(s.ppe_solve),
+                per_step(s.correction)
+            );
+        }
+        reports.push(report);
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&reports)?);
+    }
+    Ok(())
+}

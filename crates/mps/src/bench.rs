@@ -1,0 +1,93 @@
+//! The solver benchmark (DESIGN §7): the dam break with 4050 fluid particles at a fixed Δt, timed per
+//! stage, on a chosen number of threads. Timing lives here, never in tests.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{MpsError, Result};
+use crate::params::SolverParams;
+use crate::particles::ParticleKind;
+use crate::simulation::{Simulation, StageTimes};
+use crate::validation::dam_break::DamBreakCase;
+
+/// Benchmark settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchCase {
+    /// Simulated time (s). Default 0.2.
+    pub end_time: f64,
+    /// Fixed Δt (s). Default 2e-4.
+    pub dt: f64,
+    /// Column width over l0. Default 45 (4050 fluid particles).
+    pub divisions: f64,
+}
+
+impl Default for BenchCase {
+    fn default() -> Self {
+        Self {
+            end_time: 0.2,
+            dt: 2.0e-4,
+            divisions: 45.0,
+        }
+    }
+}
+
+/// What one benchmark run measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchReport {
+    /// rayon threads used.
+    pub threads: usize,
+    /// Particles of all kinds.
+    pub particles: usize,
+    /// Fluid particles.
+    pub fluid: usize,
+    /// Steps taken.
+    pub steps: u64,
+    /// Wall time of the stepping loop (s).
+    pub wall_seconds: f64,
+    /// Particles (all kinds) × steps per wall second.
+    pub particle_steps_per_second: f64,
+    /// Fluid particles × steps per wall second.
+    pub fluid_particle_steps_per_second: f64,
+    /// Mean conjugate-gradient iterations per step.
+    pub ppe_iterations_per_step: f64,
+    /// Wall time per stage (s).
+    pub stages: StageTimes,
+}
+
+/// Runs the benchmark on a fresh rayon pool of `threads` threads.
+pub fn run(case: &BenchCase, params: &SolverParams, threads: usize) -> Result<BenchReport> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| MpsError::parameter("threads", e.to_string()))?;
+    let dam = DamBreakCase {
+        end_time: case.end_time,
+        tank_height: 0.876,
+        ..Default::default()
+    };
+    let params = SolverParams {
+        particle_spacing: dam.column_width / case.divisions,
+        dt_fixed: Some(case.dt),
+        ..params.clone()
+    };
+    let scenario = dam.scenario(&params)?;
+    let particles = scenario.particles.len();
+    let fluid = scenario.particles.count(ParticleKind::Fluid);
+    pool.install(|| {
+        let mut sim = Simulation::new(scenario, params)?;
+        let started = std::time::Instant::now();
+        sim.run_until(case.end_time, |_| true)?;
+        let wall_seconds = started.elapsed().as_secs_f64();
+        let stats = sim.stats();
+        Ok(BenchReport {
+            threads,
+            particles,
+            fluid,
+            steps: stats.steps,
+            wall_seconds,
+            particle_steps_per_second: particles as f64 * stats.steps as f64 / wall_seconds,
+            fluid_particle_steps_per_second: fluid as f64 * stats.steps as f64 / wall_seconds,
+            ppe_iterations_per_step: stats.ppe_iterations as f64 / stats.steps as f64,
+            stages: stats.stage_seconds,
+        })
+    })
+}

@@ -1,0 +1,184 @@
+//! Bit-identical results for any thread count; typed errors for bad input; no singular PPE.
+
+use overtop_mps::scenario::{Domain, LatticeSampler, Scenario};
+use overtop_mps::validation::dam_break::DamBreakCase;
+use overtop_mps::{MpsError, ParticleKind, Particles, PressureSolver, Simulation, SolverParams};
+
+fn dam_break_state(threads: usize, solver: PressureSolver) -> Particles {
+    let case = DamBreakCase {
+        end_time: 0.04,
+        ..Default::default()
+    };
+    let params = SolverParams {
+        particle_spacing: case.column_width / 30.0,
+        pressure_solver: solver,
+        ..Default::default()
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let mut sim = Simulation::new(case.scenario(&params).unwrap(), params).unwrap();
+        sim.run_until(case.end_time, |_| true).unwrap();
+        println!("{threads} thread(s): {} steps", sim.stats().steps);
+        sim.particles().clone()
+    })
+}
+
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn results_are_bit_identical_on_one_and_two_threads() {
+    let one = dam_break_state(1, PressureSolver::ConjugateGradient);
+    let two = dam_break_state(2, PressureSolver::ConjugateGradient);
+    assert_eq!(bits(&one.x), bits(&two.x));
+    assert_eq!(bits(&one.y), bits(&two.y));
+    assert_eq!(bits(&one.vx), bits(&two.vx));
+    assert_eq!(bits(&one.pressure), bits(&two.pressure));
+    // The run did something: the column has started to collapse.
+    assert!(one.vx.iter().any(|&v| v > 0.1));
+}
+
+#[test]
+fn cholesky_and_conjugate_gradient_give_the_same_flow() {
+    let cg = dam_break_state(2, PressureSolver::ConjugateGradient);
+    let direct = dam_break_state(2, PressureSolver::Cholesky);
+    let worst =
+        cg.x.iter()
+            .zip(&direct.x)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+    println!("largest position difference CG vs Cholesky after 0.04 s: {worst:e} m");
+    assert!(worst < 1e-6, "{worst:e}");
+}
+
+#[test]
+fn bad_parameters_are_typed_errors_that_name_the_field() {
+    let case = DamBreakCase::default();
+    for (params, field) in [
+        (
+            SolverParams {
+                particle_spacing: 0.0,
+                ..Default::default()
+            },
+            "particle_spacing",
+        ),
+        (
+            SolverParams {
+                particle_spacing: f64::NAN,
+                ..Default::default()
+            },
+            "particle_spacing",
+        ),
+        (
+            SolverParams {
+                radius_gradient: 0.5,
+                ..Default::default()
+            },
+            "radius_gradient",
+        ),
+        (
+            SolverParams {
+                courant: -1.0,
+                ..Default::default()
+            },
+            "courant",
+        ),
+        (
+            SolverParams {
+                particle_spacing: 1e-4 * 1.01,
+                ..Default::default()
+            },
+            "particle_spacing",
+        ),
+    ] {
+        match case
+            .scenario(&params)
+            .and_then(|s| Simulation::new(s, params.clone()))
+        {
+            Err(MpsError::InvalidParameter { name, message }) => {
+                println!("{name}: {message}");
+                assert_eq!(name, field);
+            }
+            other => panic!("expected an error naming {field}, got {other:?}"),
+        }
+    }
+    let empty = Scenario {
+        particles: Particles::new(),
+        domain: Domain {
+            x_min: 0.0,
+            x_max: 1.0,
+            y_min: 0.0,
+            y_max: 1.0,
+        },
+        motions: Vec::new(),
+    };
+    assert!(matches!(
+        Simulation::new(empty, SolverParams::default()),
+        Err(MpsError::InvalidScenario(_))
+    ));
+}
+
+/// A closed box brim-full of water has no free surface: without compressibility the PPE would be
+/// singular. The floating-cluster regularisation must keep it solvable.
+#[test]
+fn a_box_without_free_surface_does_not_make_the_pressure_singular() {
+    let params = SolverParams {
+        compressibility: 0.0,
+        ..Default::default()
+    };
+    let l0 = params.particle_spacing;
+    let sampler = LatticeSampler {
+        l0,
+        re_max: params.re_max(),
+    };
+    let mut particles = Particles::new();
+    let (w, h) = (0.2, 0.2);
+    sampler.sample(
+        &mut particles,
+        (-3, 13),
+        (-3, 13),
+        |x, y| {
+            let inside = x > 1e-9 && x < w - 1e-9 && y > 1e-9 && y < h - 1e-9;
+            if inside {
+                None
+            } else {
+                let dx = (-x).max(x - w).max(0.0);
+                let dy = (-y).max(y - h).max(0.0);
+                Some((dx * dx + dy * dy).sqrt())
+            }
+        },
+        |_, _| true,
+        0,
+    );
+    let domain = Domain {
+        x_min: -1.0,
+        x_max: 1.0,
+        y_min: -1.0,
+        y_max: 1.0,
+    };
+    let mut sim = Simulation::new(
+        Scenario {
+            particles,
+            domain,
+            motions: Vec::new(),
+        },
+        params,
+    )
+    .unwrap();
+    for _ in 0..20 {
+        sim.step().unwrap();
+    }
+    let p = sim.particles();
+    let fluid_surface = (0..p.len())
+        .filter(|&i| p.kind[i] == ParticleKind::Fluid && sim.surface()[i])
+        .count();
+    println!(
+        "fluid surface particles: {fluid_surface}, max pressure {:.1} Pa",
+        p.pressure.iter().cloned().fold(0.0, f64::max)
+    );
+    assert!(p.pressure.iter().all(|q| q.is_finite()));
+}

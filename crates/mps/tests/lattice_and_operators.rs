@@ -1,0 +1,151 @@
+//! DESIGN §2.4: kernel sums against the shared table, the grid search against the O(N²) oracle, and the
+//! operators exact on fields they must reproduce.
+
+use overtop_mps::kernel::LatticeConstants;
+use overtop_mps::neighbours::{NeighbourList, naive_neighbours};
+use overtop_mps::operators::{Positions, gradient, laplacian};
+
+/// `mps_reference_values_2d.csv`: re/l0, n0, λ/l0², neighbours.
+const REFERENCE: &str = include_str!("data/mps_reference_values_2d.csv");
+
+#[test]
+fn lattice_constants_match_the_shared_table() {
+    let mut rows = 0;
+    for line in REFERENCE
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("re_over"))
+    {
+        let v: Vec<f64> = line.split(',').map(|s| s.trim().parse().unwrap()).collect();
+        let l0 = 0.02;
+        let c = LatticeConstants::square_lattice(l0, v[0] * l0);
+        println!(
+            "re/l0 = {}: n0 {:.6} (table {}), λ/l0² {:.6} (table {}), neighbours {} (table {})",
+            v[0],
+            c.n0,
+            v[1],
+            c.lambda / (l0 * l0),
+            v[2],
+            c.neighbours,
+            v[3]
+        );
+        assert!((c.n0 - v[1]).abs() < 1e-4, "n0 at re/l0 = {}", v[0]);
+        assert!(
+            (c.lambda / (l0 * l0) - v[2]).abs() < 1e-4,
+            "λ at re/l0 = {}",
+            v[0]
+        );
+        assert_eq!(c.neighbours, v[3] as usize);
+        rows += 1;
+    }
+    assert_eq!(rows, 4);
+}
+
+/// A deterministic pseudo-random sequence in [0, 1) (SplitMix64), so the test needs no crate.
+fn uniform(state: &mut u64) -> f64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+}
+
+fn assert_same_as_naive(x: &[f64], y: &[f64], active: &[bool], radius: f64) {
+    let mut list = NeighbourList::default();
+    list.rebuild(x, y, active, radius);
+    let naive = naive_neighbours(x, y, active, radius);
+    let mut pairs = 0;
+    for (i, expected) in naive.iter().enumerate() {
+        let mut got = list.of(i).to_vec();
+        got.sort_unstable();
+        assert_eq!(&got, expected, "neighbours of particle {i}");
+        pairs += got.len();
+    }
+    println!(
+        "{} particles, radius {radius}: {pairs} pairs, grid = naive",
+        x.len()
+    );
+    assert!(pairs > 0);
+}
+
+#[test]
+fn grid_search_equals_naive_on_random_points() {
+    let mut state = 7;
+    let n = 3000;
+    let x: Vec<f64> = (0..n).map(|_| uniform(&mut state) * 1.3 - 0.2).collect();
+    let y: Vec<f64> = (0..n).map(|_| uniform(&mut state) * 0.7).collect();
+    let active: Vec<bool> = (0..n).map(|i| i % 17 != 0).collect();
+    assert_same_as_naive(&x, &y, &active, 0.042);
+    assert_same_as_naive(&x, &y, &active, 0.11);
+}
+
+#[test]
+fn grid_search_equals_naive_on_a_lattice() {
+    let l0 = 0.02;
+    let (mut x, mut y) = (Vec::new(), Vec::new());
+    for j in 0..30 {
+        for i in 0..50 {
+            x.push(i as f64 * l0);
+            y.push(j as f64 * l0);
+        }
+    }
+    let active = vec![true; x.len()];
+    // Radii that fall exactly on lattice distances are the hard case for a cell grid.
+    for re in [2.1 * l0, 2.0 * l0, 3.1 * l0, 4.0 * l0] {
+        assert_same_as_naive(&x, &y, &active, re);
+    }
+}
+
+#[test]
+fn gradient_of_linear_and_laplacian_of_quadratic_fields_are_exact_inside_a_lattice() {
+    let l0 = 0.01;
+    let (mut x, mut y) = (Vec::new(), Vec::new());
+    for j in 0..21 {
+        for i in 0..21 {
+            x.push(i as f64 * l0);
+            y.push(j as f64 * l0);
+        }
+    }
+    let active = vec![true; x.len()];
+    for ratio in [2.1, 3.1, 4.0] {
+        let c = LatticeConstants::square_lattice(l0, ratio * l0);
+        let mut list = NeighbourList::default();
+        list.rebuild(&x, &y, &active, c.re);
+        let at = Positions { x: &x, y: &y };
+        let linear: Vec<f64> = x
+            .iter()
+            .zip(&y)
+            .map(|(a, b)| 3.0 * a - 2.0 * b + 0.5)
+            .collect();
+        let quadratic: Vec<f64> = x
+            .iter()
+            .zip(&y)
+            .map(|(a, b)| a * a + 2.0 * b * b - a * b)
+            .collect();
+        let mut checked = 0;
+        let (mut worst_gradient, mut worst_laplacian) = (0.0f64, 0.0f64);
+        for i in 0..x.len() {
+            let interior = [x[i], y[i]]
+                .iter()
+                .all(|&v| v >= 5.0 * l0 - 1e-12 && v <= 15.0 * l0 + 1e-12);
+            if !interior {
+                continue;
+            }
+            let g = gradient(at, i, list.of(i), &c, &linear, linear[i], |_| true);
+            worst_gradient = worst_gradient
+                .max((g[0] - 3.0).abs())
+                .max((g[1] + 2.0).abs());
+            let l = laplacian(at, i, list.of(i), &c, &quadratic, |_| true);
+            worst_laplacian = worst_laplacian.max((l - 6.0).abs());
+            checked += 1;
+        }
+        println!(
+            "re = {ratio} l0: {checked} interior particles, gradient error {worst_gradient:e}, Laplacian error {worst_laplacian:e}"
+        );
+        assert!(checked == 121);
+        assert!(worst_gradient < 1e-9, "gradient error {worst_gradient:e}");
+        assert!(
+            worst_laplacian < 1e-10,
+            "Laplacian error {worst_laplacian:e}"
+        );
+    }
+}
