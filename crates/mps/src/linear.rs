@@ -81,13 +81,120 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     partial.iter().sum()
 }
 
+/// Preconditioner of the conjugate gradient.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preconditioner {
+    /// M = diag(A). The default: measured faster per solve on the dam-break benchmark (see the crate
+    /// docs) although it takes twice the iterations of the block incomplete Cholesky.
+    #[default]
+    Jacobi,
+    /// Block-Jacobi over fixed blocks of [`BLOCK`] consecutive unknowns, each block preconditioned by
+    /// its diagonal-modified incomplete Cholesky factor M_b = (D + L) D⁻¹ (D + Lᵀ), with L the strict
+    /// lower triangle of the block and d_i = a_ii − Σ_{j<i} a_ij² / d_j (the "D-ILU" of Pommerell;
+    /// equal to IC(0) on a five-point stencil). Blocks are independent, so it runs in parallel, and they
+    /// never depend on the thread count, so neither does the result.
+    BlockIncompleteCholesky,
+}
+
+/// Unknowns per block of [`Preconditioner::BlockIncompleteCholesky`].
+pub const BLOCK: usize = 512;
+
 /// Scratch vectors of the conjugate gradient, kept between steps to avoid allocation.
 #[derive(Debug, Clone, Default)]
 pub struct CgWorkspace {
     residual: Vec<f64>,
     direction: Vec<f64>,
     product: Vec<f64>,
+    /// Preconditioned residual z = M⁻¹ r.
+    preconditioned: Vec<f64>,
+    /// 1/d_i of the preconditioner (Jacobi: 1/a_ii).
     inverse_diagonal: Vec<f64>,
+}
+
+impl CgWorkspace {
+    /// Builds the preconditioner's diagonal for `system`.
+    fn prepare(&mut self, system: &SparseSystem, preconditioner: Preconditioner) {
+        match preconditioner {
+            Preconditioner::Jacobi => {
+                self.inverse_diagonal
+                    .par_iter_mut()
+                    .zip(&system.diagonal)
+                    .for_each(|(m, d)| *m = 1.0 / d);
+            }
+            Preconditioner::BlockIncompleteCholesky => {
+                self.inverse_diagonal
+                    .par_chunks_mut(BLOCK)
+                    .enumerate()
+                    .for_each(|(b, inv)| {
+                        let start = b * BLOCK;
+                        let end = start + inv.len();
+                        for i in start..end {
+                            let mut d = system.diagonal[i];
+                            for k in
+                                system.row_offsets[i] as usize..system.row_offsets[i + 1] as usize
+                            {
+                                let j = system.columns[k] as usize;
+                                if j >= start && j < i {
+                                    let a = system.values[k];
+                                    d -= a * a * inv[j - start];
+                                }
+                            }
+                            inv[i - start] = 1.0 / d;
+                        }
+                    });
+            }
+        }
+    }
+
+    /// z = M⁻¹ r.
+    fn apply(&mut self, system: &SparseSystem, preconditioner: Preconditioner) {
+        let (r, inv) = (&self.residual, &self.inverse_diagonal);
+        match preconditioner {
+            Preconditioner::Jacobi => {
+                self.preconditioned
+                    .par_iter_mut()
+                    .enumerate()
+                    .with_min_len(CHUNK)
+                    .for_each(|(i, z)| *z = inv[i] * r[i]);
+            }
+            Preconditioner::BlockIncompleteCholesky => {
+                self.preconditioned
+                    .par_chunks_mut(BLOCK)
+                    .enumerate()
+                    .for_each(|(b, z)| {
+                        let start = b * BLOCK;
+                        let end = start + z.len();
+                        // (D + L) u = r, forward.
+                        for i in start..end {
+                            let mut sum = r[i];
+                            for k in
+                                system.row_offsets[i] as usize..system.row_offsets[i + 1] as usize
+                            {
+                                let j = system.columns[k] as usize;
+                                if j >= start && j < i {
+                                    sum -= system.values[k] * z[j - start];
+                                }
+                            }
+                            z[i - start] = sum * inv[i];
+                        }
+                        // (D + Lᵀ) z = D u, backward (A is symmetric: row i holds column i's entries).
+                        for i in (start..end).rev() {
+                            let mut sum = 0.0;
+                            for k in
+                                system.row_offsets[i] as usize..system.row_offsets[i + 1] as usize
+                            {
+                                let j = system.columns[k] as usize;
+                                if j > i && j < end {
+                                    sum += system.values[k] * z[j - start];
+                                }
+                            }
+                            z[i - start] -= sum * inv[i];
+                        }
+                    });
+            }
+        }
+    }
 }
 
 /// Outcome of an iterative solve.
@@ -99,13 +206,14 @@ pub struct SolveStats {
     pub relative_residual: f64,
 }
 
-/// Jacobi-preconditioned conjugate gradient; `x` holds the initial guess (warm start) on entry and the
+/// Preconditioned conjugate gradient; `x` holds the initial guess (warm start) on entry and the
 /// solution on return. Stops when ‖b − Ax‖ ≤ `tolerance` ‖b‖. Errors after `max_iterations`.
 pub fn conjugate_gradient(
     system: &SparseSystem,
     x: &mut [f64],
     tolerance: f64,
     max_iterations: usize,
+    preconditioner: Preconditioner,
     work: &mut CgWorkspace,
 ) -> Result<SolveStats, String> {
     let n = system.len();
@@ -122,35 +230,22 @@ pub fn conjugate_gradient(
         &mut work.residual,
         &mut work.direction,
         &mut work.product,
+        &mut work.preconditioned,
         &mut work.inverse_diagonal,
     ] {
         v.clear();
         v.resize(n, 0.0);
     }
-    work.inverse_diagonal
-        .par_iter_mut()
-        .zip(&system.diagonal)
-        .for_each(|(m, d)| *m = 1.0 / d);
+    work.prepare(system, preconditioner);
     system.multiply(x, &mut work.product);
-    // r = b − A x, p = M⁻¹ r, rz = r·p.
-    let rz_parts: Vec<f64> = work
-        .residual
-        .par_chunks_mut(CHUNK)
-        .zip(work.direction.par_chunks_mut(CHUNK))
+    work.residual
+        .par_iter_mut()
         .enumerate()
-        .map(|(c, (r, p))| {
-            let start = c * CHUNK;
-            let mut rz = 0.0;
-            for k in 0..r.len() {
-                let i = start + k;
-                r[k] = b[i] - work.product[i];
-                p[k] = work.inverse_diagonal[i] * r[k];
-                rz += r[k] * p[k];
-            }
-            rz
-        })
-        .collect();
-    let mut rz: f64 = rz_parts.iter().sum();
+        .with_min_len(CHUNK)
+        .for_each(|(i, r)| *r = b[i] - work.product[i]);
+    work.apply(system, preconditioner);
+    work.direction.copy_from_slice(&work.preconditioned);
+    let mut rz = dot(&work.residual, &work.preconditioned);
     let threshold = tolerance * norm_b;
     let mut residual_norm = dot(&work.residual, &work.residual).sqrt();
     let mut iterations = 0;
@@ -184,40 +279,52 @@ pub fn conjugate_gradient(
             return Err(format!("matrix is not positive definite (pᵀAp = {pq:e})"));
         }
         let alpha = rz / pq;
-        // x += α p; r −= α q; then the preconditioned residual's dot products, fused.
+        // x += α p; r −= α q, with ‖r‖² in the same pass — and for Jacobi also z = M⁻¹ r and rᵀz.
+        let jacobi = preconditioner == Preconditioner::Jacobi;
+        let (direction, product, inv) = (&work.direction, &work.product, &work.inverse_diagonal);
         let parts: Vec<(f64, f64)> = x
             .par_chunks_mut(CHUNK)
             .zip(work.residual.par_chunks_mut(CHUNK))
+            .zip(work.preconditioned.par_chunks_mut(CHUNK))
             .enumerate()
-            .map(|(c, (xs, r))| {
+            .map(|(c, ((xs, r), z))| {
                 let start = c * CHUNK;
-                let (mut rz_new, mut rr) = (0.0, 0.0);
+                let (mut rr, mut rz) = (0.0, 0.0);
                 for k in 0..r.len() {
-                    let i = start + k;
-                    xs[k] += alpha * work.direction[i];
-                    r[k] -= alpha * work.product[i];
-                    rz_new += r[k] * r[k] * work.inverse_diagonal[i];
+                    xs[k] += alpha * direction[start + k];
+                    r[k] -= alpha * product[start + k];
                     rr += r[k] * r[k];
+                    if jacobi {
+                        z[k] = inv[start + k] * r[k];
+                        rz += r[k] * z[k];
+                    }
                 }
-                (rz_new, rr)
+                (rr, rz)
             })
             .collect();
-        let (rz_new, rr) = parts
+        let (rr, rz_jacobi) = parts
             .iter()
             .fold((0.0, 0.0), |(a, b), (c, d)| (a + c, b + d));
         residual_norm = rr.sqrt();
+        if residual_norm <= threshold {
+            break;
+        }
+        let rz_new = if jacobi {
+            rz_jacobi
+        } else {
+            work.apply(system, preconditioner);
+            dot(&work.residual, &work.preconditioned)
+        };
         let beta = rz_new / rz;
         rz = rz_new;
-        let residual = &work.residual;
-        let inverse_diagonal = &work.inverse_diagonal;
+        let z = &work.preconditioned;
         work.direction
             .par_chunks_mut(CHUNK)
             .enumerate()
             .for_each(|(c, p)| {
                 let start = c * CHUNK;
                 for (k, pk) in p.iter_mut().enumerate() {
-                    let i = start + k;
-                    *pk = inverse_diagonal[i] * residual[i] + beta * *pk;
+                    *pk = z[start + k] + beta * *pk;
                 }
             });
     }
@@ -312,9 +419,33 @@ mod tests {
     #[test]
     fn cg_and_cholesky_agree_on_a_laplacian() {
         let s = laplacian_1d(3000);
+        for preconditioner in [
+            Preconditioner::Jacobi,
+            Preconditioner::BlockIncompleteCholesky,
+        ] {
+            let mut x = vec![0.0; s.len()];
+            let stats = conjugate_gradient(
+                &s,
+                &mut x,
+                1e-12,
+                10_000,
+                preconditioner,
+                &mut CgWorkspace::default(),
+            )
+            .unwrap();
+            println!("{preconditioner:?}: {} iterations", stats.iterations);
+            assert!(residual(&s, &x) <= 1e-12 * dot(&s.rhs, &s.rhs).sqrt() * 1.01);
+        }
         let mut x_cg = vec![0.0; s.len()];
-        let stats =
-            conjugate_gradient(&s, &mut x_cg, 1e-12, 10_000, &mut CgWorkspace::default()).unwrap();
+        let stats = conjugate_gradient(
+            &s,
+            &mut x_cg,
+            1e-12,
+            10_000,
+            Preconditioner::Jacobi,
+            &mut CgWorkspace::default(),
+        )
+        .unwrap();
         assert!(stats.iterations > 0 && stats.relative_residual <= 1e-12);
         let mut x_ch = vec![0.0; s.len()];
         cholesky(&s, &mut x_ch).unwrap();
@@ -332,8 +463,15 @@ mod tests {
     fn cg_reports_non_convergence() {
         let s = laplacian_1d(500);
         let mut x = vec![0.0; s.len()];
-        let err =
-            conjugate_gradient(&s, &mut x, 1e-14, 3, &mut CgWorkspace::default()).unwrap_err();
+        let err = conjugate_gradient(
+            &s,
+            &mut x,
+            1e-14,
+            3,
+            Preconditioner::Jacobi,
+            &mut CgWorkspace::default(),
+        )
+        .unwrap_err();
         assert!(err.contains("did not reach"), "{err}");
     }
 }

@@ -32,7 +32,7 @@ impl SourceTerm {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum PressureSolver {
-    /// Conjugate gradient with a Jacobi preconditioner, warm-started from the last pressure.
+    /// Preconditioned conjugate gradient, warm-started from the last pressure.
     #[default]
     ConjugateGradient,
     /// Sparse Cholesky factorisation (faer, AMD ordering), refactorised every step.
@@ -80,6 +80,8 @@ pub struct SolverParams {
     pub dt_fixed: Option<f64>,
     /// Linear solver of the PPE. Default conjugate gradient.
     pub pressure_solver: PressureSolver,
+    /// Preconditioner of the conjugate gradient. Default Jacobi.
+    pub pressure_preconditioner: crate::linear::Preconditioner,
     /// Relative residual ‖b − Ax‖ / ‖b‖ at which the conjugate gradient stops. Default 1.0e-8.
     pub pressure_tolerance: f64,
     /// Iteration cap of the conjugate gradient. Default 5000.
@@ -107,6 +109,7 @@ impl Default for SolverParams {
             dt_max: 1.0e-3,
             dt_fixed: None,
             pressure_solver: PressureSolver::default(),
+            pressure_preconditioner: crate::linear::Preconditioner::default(),
             pressure_tolerance: 1.0e-8,
             pressure_max_iterations: 5000,
         }

@@ -551,6 +551,7 @@ impl Simulation {
                 &mut work.solution,
                 self.params.pressure_tolerance,
                 self.params.pressure_max_iterations,
+                self.params.pressure_preconditioner,
                 &mut work.cg,
             ),
             PressureSolver::Cholesky => linear::cholesky(&work.system, &mut work.solution),

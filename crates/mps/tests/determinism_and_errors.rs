@@ -1,10 +1,19 @@
 //! Bit-identical results for any thread count; typed errors for bad input; no singular PPE.
 
+use overtop_mps::linear::Preconditioner;
 use overtop_mps::scenario::{Domain, LatticeSampler, Scenario};
 use overtop_mps::validation::dam_break::DamBreakCase;
 use overtop_mps::{MpsError, ParticleKind, Particles, PressureSolver, Simulation, SolverParams};
 
 fn dam_break_state(threads: usize, solver: PressureSolver) -> Particles {
+    dam_break_state_with(threads, solver, Preconditioner::Jacobi)
+}
+
+fn dam_break_state_with(
+    threads: usize,
+    solver: PressureSolver,
+    preconditioner: Preconditioner,
+) -> Particles {
     let case = DamBreakCase {
         end_time: 0.04,
         ..Default::default()
@@ -12,6 +21,7 @@ fn dam_break_state(threads: usize, solver: PressureSolver) -> Particles {
     let params = SolverParams {
         particle_spacing: case.column_width / 30.0,
         pressure_solver: solver,
+        pressure_preconditioner: preconditioner,
         ..Default::default()
     };
     let pool = rayon::ThreadPoolBuilder::new()
@@ -40,6 +50,22 @@ fn results_are_bit_identical_on_one_and_two_threads() {
     assert_eq!(bits(&one.pressure), bits(&two.pressure));
     // The run did something: the column has started to collapse.
     assert!(one.vx.iter().any(|&v| v > 0.1));
+}
+
+#[test]
+fn block_preconditioner_is_bit_identical_on_one_and_two_threads() {
+    let one = dam_break_state_with(
+        1,
+        PressureSolver::ConjugateGradient,
+        Preconditioner::BlockIncompleteCholesky,
+    );
+    let two = dam_break_state_with(
+        2,
+        PressureSolver::ConjugateGradient,
+        Preconditioner::BlockIncompleteCholesky,
+    );
+    assert_eq!(bits(&one.x), bits(&two.x));
+    assert_eq!(bits(&one.pressure), bits(&two.pressure));
 }
 
 #[test]
