@@ -223,6 +223,25 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
+/// Runs a validation case on the requested thread pool with a progress bar; prints the report as JSON
+/// (and returns `None`) under `--json`, else returns it for the human summary.
+fn run_case<R: serde::Serialize + Send>(
+    solver: &SolverArgs,
+    end_time: f64,
+    run: impl FnOnce(&mut dyn FnMut(f64)) -> overtop_mps::Result<R> + Send,
+) -> Result<Option<R>> {
+    let mut progress = Progress::new(end_time, solver.json);
+    let report = solver
+        .pool()?
+        .install(|| run(&mut |t| progress.update(t)))?;
+    progress.finish();
+    if solver.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(None);
+    }
+    Ok(Some(report))
+}
+
 fn still_water(args: StillWaterArgs) -> Result<()> {
     let params = args.solver.params(0.02);
     let case = StillWaterCase {
@@ -231,15 +250,8 @@ fn still_water(args: StillWaterArgs) -> Result<()> {
         end_time: args.end_time,
         ..Default::default()
     };
-    let mut progress = Progress::new(case.end_time, args.solver.json);
-    let report = args
-        .solver
-        .pool()?
-        .install(|| case.run(&params, |t| progress.update(t)))?;
-    progress.finish();
-    if args.solver.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
+    let run = |progress: &mut dyn FnMut(f64)| case.run(&params, progress);
+    if let Some(report) = run_case(&args.solver, case.end_time, run)? {
         println!(
             "still water: h = {} m, width = {} m, l0 = {} m, source {:?}",
             case.depth, case.width, params.particle_spacing, params.source
@@ -279,15 +291,8 @@ fn dam_break(args: DamBreakArgs) -> Result<()> {
         ..Default::default()
     };
     let params = args.solver.params(a / args.divisions);
-    let mut progress = Progress::new(case.end_time, args.solver.json);
-    let report = args
-        .solver
-        .pool()?
-        .install(|| case.run(&params, |t| progress.update(t)))?;
-    progress.finish();
-    if args.solver.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
+    let run = |progress: &mut dyn FnMut(f64)| case.run(&params, progress);
+    if let Some(report) = run_case(&args.solver, case.end_time, run)? {
         println!(
             "dam break: a = {a} m, l0 = {:.5} m, {} fluid particles, source {:?}",
             params.particle_spacing, report.fluid_initial, params.source
