@@ -48,8 +48,9 @@ fn dam_break_front_follows_martin_moyce_at_a_over_45() {
 }
 
 #[test]
-#[ignore = "does not hold yet: mean relative deviation 5.25 % at a/64 against 5.01 % at a/45 (mixed source, \
-            T shifted by 0.175); the simulated front stays ahead of the experiment at both spacings"]
+#[ignore = "does not hold: mean relative deviation 5.01 % at a/45, 5.25 % at a/64, 5.59 % at a/90 \
+            (mixed source, T shifted by 0.175): the front converges to a curve about 5 % ahead of the \
+            experiment, so refinement does not bring it closer"]
 fn dam_break_deviation_shrinks_at_a_finer_spacing() {
     let coarse = run(45.0, SourceTerm::default());
     let fine = run(64.0, SourceTerm::default());
