@@ -132,6 +132,21 @@ fn bad_parameters_are_typed_errors_that_name_the_field() {
             other => panic!("expected an error naming {field}, got {other:?}"),
         }
     }
+    // A spacing so fine that the lattice alone would pass the cap is refused before allocation.
+    let tiny = SolverParams {
+        particle_spacing: 1.01e-4,
+        ..Default::default()
+    };
+    match case.scenario(&tiny) {
+        Err(MpsError::InvalidParameter { name, message }) => {
+            assert_eq!(name, "particle_spacing");
+            assert!(message.contains("cap"), "{message}");
+        }
+        other => panic!(
+            "expected the particle cap, got {:?}",
+            other.map(|s| s.particles.len())
+        ),
+    }
     let empty = Scenario {
         particles: Particles::new(),
         domain: Domain {

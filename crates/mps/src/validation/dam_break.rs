@@ -151,15 +151,17 @@ impl DamBreakCase {
                 "too coarse: the column holds no fluid",
             ));
         }
-        let mut particles = Particles::new();
-        LatticeSampler {
+        let sampler = LatticeSampler {
             l0,
             re_max: params.re_max(),
-        }
-        .sample(
+        };
+        let (columns_range, rows_range) = ((-layers, columns + layers), (-layers, wall_top));
+        sampler.check_capacity(columns_range, rows_range)?;
+        let mut particles = Particles::new();
+        sampler.sample(
             &mut particles,
-            (-layers, columns + layers),
-            (-layers, wall_top),
+            columns_range,
+            rows_range,
             |x, y| tank_solid_depth(x, y, 0.0, width, 0.0, l0),
             |x, y| x <= self.column_width + eps && y <= self.column_height + eps,
             crate::particles::STATIC,

@@ -110,11 +110,13 @@ impl StillWaterCase {
         let width = columns as f64 * l0;
         let depth = rows as f64 * l0;
         let wall_top = 2 * rows;
+        let (columns_range, rows_range) = ((-layers, columns + layers), (-layers, wall_top));
+        sampler.check_capacity(columns_range, rows_range)?;
         let mut particles = Particles::new();
         sampler.sample(
             &mut particles,
-            (-layers, columns + layers),
-            (-layers, wall_top),
+            columns_range,
+            rows_range,
             |x, y| tank_solid_depth(x, y, 0.0, width, 0.0, l0),
             |_, y| y <= depth + 1e-9 * l0,
             crate::particles::STATIC,
