@@ -9,25 +9,20 @@ use crate::particles::{ParticleKind, Particles};
 use crate::scenario::{Domain, LatticeSampler, Scenario, tank_solid_depth};
 use crate::simulation::{RunStats, Simulation};
 
-/// Martin & Moyce (1952), Table 2, n² = 2: (T, Z) with T = t √(2g/a) and Z = x_front / a
-/// (shared data `martin_moyce_1952_n2.csv`).
-pub const MARTIN_MOYCE_N2: [(f64, f64); 15] = [
-    (0.41, 1.11),
-    (0.84, 1.22),
-    (1.19, 1.44),
-    (1.43, 1.67),
-    (1.63, 1.89),
-    (1.83, 2.11),
-    (1.98, 2.33),
-    (2.20, 2.56),
-    (2.32, 2.78),
-    (2.51, 3.00),
-    (2.65, 3.22),
-    (2.83, 3.44),
-    (2.98, 3.67),
-    (3.11, 3.89),
-    (3.33, 4.11),
-];
+/// Martin & Moyce (1952), Table 2, n² = 2, as shipped in `data/martin_moyce_1952_n2.csv` (a copy of the
+/// shared data): T = t √(2g/a) and Z = x_front / a.
+const MARTIN_MOYCE_N2_CSV: &str = include_str!("../../data/martin_moyce_1952_n2.csv");
+
+/// The (T, Z) points of [`MARTIN_MOYCE_N2_CSV`], parsed (comment and header lines skipped).
+pub fn martin_moyce_n2() -> Vec<(f64, f64)> {
+    MARTIN_MOYCE_N2_CSV
+        .lines()
+        .filter_map(|line| {
+            let (t, z) = line.split_once(',')?;
+            Some((t.trim().parse().ok()?, z.trim().parse().ok()?))
+        })
+        .collect()
+}
 
 /// The dam-break case. Lengths in m, times in s.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -219,7 +214,7 @@ impl DamBreakCase {
         })?;
         let ts: Vec<f64> = front.iter().map(|s| s.t_star).collect();
         let zs: Vec<f64> = front.iter().map(|s| s.z).collect();
-        let comparison: Vec<FrontComparison> = MARTIN_MOYCE_N2
+        let comparison: Vec<FrontComparison> = martin_moyce_n2()
             .iter()
             .filter(|(t, _)| (1.0..=3.0).contains(t))
             .filter_map(|&(t, z)| {
@@ -252,5 +247,16 @@ impl DamBreakCase {
             stats: sim.stats(),
             wall_seconds: started.elapsed().as_secs_f64(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn reference_table_has_all_fifteen_points() {
+        let points = super::martin_moyce_n2();
+        assert_eq!(points.len(), 15);
+        assert_eq!(points[0], (0.41, 1.11));
+        assert_eq!(points[14], (3.33, 4.11));
     }
 }
