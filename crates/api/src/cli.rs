@@ -24,6 +24,8 @@ enum Command {
         #[command(subcommand)]
         case: ValidateCase,
     },
+    /// Run one flume experiment (a RunSpec file and/or flags) and write its output folder.
+    Run(crate::run::RunArgs),
     /// Benchmark the solver: the dam break with 4050 fluid particles at a fixed Δt.
     Bench(BenchArgs),
 }
@@ -44,8 +46,25 @@ enum Source {
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum Solver {
+    /// Envelope Cholesky or conjugate gradient, by estimated cost each step.
+    Auto,
+    /// Jacobi-preconditioned conjugate gradient.
     Cg,
+    /// Envelope (skyline) Cholesky over the x-ordered unknowns.
+    Envelope,
+    /// faer's sparse Cholesky.
     Cholesky,
+}
+
+impl From<Solver> for PressureSolver {
+    fn from(s: Solver) -> Self {
+        match s {
+            Solver::Auto => PressureSolver::Auto,
+            Solver::Cg => PressureSolver::ConjugateGradient,
+            Solver::Envelope => PressureSolver::Envelope,
+            Solver::Cholesky => PressureSolver::Cholesky,
+        }
+    }
 }
 
 /// Solver settings shared by the subcommands.
@@ -81,10 +100,7 @@ impl SolverArgs {
             };
         }
         if let Some(solver) = self.pressure_solver {
-            params.pressure_solver = match solver {
-                Solver::Cg => PressureSolver::ConjugateGradient,
-                Solver::Cholesky => PressureSolver::Cholesky,
-            };
+            params.pressure_solver = solver.into();
         }
         params
     }
@@ -152,7 +168,7 @@ struct BenchArgs {
 }
 
 /// Progress on stderr when it is a terminal: simulated time and an ETA.
-struct Progress {
+pub(crate) struct Progress {
     end_time: f64,
     started: std::time::Instant,
     last: std::time::Instant,
@@ -160,7 +176,7 @@ struct Progress {
 }
 
 impl Progress {
-    fn new(end_time: f64, quiet: bool) -> Self {
+    pub(crate) fn new(end_time: f64, quiet: bool) -> Self {
         let now = std::time::Instant::now();
         Self {
             end_time,
@@ -170,7 +186,7 @@ impl Progress {
         }
     }
 
-    fn update(&mut self, t: f64) {
+    pub(crate) fn update(&mut self, t: f64) {
         if !self.enabled || self.last.elapsed().as_millis() < 200 {
             return;
         }
@@ -193,7 +209,7 @@ impl Progress {
         let _ = std::io::stderr().flush();
     }
 
-    fn finish(&self) {
+    pub(crate) fn finish(&self) {
         if self.enabled {
             eprintln!();
         }
@@ -219,6 +235,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Validate {
             case: ValidateCase::DamBreak(args),
         } => dam_break(args),
+        Command::Run(args) => crate::run::run(args),
         Command::Bench(args) => bench(args),
     }
 }
@@ -331,8 +348,8 @@ fn bench(args: BenchArgs) -> Result<()> {
         ..Default::default()
     };
     let mut params = SolverParams::default();
-    if let Some(Solver::Cholesky) = args.pressure_solver {
-        params.pressure_solver = PressureSolver::Cholesky;
+    if let Some(solver) = args.pressure_solver {
+        params.pressure_solver = solver.into();
     }
     let mut reports = Vec::new();
     for threads in thread_counts {

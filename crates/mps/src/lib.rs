@@ -30,6 +30,7 @@
 
 pub mod bench;
 pub mod error;
+pub mod flume;
 pub mod kernel;
 pub mod linear;
 pub mod neighbours;

@@ -32,12 +32,21 @@ impl SourceTerm {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum PressureSolver {
-    /// Preconditioned conjugate gradient, warm-started from the last pressure.
+    /// Each step, the envelope Cholesky when its estimated work (Σ b_i² over the x-ordered unknowns)
+    /// is below that of [`AUTO_CG_ITERATIONS`] conjugate-gradient iterations, else the conjugate
+    /// gradient: the envelope wins in long, shallow flumes, the conjugate gradient in square tanks.
     #[default]
+    Auto,
+    /// Preconditioned conjugate gradient, warm-started from the last pressure.
     ConjugateGradient,
+    /// Envelope (skyline) Cholesky over the unknowns ordered by x: exact, serial.
+    Envelope,
     /// Sparse Cholesky factorisation (faer, AMD ordering), refactorised every step.
     Cholesky,
 }
+
+/// Iterations of the conjugate gradient that [`PressureSolver::Auto`] assumes when it compares costs.
+pub const AUTO_CG_ITERATIONS: f64 = 100.0;
 
 /// Every setting of the solver. Lengths in m, times in s, SI throughout.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -78,7 +87,7 @@ pub struct SolverParams {
     pub dt_max: f64,
     /// A fixed Δt (s) instead of the Courant rule (benchmarks). Default none.
     pub dt_fixed: Option<f64>,
-    /// Linear solver of the PPE. Default conjugate gradient.
+    /// Linear solver of the PPE. Default `auto` (envelope Cholesky or conjugate gradient by cost).
     pub pressure_solver: PressureSolver,
     /// Preconditioner of the conjugate gradient. Default Jacobi.
     pub pressure_preconditioner: crate::linear::Preconditioner,
@@ -106,7 +115,7 @@ impl Default for SolverParams {
             collision_distance: 0.5,
             restitution: 0.2,
             courant: 0.2,
-            dt_max: 1.0e-3,
+            dt_max: 2.0e-3,
             dt_fixed: None,
             pressure_solver: PressureSolver::default(),
             pressure_preconditioner: crate::linear::Preconditioner::default(),

@@ -11,7 +11,7 @@ use crate::neighbours::NeighbourList;
 use crate::operators::{
     DIM, Positions, gradient, laplacian_vector, neighbourhood_minimum, number_density,
 };
-use crate::params::{MAX_PARTICLES, PressureSolver, SolverParams, SourceTerm};
+use crate::params::{AUTO_CG_ITERATIONS, MAX_PARTICLES, PressureSolver, SolverParams, SourceTerm};
 use crate::particles::{ParticleKind, Particles, STATIC};
 use crate::scenario::{BoundaryMotion, Domain, Scenario};
 
@@ -91,6 +91,9 @@ struct Workspace {
     system: SparseSystem,
     solution: Vec<f64>,
     cg: CgWorkspace,
+    envelope: linear::EnvelopeWorkspace,
+    key_x: Vec<f64>,
+    key_y: Vec<f64>,
     /// Pressure clipped at 0, for the gradient.
     clipped: Vec<f64>,
 }
@@ -545,8 +548,34 @@ impl Simulation {
         work.solution.clear();
         work.solution
             .extend(work.particle_of.iter().map(|&i| p.pressure[i as usize]));
-        let outcome = match self.params.pressure_solver {
-            PressureSolver::ConjugateGradient => linear::conjugate_gradient(
+        let mut solver = self.params.pressure_solver;
+        if matches!(solver, PressureSolver::Auto | PressureSolver::Envelope) {
+            work.key_x.clear();
+            work.key_x
+                .extend(work.particle_of.iter().map(|&i| p.x[i as usize]));
+            work.key_y.clear();
+            work.key_y
+                .extend(work.particle_of.iter().map(|&i| p.y[i as usize]));
+            let envelope_work = work
+                .envelope
+                .analyse(&work.system, &work.key_x, &work.key_y);
+            let cg_work =
+                AUTO_CG_ITERATIONS * (2.0 * work.system.columns.len() as f64 + 12.0 * m as f64);
+            if solver == PressureSolver::Envelope || envelope_work < cg_work {
+                solver = PressureSolver::Envelope;
+            } else {
+                solver = PressureSolver::ConjugateGradient;
+            }
+        }
+        let outcome = match solver {
+            PressureSolver::Envelope => work
+                .envelope
+                .factor_and_solve(&work.system, &mut work.solution)
+                .map(|()| linear::SolveStats {
+                    iterations: 0,
+                    relative_residual: 0.0,
+                }),
+            PressureSolver::Auto | PressureSolver::ConjugateGradient => linear::conjugate_gradient(
                 &work.system,
                 &mut work.solution,
                 self.params.pressure_tolerance,

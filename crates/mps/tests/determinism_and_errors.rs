@@ -53,6 +53,16 @@ fn results_are_bit_identical_on_one_and_two_threads() {
 }
 
 #[test]
+fn envelope_and_auto_solvers_are_bit_identical_on_one_and_two_threads() {
+    for solver in [PressureSolver::Envelope, PressureSolver::Auto] {
+        let one = dam_break_state(1, solver);
+        let two = dam_break_state(2, solver);
+        assert_eq!(bits(&one.x), bits(&two.x), "{solver:?}");
+        assert_eq!(bits(&one.pressure), bits(&two.pressure), "{solver:?}");
+    }
+}
+
+#[test]
 fn block_preconditioner_is_bit_identical_on_one_and_two_threads() {
     let one = dam_break_state_with(
         1,
@@ -72,6 +82,17 @@ fn block_preconditioner_is_bit_identical_on_one_and_two_threads() {
 fn cholesky_and_conjugate_gradient_give_the_same_flow() {
     let cg = dam_break_state(2, PressureSolver::ConjugateGradient);
     let direct = dam_break_state(2, PressureSolver::Cholesky);
+    let envelope = dam_break_state(2, PressureSolver::Envelope);
+    let worst_envelope = envelope
+        .x
+        .iter()
+        .zip(&direct.x)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "largest position difference envelope vs faer Cholesky after 0.04 s: {worst_envelope:e} m"
+    );
+    assert!(worst_envelope < 1e-9, "{worst_envelope:e}");
     let worst =
         cg.x.iter()
             .zip(&direct.x)

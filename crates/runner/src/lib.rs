@@ -1,1 +1,12 @@
+//! # overtop-runner
+//!
+//! Jobs of overtop: the [`spec::RunSpec`] users submit, [`execute::execute`] that runs one, the files
+//! it writes ([`artifacts`]), the SQLite queue with leases ([`store`]), the worker protocol
+//! ([`protocol`]) and the worker that leases jobs over HTTP ([`worker`]).
 
+pub mod artifacts;
+pub mod execute;
+pub mod spec;
+
+pub use execute::{Progress, RunError, RunOutcome, execute};
+pub use spec::{RunSpec, SpecError};

@@ -7,6 +7,9 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{MatMut, Side};
 use rayon::prelude::*;
 
+pub mod envelope;
+pub use envelope::EnvelopeWorkspace;
+
 /// Rows per parallel task in vector kernels. Fixed, so that every partial sum — and so every result —
 /// is the same for any number of threads.
 const CHUNK: usize = 256;
@@ -457,6 +460,72 @@ mod tests {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         assert!(max_diff < 1e-9, "max difference {max_diff:e}");
+    }
+
+    /// A 2D five-point Laplacian on an nx × ny grid, numbered row by row, with a Dirichlet shift.
+    fn laplacian_2d(nx: usize, ny: usize) -> (SparseSystem, Vec<f64>, Vec<f64>) {
+        let mut s = SparseSystem {
+            row_offsets: vec![0],
+            ..Default::default()
+        };
+        let (mut kx, mut ky) = (Vec::new(), Vec::new());
+        for j in 0..ny {
+            for i in 0..nx {
+                let k = j * nx + i;
+                for (di, dj) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
+                    let (a, b) = (i as i64 + di, j as i64 + dj);
+                    if a >= 0 && b >= 0 && (a as usize) < nx && (b as usize) < ny {
+                        s.columns.push((b as usize * nx + a as usize) as u32);
+                        s.values.push(-1.0);
+                    }
+                }
+                s.row_offsets.push(s.columns.len() as u32);
+                s.diagonal.push(4.0 + if j + 1 == ny { 1.0 } else { 0.0 });
+                s.rhs.push(((k * 37) % 11) as f64 - 5.0);
+                kx.push(i as f64);
+                ky.push(j as f64);
+            }
+        }
+        (s, kx, ky)
+    }
+
+    #[test]
+    fn envelope_cholesky_solves_exactly_and_matches_faer() {
+        let (s, kx, ky) = laplacian_2d(300, 12);
+        let mut env = EnvelopeWorkspace::default();
+        let work = env.analyse(&s, &kx, &ky);
+        // Ordered by x, each row reaches back about one column of 12 unknowns.
+        let n = s.len() as f64;
+        assert!(work <= n * 14.0 * 14.0, "envelope work {work}");
+        let mut x_env = vec![0.0; s.len()];
+        env.factor_and_solve(&s, &mut x_env).unwrap();
+        let norm_b = dot(&s.rhs, &s.rhs).sqrt();
+        assert!(residual(&s, &x_env) < 1e-12 * norm_b);
+        let mut x_ch = vec![0.0; s.len()];
+        cholesky(&s, &mut x_ch).unwrap();
+        let max_diff = x_env
+            .iter()
+            .zip(&x_ch)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(max_diff < 1e-10, "max difference {max_diff:e}");
+        // The workspace is reusable: a second, different system in the same buffers.
+        let (s2, kx2, ky2) = laplacian_2d(7, 5);
+        env.analyse(&s2, &kx2, &ky2);
+        let mut x2 = vec![0.0; s2.len()];
+        env.factor_and_solve(&s2, &mut x2).unwrap();
+        assert!(residual(&s2, &x2) < 1e-12 * dot(&s2.rhs, &s2.rhs).sqrt());
+    }
+
+    #[test]
+    fn envelope_cholesky_refuses_an_indefinite_matrix() {
+        let mut s = laplacian_1d(10);
+        s.diagonal[4] = -3.0;
+        let keys: Vec<f64> = (0..10).map(|i| i as f64).collect();
+        let mut env = EnvelopeWorkspace::default();
+        env.analyse(&s, &keys, &keys);
+        let err = env.factor_and_solve(&s, &mut [0.0; 10]).unwrap_err();
+        assert!(err.contains("not positive definite"), "{err}");
     }
 
     #[test]

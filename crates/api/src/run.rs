@@ -1,0 +1,210 @@
+//! `overtop run`: one flume experiment from a spec file and/or flags, with a progress bar.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use serde_json::{Value, json};
+
+use overtop_runner::spec::set_path;
+use overtop_runner::{RunSpec, execute};
+
+/// Arguments of `overtop run`. Flags override the fields of the spec file.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// RunSpec JSON file (DESIGN §4); flags below override its fields.
+    spec: Option<PathBuf>,
+    /// Wave case 1–8 of the study (wave.case).
+    #[arg(long)]
+    case: Option<u8>,
+    /// Paddle amplitude A in m (wave.amplitude), with --period instead of --case.
+    #[arg(long)]
+    amplitude: Option<f64>,
+    /// Wave period T in s (wave.period).
+    #[arg(long)]
+    period: Option<f64>,
+    /// Breakwater kind: reflective, transmissive or none (breakwater.kind).
+    #[arg(long)]
+    breakwater: Option<String>,
+    /// Slope length l in m (breakwater.slope_length).
+    #[arg(long)]
+    slope_length: Option<f64>,
+    /// Toe depth h' below still water in m (breakwater.toe_depth).
+    #[arg(long)]
+    toe_depth: Option<f64>,
+    /// Crest height hc above still water in m (breakwater.crest_height).
+    #[arg(long)]
+    crest_height: Option<f64>,
+    /// Particle spacing l0 in m (solver.particle_spacing).
+    #[arg(long)]
+    spacing: Option<f64>,
+    /// Simulated time in s (solver.end_time).
+    #[arg(long)]
+    end_time: Option<f64>,
+    /// Interval of ParaView frames in s (outputs.frame_interval); 0 for none.
+    #[arg(long)]
+    frame_interval: Option<f64>,
+    /// Simulated time of a PNG snapshot in s (outputs.snapshot_times); repeatable.
+    #[arg(long = "snapshot")]
+    snapshots: Vec<f64>,
+    /// Output folder. Default: runs/<first 12 characters of the spec hash>.
+    #[arg(long, short)]
+    out: Option<PathBuf>,
+    /// Solver threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print the result JSON on stdout (and nothing else).
+    #[arg(long)]
+    json: bool,
+}
+
+impl RunArgs {
+    /// The spec: the file (or `{}`), then every flag set on top.
+    pub fn spec(&self) -> Result<RunSpec> {
+        let mut value: Value = match &self.spec {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("reading {}", path.display()))?;
+                serde_json::from_str(&text)
+                    .with_context(|| format!("{} is not valid JSON", path.display()))?
+            }
+            None => json!({}),
+        };
+        if !value.is_object() {
+            bail!("the spec must be a JSON object");
+        }
+        let flags: [(&str, Option<Value>); 10] = [
+            ("wave.case", self.case.map(|v| json!(v))),
+            ("wave.amplitude", self.amplitude.map(|v| json!(v))),
+            ("wave.period", self.period.map(|v| json!(v))),
+            (
+                "breakwater.kind",
+                self.breakwater.clone().map(Value::String),
+            ),
+            (
+                "breakwater.slope_length",
+                self.slope_length.map(|v| json!(v)),
+            ),
+            ("breakwater.toe_depth", self.toe_depth.map(|v| json!(v))),
+            (
+                "breakwater.crest_height",
+                self.crest_height.map(|v| json!(v)),
+            ),
+            ("solver.particle_spacing", self.spacing.map(|v| json!(v))),
+            ("solver.end_time", self.end_time.map(|v| json!(v))),
+            (
+                "outputs.frame_interval",
+                self.frame_interval.map(|v| json!(v)),
+            ),
+        ];
+        for (path, v) in flags {
+            if let Some(v) = v {
+                set_path(&mut value, path, v)?;
+            }
+        }
+        if !self.snapshots.is_empty() {
+            set_path(&mut value, "outputs.snapshot_times", json!(self.snapshots))?;
+        }
+        if value.pointer("/wave").is_none() {
+            bail!("no wave given: pass a spec file, --case N, or --amplitude A --period T");
+        }
+        let spec = RunSpec::from_value(value)?;
+        spec.validate()?;
+        Ok(spec)
+    }
+}
+
+/// Runs the experiment and writes its folder.
+pub fn run(args: RunArgs) -> Result<()> {
+    let spec = args.spec()?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(&spec.hash()[..12]));
+    let threads = args.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let mut bar = crate::cli::Progress::new(spec.solver.end_time, args.json);
+    let outcome = execute(&spec, threads, Some(&out), &mut |p| {
+        bar.update(p.time);
+        true
+    })?;
+    bar.finish();
+    std::fs::write(out.join("spec.json"), serde_json::to_string_pretty(&spec)?)?;
+    let r = &outcome.result;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(r)?);
+        return Ok(());
+    }
+    let o = &r.overtopping;
+    let w = &r.waves;
+    println!(
+        "{} breakwater, l = {} m, h' = {} m, hc = {} m (tanθ = {:.3}); wave A = {} m, T = {} s; l0 = {} m, {} s",
+        r.structure.kind,
+        r.structure.slope_length,
+        r.structure.toe_depth,
+        r.structure.crest_height,
+        r.structure.tan_theta,
+        w.amplitude,
+        w.t,
+        spec.solver.params.particle_spacing,
+        spec.solver.end_time
+    );
+    println!(
+        "  particles: {} fluid, {} wall, {} dummy ({} in all), {} left the domain",
+        r.particles.fluid,
+        r.particles.wall,
+        r.particles.dummy,
+        r.particles.total,
+        r.particles.left_domain
+    );
+    println!(
+        "  waves: H = {:.4} m{} (piston theory {:.4}), L = {:.3} m{} (linear {:.3}), C = {:.3} m/s, H/L = {:.4}",
+        w.h,
+        if w.h_measured {
+            ""
+        } else {
+            " [theory: not measurable]"
+        },
+        w.h_piston_theory,
+        w.l,
+        if w.c_measured {
+            ""
+        } else {
+            " [theory: not measurable]"
+        },
+        w.l_linear,
+        w.c,
+        w.steepness
+    );
+    println!(
+        "  overtopping: B = {}, d = {}, Q = {:.6} m²/wave, Q/HL = {:.5} (one particle = {:.5}){}",
+        o.b,
+        o.d,
+        o.q,
+        o.q_over_hl,
+        o.quantum_q_over_hl,
+        match (o.overtopped, o.waves_hit) {
+            (_, false) => "  [no wave reached the toe gauge: Q reported as 0]",
+            (false, true) => "  [no overtopping]",
+            _ => "",
+        }
+    );
+    println!(
+        "  run: {} steps, Δt {:.2e}–{:.2e} s, wall {:.2} s, {:.0} particle-steps/s on {} thread(s)",
+        r.run.steps,
+        r.run.dt_min,
+        r.run.dt_max,
+        r.run.wall_seconds,
+        r.run.particle_steps_per_second,
+        r.run.threads
+    );
+    println!(
+        "  wrote {} ({} files)",
+        out.display(),
+        outcome.files.len() + 1
+    );
+    Ok(())
+}

@@ -1,0 +1,326 @@
+//! The flume's particles: tank, piston paddle and breakwater sampled on one square lattice.
+//!
+//! Solids are described as closed polygons; the *wettable region* F is the open tank (x between the
+//! paddle's farthest retreat and the end wall, y above the bottom) minus the solids. Every lattice
+//! point is classified once, by its distance to the nearest lattice point of F:
+//! * a point of F below the still-water level (and right of the paddle) is fluid;
+//! * a solid point that is one of the 8 lattice neighbours of an F point is a wall particle, so every
+//!   wetted face — slopes and corners included — is closed by an 8-connected wall layer;
+//! * a solid point within re_max + l0 of F is a dummy particle (behind a straight wall that gives
+//!   ceil(re_max / l0) layers in all, as DESIGN §3.1 asks), deeper ones are left out.
+//!
+//! Because every point is visited once there are neither overlaps nor gaps. The paddle is sampled
+//! apart (one wall column and its dummy columns, moving as motion group 1) and the static walls
+//! leave the region it sweeps free.
+
+use super::spec::{BreakwaterKind, FlumeCase};
+use crate::error::{MpsError, Result};
+use crate::params::MAX_PARTICLES;
+use crate::particles::{MotionGroup, ParticleKind, Particles, STATIC};
+use crate::scenario::Domain;
+
+/// Motion group of the paddle's particles.
+pub const PADDLE: MotionGroup = 1;
+
+/// A closed polygon (vertices in order, m).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Polygon(pub Vec<[f64; 2]>);
+
+impl Polygon {
+    fn rect(x0: f64, x1: f64, y0: f64, y1: f64) -> Self {
+        Self(vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    }
+
+    /// True inside or within `eps` of the boundary.
+    pub fn contains(&self, x: f64, y: f64, eps: f64) -> bool {
+        let v = &self.0;
+        let mut inside = false;
+        for k in 0..v.len() {
+            let [ax, ay] = v[k];
+            let [bx, by] = v[(k + 1) % v.len()];
+            if segment_distance(x, y, ax, ay, bx, by) <= eps {
+                return true;
+            }
+            if (ay > y) != (by > y) && x < ax + (y - ay) / (by - ay) * (bx - ax) {
+                inside = !inside;
+            }
+        }
+        inside
+    }
+}
+
+fn segment_distance(x: f64, y: f64, ax: f64, ay: f64, bx: f64, by: f64) -> f64 {
+    let (dx, dy) = (bx - ax, by - ay);
+    let len2 = dx * dx + dy * dy;
+    let s = if len2 > 0.0 {
+        (((x - ax) * dx + (y - ay) * dy) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (px, py) = (ax + s * dx - x, ay + s * dy - y);
+    (px * px + py * py).sqrt()
+}
+
+/// Axis-aligned region (m) whose fluid particles count as overtopped.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Region {
+    /// Left bound (m).
+    pub x_min: f64,
+    /// Right bound (m).
+    pub x_max: f64,
+    /// Bottom bound (m).
+    pub y_min: f64,
+}
+
+impl Region {
+    /// True when (x, y) lies in the region (open bounds).
+    #[inline(always)]
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        x > self.x_min && x < self.x_max && y > self.y_min
+    }
+}
+
+/// The sampled flume.
+#[derive(Debug, Clone)]
+pub struct FlumeGeometry {
+    /// All particles: fluid, static walls and dummies, the paddle (group [`PADDLE`]).
+    pub particles: Particles,
+    /// Computational domain.
+    pub domain: Domain,
+    /// The solids besides the tank.
+    pub bodies: Vec<Polygon>,
+    /// Where overtopped water lands (`None` without a breakwater).
+    pub reservoir: Option<Region>,
+    /// Water area per unit width of the initial state (m²), integrated on a lattice ten times finer.
+    pub water_area: f64,
+    /// Initial fluid particles n_w.
+    pub fluid_particles: usize,
+    /// Spacing l0 (m).
+    pub spacing: f64,
+}
+
+impl FlumeGeometry {
+    /// V / n_w (m²): the water area each particle stands for.
+    pub fn area_per_particle(&self) -> f64 {
+        self.water_area / self.fluid_particles as f64
+    }
+}
+
+/// The pieces of a flume before sampling.
+struct Layout {
+    l0: f64,
+    depth: f64,
+    length: f64,
+    /// Farthest paddle retreat (m, ≤ 0) minus one l0: the wettable region starts right of it.
+    x_left: f64,
+    bodies: Vec<Polygon>,
+}
+
+impl Layout {
+    fn new(case: &FlumeCase) -> Result<Self> {
+        let l0 = case.solver.params.particle_spacing;
+        let (amplitude, _) = case.amplitude_period()?;
+        let f = &case.flume;
+        let b = &case.breakwater;
+        let (h, x_t, big) = (f.depth, f.breakwater_x, 10.0 * f.length);
+        let (toe_y, crest_x, crest_y) = (h - b.toe_depth, x_t + b.slope_length, h + b.crest_height);
+        let bodies = match b.kind {
+            BreakwaterKind::None => Vec::new(),
+            BreakwaterKind::Reflective => vec![Polygon(vec![
+                [x_t, -big],
+                [x_t, toe_y],
+                [crest_x, crest_y],
+                [crest_x, h],
+                [big, h],
+                [big, -big],
+            ])],
+            BreakwaterKind::Transmissive => {
+                let t = b.plate_thickness;
+                let back = crest_x + b.reservoir_length;
+                let top = crest_y + 0.1;
+                vec![
+                    Polygon(vec![
+                        [x_t, toe_y],
+                        [crest_x, crest_y],
+                        [crest_x, crest_y - t],
+                        [x_t, toe_y - t],
+                    ]),
+                    Polygon::rect(crest_x, crest_x + t, h - t, crest_y),
+                    Polygon::rect(crest_x, back, h - t, h),
+                    Polygon::rect(back - t, back, h - t, top),
+                ]
+            }
+        };
+        Ok(Self {
+            l0,
+            depth: h,
+            length: f.length,
+            x_left: -amplitude - l0,
+            bodies,
+        })
+    }
+
+    /// The wettable region F (open tank minus the closed bodies).
+    fn wettable(&self, x: f64, y: f64) -> bool {
+        let eps = 1e-6 * self.l0;
+        x > self.x_left + eps
+            && x < self.length - eps
+            && y > eps
+            && !self.bodies.iter().any(|b| b.contains(x, y, eps))
+    }
+
+    /// Initial water: F, right of the paddle's rest face, at or below still water.
+    fn is_water(&self, x: f64, y: f64) -> bool {
+        let eps = 1e-6 * self.l0;
+        x > eps && y <= self.depth + eps && self.wettable(x, y)
+    }
+}
+
+/// Samples `case` (which must have passed [`FlumeCase::validate`]).
+pub fn build(case: &FlumeCase) -> Result<FlumeGeometry> {
+    let layout = Layout::new(case)?;
+    let params = &case.solver.params;
+    let l0 = layout.l0;
+    let re_max = params.re_max();
+    let layers = (re_max / l0 - 1e-9).ceil() as i64;
+    let f = &case.flume;
+    let index = |v: f64| (v / l0).round() as i64;
+    let (i0, i1) = (
+        index(layout.x_left) - layers - 1,
+        index(f.length) + layers + 1,
+    );
+    let (j0, j1) = (-layers - 1, index(f.wall_height));
+    let (ni, nj) = ((i1 - i0 + 1) as usize, (j1 - j0 + 1) as usize);
+    // The cap applies to the lattice box before anything is allocated for it.
+    let points = ni as u128 * nj as u128;
+    if points > MAX_PARTICLES as u128 * 4 {
+        return Err(MpsError::parameter(
+            "solver.particle_spacing",
+            format!(
+                "l0 = {l0} m would sample {points} lattice points for this flume; the cap is {MAX_PARTICLES} particles"
+            ),
+        ));
+    }
+    let wettable: Vec<bool> = (0..nj)
+        .flat_map(|jj| (0..ni).map(move |ii| (ii, jj)))
+        .map(|(ii, jj)| layout.wettable((i0 + ii as i64) as f64 * l0, (j0 + jj as i64) as f64 * l0))
+        .collect();
+    let at = |i: i64, j: i64| -> bool {
+        i >= i0
+            && i <= i1
+            && j >= j0
+            && j <= j1
+            && wettable[(j - j0) as usize * ni + (i - i0) as usize]
+    };
+    let reach = re_max / l0 + 1.0 + 1e-9;
+    let search = reach.ceil() as i64;
+    // Squared distance, in units of l0², to the nearest wettable lattice point within `search`.
+    let nearest = |i: i64, j: i64| -> i64 {
+        let mut best = i64::MAX;
+        for dj in -search..=search {
+            for di in -search..=search {
+                let d2 = di * di + dj * dj;
+                if d2 < best && at(i + di, j + dj) {
+                    best = d2;
+                }
+            }
+        }
+        best
+    };
+    let mut particles = Particles::new();
+    let mut fluid = 0usize;
+    for j in j0..=j1 {
+        for i in i0..=i1 {
+            let (x, y) = (i as f64 * l0, j as f64 * l0);
+            if at(i, j) {
+                if layout.is_water(x, y) {
+                    particles.push(x, y, ParticleKind::Fluid, STATIC);
+                    fluid += 1;
+                }
+                continue;
+            }
+            // The paddle's columns above the bottom belong to the paddle alone.
+            if x < 0.5 * l0 && y > 0.5 * l0 {
+                continue;
+            }
+            let d2 = nearest(i, j);
+            if d2 <= 2 {
+                particles.push(x, y, ParticleKind::Wall, STATIC);
+            } else if (d2 as f64) <= reach * reach {
+                particles.push(x, y, ParticleKind::Dummy, STATIC);
+            }
+        }
+    }
+    // The paddle: its face at x = 0 and dummy columns behind it, from the first row above the bottom.
+    for j in 1..=j1 {
+        for c in 0..layers {
+            let kind = if c == 0 {
+                ParticleKind::Wall
+            } else {
+                ParticleKind::Dummy
+            };
+            particles.push(-(c as f64) * l0, j as f64 * l0, kind, PADDLE);
+        }
+    }
+    if particles.len() > MAX_PARTICLES {
+        return Err(MpsError::parameter(
+            "solver.particle_spacing",
+            format!(
+                "l0 = {l0} m gives {} particles, more than the cap of {MAX_PARTICLES}",
+                particles.len()
+            ),
+        ));
+    }
+    let water_area = fine_water_area(&layout);
+    let b = &case.breakwater;
+    let crest_x = f.breakwater_x + b.slope_length;
+    let reservoir = match b.kind {
+        BreakwaterKind::None => None,
+        BreakwaterKind::Reflective => Some(Region {
+            x_min: crest_x,
+            x_max: f.length,
+            y_min: f.depth,
+        }),
+        BreakwaterKind::Transmissive => Some(Region {
+            x_min: crest_x,
+            x_max: crest_x + b.reservoir_length,
+            y_min: f.depth,
+        }),
+    };
+    let margin = (layers + 2) as f64 * l0;
+    Ok(FlumeGeometry {
+        particles,
+        domain: Domain {
+            x_min: layout.x_left - margin,
+            x_max: f.length + margin,
+            y_min: -margin,
+            y_max: f.wall_height,
+        },
+        bodies: layout.bodies,
+        reservoir,
+        water_area,
+        fluid_particles: fluid,
+        spacing: l0,
+    })
+}
+
+/// Water area (m² per m width) at rest: the part of F right of the paddle and below still water,
+/// counted on a lattice of spacing l0/10 with each point standing for its cell.
+fn fine_water_area(layout: &Layout) -> f64 {
+    let s = layout.l0 / 10.0;
+    let (nx, ny) = (
+        (layout.length / s).ceil() as usize,
+        (layout.depth / s).ceil() as usize,
+    );
+    let mut cells = 0usize;
+    for a in 0..nx {
+        let x = (a as f64 + 0.5) * s;
+        for b in 0..ny {
+            let y = (b as f64 + 0.5) * s;
+            if y <= layout.depth && layout.wettable(x, y) {
+                cells += 1;
+            }
+        }
+    }
+    cells as f64 * s * s
+}

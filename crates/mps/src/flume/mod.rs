@@ -1,0 +1,406 @@
+//! The numerical wave flume (DESIGN §3): a piston wave maker, a breakwater, surface gauges and the
+//! overtopping counter around the MPS [`Simulation`].
+//!
+//! [`FlumeCase`] says what to run, [`FlumeRun`] runs it and [`FlumeRun::result`] measures it:
+//! * **Gauges.** Two wave gauges at 0.2 x_t and 0.4 x_t (1 m and 2 m for the study's toe at
+//!   x_t = 5 m: close to the paddle, where the MPS wave has lost least to numerical damping) and the toe gauge at x_t − 0.1 m. Each reads the strip-volume elevation (width 5 l0),
+//!   the smoother of the two gauges of DESIGN §3.2 (the top-particle elevation is written beside it in
+//!   the series), sampled every [`SAMPLE_INTERVAL`] and smoothed by a centred moving average over T/8
+//!   before the analysis.
+//! * **Windows.** A wave gauge at x_g measures until the reflection of the first crest that reached
+//!   the toe gauge (at x_toe, time t_toe) can be back from the reflector x_r (the toe; the end wall
+//!   without structure): t_end = t_toe + (2 x_r − x_toe − x_g)/c_max, with c_max = max(√(1.78 g h),
+//!   C_linear), the speed of a solitary wave at the breaking limit H = 0.78 h, faster than any wave
+//!   in the flume. Without a crest at the toe, t_end = (2 x_r − x_g)/c_max. Earlier, smaller ramp
+//!   waves (below the crest threshold) reflect too, but are too small to matter.
+//! * **H** is the mean crest-to-trough height of the crests in the wave gauges' windows that have a
+//!   trough before them, taking only those whose trough left the paddle after the ramp when there
+//!   are any. **C** is the gauge distance over the mean travel time of the same crests' maxima
+//!   (matched by order) from g1 to g2, and L = C T. (Zero up-crossings were tried first: they move
+//!   with the slow drift of the mean level at a gauge and gave L 15 % long on the gentle-wave test.)
+//!   Where no such wave exists the theory's value is used and the result says so (`h_measured`,
+//!   `c_measured`).
+//! * **d** is the number of crests at the toe gauge over the whole run (definition in
+//!   [`gauges::crests`]), with the threshold θ = max(H_piston / 4, l0 / 2).
+//! * **B** counts the distinct fluid particles that entered the reservoir (above its floor, behind the
+//!   crest); Q = (B/d)(V/n_w), and Q = Q/HL = 0 with a flag when B or d is 0.
+
+pub mod gauges;
+pub mod geometry;
+pub mod result;
+pub mod spec;
+pub mod wavemaker;
+
+use std::time::Instant;
+
+pub use geometry::{FlumeGeometry, Region};
+pub use result::FlumeResult;
+pub use spec::{
+    BreakwaterKind, BreakwaterSpec, FlumeCase, FlumeSpec, SolverSpec, WaveSpec, paper_wave_cases,
+};
+pub use wavemaker::PistonWaveMaker;
+
+use crate::error::Result;
+use crate::particles::ParticleKind;
+use crate::scenario::Scenario;
+use crate::simulation::Simulation;
+use gauges::{OvertoppingCounter, crests, smooth, strip_elevation, top_particle_elevation};
+use result::{GaugeReport, Overtopping, ParticleReport, RunReport, Structure, Waves};
+
+/// Interval of the gauge series (s).
+pub const SAMPLE_INTERVAL: f64 = 0.01;
+
+/// Breaking-limit wave height over depth, for the fastest wave speed of the windows.
+const BREAKING_RATIO: f64 = 0.78;
+
+/// A surface gauge.
+#[derive(Debug, Clone)]
+pub struct Gauge {
+    /// `g1`, `g2` or `toe`.
+    pub name: &'static str,
+    /// Position (m).
+    pub x: f64,
+}
+
+/// The sampled time series of a run.
+#[derive(Debug, Clone, Default)]
+pub struct Series {
+    /// Sample times (s).
+    pub time: Vec<f64>,
+    /// Strip-volume elevation of each gauge (m): `strip[g][k]`.
+    pub strip: Vec<Vec<f64>>,
+    /// Top-particle elevation of each gauge (m).
+    pub top: Vec<Vec<f64>>,
+    /// Paddle position (m).
+    pub paddle: Vec<f64>,
+}
+
+/// A flume experiment in progress.
+#[derive(Debug)]
+pub struct FlumeRun {
+    case: FlumeCase,
+    amplitude: f64,
+    period: f64,
+    geometry_info: GeometryInfo,
+    simulation: Simulation,
+    paddle: PistonWaveMaker,
+    gauges: Vec<Gauge>,
+    series: Series,
+    counter: Option<OvertoppingCounter>,
+    next_sample: f64,
+    wall_seconds: f64,
+}
+
+#[derive(Debug, Clone)]
+struct GeometryInfo {
+    reservoir: Option<Region>,
+    area_per_particle: f64,
+    fluid: usize,
+    wall: usize,
+    dummy: usize,
+}
+
+impl FlumeRun {
+    /// Validates `case`, samples the flume and prepares the simulation.
+    pub fn new(case: &FlumeCase) -> Result<Self> {
+        case.validate()?;
+        let (amplitude, period) = case.amplitude_period()?;
+        let geometry = geometry::build(case)?;
+        let counts = geometry.particles.counts();
+        let paddle = PistonWaveMaker {
+            amplitude,
+            period,
+            ramp_periods: case.wave.ramp_periods,
+        };
+        let geometry_info = GeometryInfo {
+            reservoir: geometry.reservoir,
+            area_per_particle: geometry.area_per_particle(),
+            fluid: counts.fluid,
+            wall: counts.wall,
+            dummy: counts.dummy,
+        };
+        let counter = geometry
+            .reservoir
+            .map(|r| OvertoppingCounter::new(r, &geometry.particles));
+        let x_t = case.flume.breakwater_x;
+        let gauges = vec![
+            Gauge {
+                name: "g1",
+                x: 0.2 * x_t,
+            },
+            Gauge {
+                name: "g2",
+                x: 0.4 * x_t,
+            },
+            Gauge {
+                name: "toe",
+                x: x_t - 0.1,
+            },
+        ];
+        let scenario = Scenario {
+            particles: geometry.particles,
+            domain: geometry.domain,
+            motions: vec![Box::new(paddle)],
+        };
+        let simulation = Simulation::new(scenario, case.solver.params.clone())?;
+        let mut run = Self {
+            case: case.clone(),
+            amplitude,
+            period,
+            geometry_info,
+            simulation,
+            paddle,
+            series: Series {
+                strip: vec![Vec::new(); gauges.len()],
+                top: vec![Vec::new(); gauges.len()],
+                ..Default::default()
+            },
+            gauges,
+            counter,
+            next_sample: 0.0,
+            wall_seconds: 0.0,
+        };
+        run.sample();
+        Ok(run)
+    }
+
+    /// The simulation (for frames and progress).
+    pub fn simulation(&self) -> &Simulation {
+        &self.simulation
+    }
+
+    /// The case being run.
+    pub fn case(&self) -> &FlumeCase {
+        &self.case
+    }
+
+    /// The gauges.
+    pub fn gauges(&self) -> &[Gauge] {
+        &self.gauges
+    }
+
+    /// The series sampled so far.
+    pub fn series(&self) -> &Series {
+        &self.series
+    }
+
+    /// B(t) at the series' sample times (zeros without a reservoir).
+    pub fn b_series(&self) -> Vec<usize> {
+        match &self.counter {
+            Some(c) => c.series(&self.series.time),
+            None => vec![0; self.series.time.len()],
+        }
+    }
+
+    /// Runs to the case's end time, calling `observe` after every step; `observe` returning false
+    /// stops the run with [`crate::MpsError::Cancelled`].
+    pub fn run(&mut self, mut observe: impl FnMut(&FlumeRun) -> bool) -> Result<()> {
+        let end = self.case.solver.end_time;
+        let started = Instant::now();
+        let outcome = loop {
+            let time = self.simulation.time();
+            if time >= end - 1e-12 {
+                break Ok(());
+            }
+            let dt = self.simulation.next_dt().min(end - time).max(1e-9);
+            if let Err(e) = self.simulation.step_with(dt) {
+                break Err(e);
+            }
+            let t = self.simulation.time();
+            if let Some(counter) = &mut self.counter {
+                counter.observe(t, self.simulation.particles());
+            }
+            if t >= self.next_sample - 1e-12 {
+                self.sample();
+            }
+            if !observe(self) {
+                break Err(crate::MpsError::Cancelled { time: t });
+            }
+        };
+        self.wall_seconds += started.elapsed().as_secs_f64();
+        outcome
+    }
+
+    fn sample(&mut self) {
+        let p = self.simulation.particles();
+        let t = self.simulation.time();
+        let (l0, h) = (
+            self.case.solver.params.particle_spacing,
+            self.case.flume.depth,
+        );
+        let width = 5.0 * l0;
+        let area = self.geometry_info.area_per_particle;
+        self.series.time.push(t);
+        for (g, gauge) in self.gauges.iter().enumerate() {
+            self.series.strip[g].push(strip_elevation(p, gauge.x, width, area, h));
+            self.series.top[g].push(top_particle_elevation(p, gauge.x, l0, h));
+        }
+        self.series.paddle.push(self.paddle.position(t));
+        self.next_sample = ((t / SAMPLE_INTERVAL).floor() + 1.0) * SAMPLE_INTERVAL;
+    }
+
+    /// Measures the run so far (B, d, Q, H, L, C and the rest).
+    pub fn result(&self) -> FlumeResult {
+        let case = &self.case;
+        let params = &case.solver.params;
+        let (l0, h, g) = (params.particle_spacing, case.flume.depth, params.gravity);
+        let (a, t) = (self.amplitude, self.period);
+        let l_linear = wavemaker::linear_wavelength(t, h, g);
+        let c_linear = l_linear / t;
+        let h_piston = wavemaker::piston_wave_height(a, t, h, g);
+        let threshold = (0.25 * h_piston).max(0.5 * l0);
+        let c_max = ((1.0 + BREAKING_RATIO) * g * h).sqrt().max(c_linear);
+        let reflector = match case.breakwater.kind {
+            BreakwaterKind::None => case.flume.length,
+            _ => case.flume.breakwater_x,
+        };
+        let window = (t / 8.0 / SAMPLE_INTERVAL).round() as usize | 1;
+        let time = &self.series.time;
+        let ramp_end = case.wave.ramp_periods * t;
+        let all: Vec<_> = (0..self.gauges.len())
+            .map(|k| crests(time, &smooth(&self.series.strip[k], window), threshold))
+            .collect();
+        let toe_x = self.gauges[2].x;
+        let first_at_toe = all[2].first().map(|c| (c.arrival, toe_x));
+        let mut reports = Vec::new();
+        for (k, (gauge, all)) in self.gauges.iter().zip(all).enumerate() {
+            let window_end = match first_at_toe {
+                _ if k == 2 => f64::INFINITY,
+                Some((t_toe, x_toe)) => t_toe + (2.0 * reflector - x_toe - gauge.x) / c_max,
+                None => (2.0 * reflector - gauge.x) / c_max,
+            };
+            reports.push(GaugeReport {
+                name: gauge.name.to_string(),
+                x: gauge.x,
+                window_end: window_end.min(case.solver.end_time),
+                crests: all.into_iter().filter(|c| c.time <= window_end).collect(),
+            });
+        }
+        // H from the wave gauges' crests with a trough before them.
+        let mut heights: Vec<(f64, bool)> = Vec::new();
+        for report in reports.iter().take(2) {
+            for c in report.crests.iter().filter(|c| c.has_trough) {
+                let ramped = c.trough_time - report.x / c_linear >= ramp_end;
+                heights.push((c.elevation - c.trough_before, ramped));
+            }
+        }
+        let full: Vec<f64> = heights.iter().filter(|h| h.1).map(|h| h.0).collect();
+        let used: Vec<f64> = if full.is_empty() {
+            heights.iter().map(|h| h.0).collect()
+        } else {
+            full
+        };
+        let h_measured = !used.is_empty();
+        let wave_h = if h_measured {
+            used.iter().sum::<f64>() / used.len() as f64
+        } else {
+            h_piston
+        };
+        // C from the crests' travel between g1 and g2.
+        let travel: Vec<f64> = reports[0]
+            .crests
+            .iter()
+            .zip(&reports[1].crests)
+            .map(|(c1, c2)| c2.time - c1.time)
+            .filter(|&dt| dt > 0.0)
+            .collect();
+        let c_measured = !travel.is_empty();
+        let celerity = if c_measured {
+            (reports[1].x - reports[0].x) / (travel.iter().sum::<f64>() / travel.len() as f64)
+        } else {
+            c_linear
+        };
+        let wave_l = celerity * t;
+        let toe = &reports[2];
+        let d = toe.crests.len();
+        let b = self.counter.as_ref().map_or(0, |c| c.count());
+        let area = self.geometry_info.area_per_particle;
+        let hl = wave_h * wave_l;
+        let (q, q_over_hl) = if b > 0 && d > 0 {
+            let q = b as f64 / d as f64 * area;
+            (q, q / hl)
+        } else {
+            (0.0, 0.0)
+        };
+        let b_series = {
+            let bs = self.b_series();
+            let mut out: Vec<[f64; 2]> = Vec::new();
+            let mut last = 0usize;
+            for (k, &count) in bs.iter().enumerate() {
+                if count != last {
+                    out.push([time[k], count as f64]);
+                    last = count;
+                }
+            }
+            out
+        };
+        let stats = self.simulation.stats();
+        let particles = self.simulation.particles();
+        let left = particles.count(ParticleKind::Outside);
+        let total = particles.len();
+        let bw = &case.breakwater;
+        FlumeResult {
+            overtopping: Overtopping {
+                b,
+                d,
+                q,
+                q_over_hl,
+                area_per_particle: area,
+                quantum_q_over_hl: l0 * l0 / hl,
+                overtopped: b > 0,
+                waves_hit: d > 0,
+                b_series,
+                crest_times: toe.crests.iter().map(|c| c.arrival).collect(),
+            },
+            waves: Waves {
+                h: wave_h,
+                l: wave_l,
+                c: celerity,
+                t,
+                amplitude: a,
+                l_linear,
+                h_piston_theory: h_piston,
+                steepness: wave_h / wave_l,
+                h_measured,
+                c_measured,
+                heights: used,
+                strip_width: 5.0 * l0,
+                crest_threshold: threshold,
+                gauges: reports,
+            },
+            structure: Structure {
+                kind: bw.kind.as_str().to_string(),
+                tan_theta: if bw.kind == BreakwaterKind::None {
+                    0.0
+                } else {
+                    bw.tan_theta()
+                },
+                slope_length: bw.slope_length,
+                toe_depth: bw.toe_depth,
+                crest_height: bw.crest_height,
+                toe_x: case.flume.breakwater_x,
+                reservoir: self.geometry_info.reservoir,
+            },
+            particles: ParticleReport {
+                fluid: self.geometry_info.fluid,
+                wall: self.geometry_info.wall,
+                dummy: self.geometry_info.dummy,
+                left_domain: left,
+                total,
+            },
+            run: RunReport {
+                end_time: self.simulation.time(),
+                steps: stats.steps,
+                dt_min: if stats.steps > 0 { stats.dt_min } else { 0.0 },
+                dt_max: stats.dt_max,
+                wall_seconds: self.wall_seconds,
+                particle_steps_per_second: total as f64 * stats.steps as f64
+                    / self.wall_seconds.max(1e-9),
+                ppe_iterations_per_step: stats.ppe_iterations as f64 / (stats.steps.max(1)) as f64,
+                stage_seconds: stats.stage_seconds,
+                threads: rayon::current_num_threads(),
+                solver_version: crate::SOLVER_VERSION.to_string(),
+            },
+        }
+    }
+}

@@ -1,0 +1,164 @@
+//! The result of one flume experiment, in the shape and with the key names of DESIGN §3.2.
+
+use serde::{Deserialize, Serialize};
+
+use super::gauges::Crest;
+use super::geometry::Region;
+use crate::simulation::StageTimes;
+
+/// Overtopping: B, d and Q.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Overtopping {
+    /// Distinct fluid particles that entered the reservoir by the end time.
+    #[serde(rename = "B")]
+    pub b: usize,
+    /// Waves that hit the structure: crests counted by the toe gauge (see `gauges::crests`).
+    pub d: usize,
+    /// Q = (B/d)(V/n_w), m² per wave (m³ per metre of width per wave); 0 when B or d is 0.
+    #[serde(rename = "Q")]
+    pub q: f64,
+    /// Q/(H L); 0 when B or d is 0.
+    #[serde(rename = "Q_over_HL")]
+    pub q_over_hl: f64,
+    /// V/n_w (m²).
+    pub area_per_particle: f64,
+    /// The smallest non-zero Q/HL at this resolution: l0²/(H L).
+    #[serde(rename = "quantum_Q_over_HL")]
+    pub quantum_q_over_hl: f64,
+    /// False when nothing overtopped (B = 0).
+    pub overtopped: bool,
+    /// False when no wave reached the toe gauge (d = 0): Q is then reported as 0, not B/0.
+    pub waves_hit: bool,
+    /// B(t): (time s, B) at every sample where B changed.
+    #[serde(rename = "B_series")]
+    pub b_series: Vec<[f64; 2]>,
+    /// Arrival times (s) of the counted crests at the toe gauge.
+    pub crest_times: Vec<f64>,
+}
+
+/// One surface gauge and the crests it saw in its window.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GaugeReport {
+    /// Name: `g1`, `g2` (wave gauges) or `toe` (the d gauge).
+    pub name: String,
+    /// Position (m).
+    pub x: f64,
+    /// The measuring window [0, t_end] (s): until a reflection from the structure can arrive.
+    pub window_end: f64,
+    /// Crests in the window.
+    pub crests: Vec<Crest>,
+}
+
+/// The measured wave, and the theories beside it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Waves {
+    /// Wave height H (m): mean crest-to-trough height at the wave gauges (see `measured_height`).
+    #[serde(rename = "H")]
+    pub h: f64,
+    /// Wavelength L = C T (m).
+    #[serde(rename = "L")]
+    pub l: f64,
+    /// Celerity C (m/s): gauge distance over the crest travel time between g1 and g2.
+    #[serde(rename = "C")]
+    pub c: f64,
+    /// Period T (s).
+    #[serde(rename = "T")]
+    pub t: f64,
+    /// Paddle amplitude A (m).
+    pub amplitude: f64,
+    /// Linear-theory wavelength (m).
+    #[serde(rename = "L_linear")]
+    pub l_linear: f64,
+    /// Linear piston wave-maker height (Biesel) (m).
+    #[serde(rename = "H_piston_theory")]
+    pub h_piston_theory: f64,
+    /// H/L.
+    pub steepness: f64,
+    /// True when H was measured; false when no full crest-to-trough wave fell in the windows and H
+    /// is the piston theory's.
+    pub h_measured: bool,
+    /// True when C was measured; false when L and C are linear theory's.
+    pub c_measured: bool,
+    /// Crest-to-trough heights that make up H (m).
+    pub heights: Vec<f64>,
+    /// Width of the strip-volume gauges (m).
+    pub strip_width: f64,
+    /// Threshold θ of the crest counter (m).
+    pub crest_threshold: f64,
+    /// The gauges.
+    pub gauges: Vec<GaugeReport>,
+}
+
+/// The structure as built.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Structure {
+    /// `none`, `reflective` or `transmissive`.
+    pub kind: String,
+    /// tanθ = (hc + h')/l.
+    pub tan_theta: f64,
+    /// l (m).
+    pub slope_length: f64,
+    /// h' (m).
+    pub toe_depth: f64,
+    /// hc (m).
+    pub crest_height: f64,
+    /// x of the toe (m).
+    pub toe_x: f64,
+    /// The reservoir region whose entries are B.
+    pub reservoir: Option<Region>,
+}
+
+/// Particle counts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParticleReport {
+    /// Fluid particles at the start (n_w).
+    pub fluid: usize,
+    /// Wall particles.
+    pub wall: usize,
+    /// Dummy particles.
+    pub dummy: usize,
+    /// Fluid particles that left the domain by the end.
+    pub left_domain: usize,
+    /// All particles.
+    pub total: usize,
+}
+
+/// How the run went.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunReport {
+    /// Simulated time (s).
+    pub end_time: f64,
+    /// Steps.
+    pub steps: u64,
+    /// Smallest Δt (s).
+    pub dt_min: f64,
+    /// Largest Δt (s).
+    pub dt_max: f64,
+    /// Wall time of the simulation (s).
+    pub wall_seconds: f64,
+    /// Particles × steps / wall seconds.
+    pub particle_steps_per_second: f64,
+    /// Conjugate-gradient iterations per step, on average.
+    pub ppe_iterations_per_step: f64,
+    /// Wall time per stage (s).
+    pub stage_seconds: StageTimes,
+    /// Threads of the run's pool.
+    pub threads: usize,
+    /// Solver version (part of the spec hash).
+    pub solver_version: String,
+}
+
+/// Everything one experiment measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FlumeResult {
+    /// B, d, Q, Q/HL.
+    pub overtopping: Overtopping,
+    /// H, L, C and the gauges.
+    pub waves: Waves,
+    /// The structure.
+    pub structure: Structure,
+    /// Particle counts.
+    pub particles: ParticleReport,
+    /// Run statistics.
+    pub run: RunReport,
+}

@@ -1,0 +1,161 @@
+//! The piston wave maker and the linear wave theory it is compared with.
+
+use std::f64::consts::PI;
+
+use crate::scenario::BoundaryMotion;
+
+/// A piston paddle: x_p(t) = A r(t) sin(2πt/T) with the ramp r(t) = ½(1 − cos(π t / t_r)) for
+/// t < t_r = `ramp_periods` · T and 1 afterwards. The cosine ramp is smooth, so the paddle starts from
+/// rest without a jump in velocity; the velocity is the exact derivative of the displacement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PistonWaveMaker {
+    /// Paddle amplitude A (m): half the stroke.
+    pub amplitude: f64,
+    /// Period T (s).
+    pub period: f64,
+    /// Ramp length in periods (0 for none).
+    pub ramp_periods: f64,
+}
+
+impl PistonWaveMaker {
+    /// Ramp factor r(t) and its time derivative.
+    pub fn ramp(&self, t: f64) -> (f64, f64) {
+        let t_ramp = self.ramp_periods * self.period;
+        if t >= t_ramp.max(0.0) {
+            return (1.0, 0.0);
+        }
+        if t <= 0.0 {
+            return (0.0, 0.0);
+        }
+        let phase = PI * t / t_ramp;
+        (0.5 * (1.0 - phase.cos()), 0.5 * PI / t_ramp * phase.sin())
+    }
+
+    /// Paddle position x_p(t) (m).
+    pub fn position(&self, t: f64) -> f64 {
+        let omega = 2.0 * PI / self.period;
+        self.amplitude * self.ramp(t).0 * (omega * t).sin()
+    }
+
+    /// Paddle velocity dx_p/dt (m/s).
+    pub fn speed(&self, t: f64) -> f64 {
+        let omega = 2.0 * PI / self.period;
+        let (r, dr) = self.ramp(t);
+        self.amplitude * (dr * (omega * t).sin() + r * omega * (omega * t).cos())
+    }
+}
+
+impl BoundaryMotion for PistonWaveMaker {
+    fn displacement(&self, t: f64) -> [f64; 2] {
+        [self.position(t), 0.0]
+    }
+
+    fn velocity(&self, t: f64) -> [f64; 2] {
+        [self.speed(t), 0.0]
+    }
+}
+
+/// Wave number k (1/m) of linear theory, ω² = g k tanh(k h), by Newton's method from the
+/// shallow/deep-water blend of Eckart.
+pub fn linear_wavenumber(period: f64, depth: f64, gravity: f64) -> f64 {
+    let omega = 2.0 * PI / period;
+    let k0 = omega * omega / gravity;
+    // Eckart (1952): within 5 % everywhere, so Newton converges in a few steps.
+    let mut k = k0 / (k0 * depth).tanh().sqrt();
+    for _ in 0..50 {
+        let th = (k * depth).tanh();
+        let f = gravity * k * th - omega * omega;
+        let df = gravity * (th + k * depth * (1.0 - th * th));
+        let dk = f / df;
+        k -= dk;
+        if dk.abs() < 1e-14 * k {
+            break;
+        }
+    }
+    k
+}
+
+/// Wavelength L (m) of linear theory.
+pub fn linear_wavelength(period: f64, depth: f64, gravity: f64) -> f64 {
+    2.0 * PI / linear_wavenumber(period, depth, gravity)
+}
+
+/// Wave height H (m) of linear piston wave-maker theory (Biesel 1951): H / S = 2 (cosh 2kh − 1) /
+/// (sinh 2kh + 2kh) with the stroke S = 2A.
+pub fn piston_wave_height(amplitude: f64, period: f64, depth: f64, gravity: f64) -> f64 {
+    let kh2 = 2.0 * linear_wavenumber(period, depth, gravity) * depth;
+    2.0 * amplitude * 2.0 * (kh2.cosh() - 1.0) / (kh2.sinh() + kh2)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn velocity_is_the_derivative_of_the_displacement() {
+        let paddle = PistonWaveMaker {
+            amplitude: 0.2,
+            period: 3.0,
+            ramp_periods: 1.0,
+        };
+        for i in 0..200 {
+            let t = i as f64 * 0.037;
+            let h = 1e-6;
+            let numeric = (paddle.position(t + h) - paddle.position(t - h)) / (2.0 * h);
+            assert!(
+                (numeric - paddle.speed(t)).abs() < 1e-7,
+                "t = {t}: {numeric} vs {}",
+                paddle.speed(t)
+            );
+        }
+    }
+
+    #[test]
+    fn ramp_starts_at_rest_and_reaches_full_amplitude() {
+        let paddle = PistonWaveMaker {
+            amplitude: 0.1,
+            period: 2.0,
+            ramp_periods: 1.0,
+        };
+        assert_eq!(paddle.position(0.0), 0.0);
+        assert_eq!(paddle.speed(0.0), 0.0);
+        assert_eq!(paddle.ramp(-1.0), (0.0, 0.0));
+        assert!((paddle.ramp(1.0).0 - 0.5).abs() < 1e-15);
+        // After the ramp the motion is the plain sine: crest of x_p at t = T (1 + 1/4).
+        assert!((paddle.position(2.5) - 0.1).abs() < 1e-12);
+        assert!((paddle.speed(2.5)).abs() < 1e-12);
+        let unramped = PistonWaveMaker {
+            ramp_periods: 0.0,
+            ..paddle
+        };
+        assert!((unramped.position(0.5) - 0.1).abs() < 1e-12);
+        assert!((unramped.speed(0.0) - 0.1 * PI).abs() < 1e-12);
+    }
+
+    #[test]
+    fn dispersion_relation_limits() {
+        let (g, h) = (9.81, 0.2);
+        for period in [0.5, 1.0, 3.0, 10.0] {
+            let k = linear_wavenumber(period, h, g);
+            let omega = 2.0 * PI / period;
+            assert!((g * k * (k * h).tanh() - omega * omega).abs() < 1e-10);
+        }
+        // Shallow water: L → T √(gh).
+        let l = linear_wavelength(60.0, h, g);
+        assert!((l / (60.0 * (g * h).sqrt()) - 1.0).abs() < 1e-3, "{l}");
+        // Deep water: L → g T² / 2π.
+        let l = linear_wavelength(0.3, h, g);
+        assert!((l / (g * 0.09 / (2.0 * PI)) - 1.0).abs() < 1e-6, "{l}");
+    }
+
+    #[test]
+    fn biesel_limits() {
+        let (g, h) = (9.81, 0.2);
+        // Shallow water: H/S → kh; deep water: H/S → 2.
+        let (a, t) = (0.05, 60.0);
+        let kh = linear_wavenumber(t, h, g) * h;
+        assert!((piston_wave_height(a, t, h, g) / (2.0 * a) / kh - 1.0).abs() < 1e-3);
+        let deep = piston_wave_height(a, 0.2, h, g) / (2.0 * a);
+        assert!((deep - 2.0).abs() < 1e-3, "{deep}");
+    }
+}

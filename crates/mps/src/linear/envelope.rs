@@ -1,0 +1,157 @@
+//! Envelope (skyline) Cholesky factorisation for the pressure Poisson system.
+//!
+//! The unknowns are reordered by a spatial key (x, then y): in a long, shallow flume every particle's
+//! neighbours then lie within a few columns of it, so row i of A has its first non-zero in column
+//! f_i = i − b_i with a small b_i (≈ re/l0 × particles per column). Cholesky fill stays inside that
+//! envelope, so the factorisation costs Σ b_i² / 2 multiply-adds and the solves 2 Σ b_i — for a flume
+//! at l0 = 0.02 m a fraction of one conjugate-gradient solve, and exact. The rows of L are stored
+//! contiguously from f_i to i, so every inner product runs over two contiguous slices. Serial and
+//! in a fixed order, so the result never depends on the thread count.
+
+use super::SparseSystem;
+
+/// Reusable buffers of the envelope factorisation.
+#[derive(Debug, Clone, Default)]
+pub struct EnvelopeWorkspace {
+    /// New position → unknown.
+    order: Vec<u32>,
+    /// Unknown → new position.
+    position: Vec<u32>,
+    /// First column of each (reordered) row.
+    first: Vec<u32>,
+    /// Start of each row in `values`, length n + 1.
+    start: Vec<usize>,
+    /// Row i of L: columns first[i] ..= i.
+    values: Vec<f64>,
+    /// Right-hand side, then solution, in the new order.
+    rhs: Vec<f64>,
+}
+
+impl EnvelopeWorkspace {
+    /// Orders the unknowns by `(key_x, key_y)` and sizes the envelope; returns Σ b_i², the
+    /// factorisation's work, so a caller can compare it with an iterative solve before factoring.
+    pub fn analyse(&mut self, system: &SparseSystem, key_x: &[f64], key_y: &[f64]) -> f64 {
+        let n = system.len();
+        self.order.clear();
+        self.order.extend(0..n as u32);
+        self.order.sort_unstable_by(|&a, &b| {
+            let (a, b) = (a as usize, b as usize);
+            key_x[a]
+                .total_cmp(&key_x[b])
+                .then(key_y[a].total_cmp(&key_y[b]))
+                .then(a.cmp(&b))
+        });
+        self.position.resize(n, 0);
+        for (new, &old) in self.order.iter().enumerate() {
+            self.position[old as usize] = new as u32;
+        }
+        self.first.clear();
+        self.start.clear();
+        self.start.push(0);
+        let mut work = 0.0;
+        for (new, &old) in self.order.iter().enumerate() {
+            let old = old as usize;
+            let range = system.row_offsets[old] as usize..system.row_offsets[old + 1] as usize;
+            let first = system.columns[range]
+                .iter()
+                .map(|&c| self.position[c as usize])
+                .fold(new as u32, u32::min);
+            self.first.push(first);
+            let width = new + 1 - first as usize;
+            self.start.push(self.start[new] + width);
+            work += (width * width) as f64;
+        }
+        work
+    }
+
+    /// Factors the system analysed last and solves it into `x` (unknown order). Errors when a pivot
+    /// is not positive (the matrix is not positive definite).
+    pub fn factor_and_solve(&mut self, system: &SparseSystem, x: &mut [f64]) -> Result<(), String> {
+        let n = system.len();
+        let total = self.start[n];
+        self.values.clear();
+        self.values.resize(total, 0.0);
+        // Scatter A's lower triangle into the envelope rows.
+        for (new, &old) in self.order.iter().enumerate() {
+            let old = old as usize;
+            let row0 = self.start[new];
+            let first = self.first[new] as usize;
+            self.values[row0 + new - first] = system.diagonal[old];
+            let range = system.row_offsets[old] as usize..system.row_offsets[old + 1] as usize;
+            for (&c, &v) in system.columns[range.clone()]
+                .iter()
+                .zip(&system.values[range])
+            {
+                let col = self.position[c as usize] as usize;
+                if col < new {
+                    self.values[row0 + col - first] += v;
+                }
+            }
+        }
+        // Row-oriented Cholesky: L_ij = (A_ij − Σ_k L_ik L_jk) / L_jj, L_ii = √(A_ii − Σ_k L_ik²).
+        for i in 0..n {
+            let (fi, row_i) = (self.first[i] as usize, self.start[i]);
+            for j in fi..=i {
+                let fj = self.first[j] as usize;
+                let k0 = fi.max(fj);
+                let (row_j, pivot_j) = (self.start[j], self.start[j + 1] - 1);
+                let s = {
+                    let a = &self.values[row_i + k0 - fi..row_i + j - fi];
+                    let b = &self.values[row_j + k0 - fj..row_j + j - fj];
+                    dot_unrolled(a, b)
+                };
+                let entry = row_i + j - fi;
+                if j < i {
+                    self.values[entry] = (self.values[entry] - s) / self.values[pivot_j];
+                } else {
+                    let d = self.values[entry] - s;
+                    if d.is_nan() || d <= 0.0 || !d.is_finite() {
+                        return Err(format!(
+                            "envelope Cholesky: pivot {d:e} at row {i}: the matrix is not positive definite"
+                        ));
+                    }
+                    self.values[entry] = d.sqrt();
+                }
+            }
+        }
+        // L y = b, then Lᵀ x = y.
+        self.rhs.clear();
+        self.rhs
+            .extend(self.order.iter().map(|&old| system.rhs[old as usize]));
+        for i in 0..n {
+            let (fi, row) = (self.first[i] as usize, self.start[i]);
+            let s = dot_unrolled(&self.values[row..row + i - fi], &self.rhs[fi..i]);
+            self.rhs[i] = (self.rhs[i] - s) / self.values[row + i - fi];
+        }
+        for i in (0..n).rev() {
+            let (fi, row) = (self.first[i] as usize, self.start[i]);
+            let xi = self.rhs[i] / self.values[row + i - fi];
+            self.rhs[i] = xi;
+            let (lower, _) = self.rhs.split_at_mut(i);
+            for (r, &l) in lower[fi..].iter_mut().zip(&self.values[row..row + i - fi]) {
+                *r -= l * xi;
+            }
+        }
+        for (new, &old) in self.order.iter().enumerate() {
+            x[old as usize] = self.rhs[new];
+        }
+        Ok(())
+    }
+}
+
+/// Dot product with four accumulators (fixed order, so deterministic).
+#[inline(always)]
+fn dot_unrolled(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ta, tb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let tail: f64 = ta.iter().zip(tb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}

@@ -1,0 +1,274 @@
+//! Files a run writes: `result.json`, `series.csv`, ParaView frames (`frames/*.vtu` + `frames.pvd`)
+//! and PNG snapshots coloured by pressure.
+
+use std::fmt::Write as _;
+use std::fs;
+use std::io;
+use std::path::Path;
+
+use overtop_mps::flume::{FlumeResult, FlumeRun};
+use overtop_mps::{ParticleKind, Particles};
+
+/// `series.csv`: time, paddle position, the strip and top-particle elevation of every gauge, B(t).
+pub fn series_csv(run: &FlumeRun) -> String {
+    let s = run.series();
+    let gauges = run.gauges();
+    let mut out = String::from("time_s,paddle_m");
+    for g in gauges {
+        let _ = write!(out, ",eta_{}_strip_m", g.name);
+    }
+    for g in gauges {
+        let _ = write!(out, ",eta_{}_top_m", g.name);
+    }
+    out.push_str(",B\n");
+    let b = run.b_series();
+    for (k, (t, paddle)) in s.time.iter().zip(&s.paddle).enumerate() {
+        let _ = write!(out, "{t:.4},{paddle:.6}");
+        for g in 0..gauges.len() {
+            let _ = write!(out, ",{:.6}", s.strip[g][k]);
+        }
+        for g in 0..gauges.len() {
+            let _ = write!(out, ",{:.6}", s.top[g][k]);
+        }
+        let _ = writeln!(out, ",{}", b[k]);
+    }
+    out
+}
+
+/// Writes `result.json` and `series.csv` into `dir`.
+pub fn write_result(dir: &Path, run: &FlumeRun, result: &FlumeResult) -> io::Result<()> {
+    fs::create_dir_all(dir)?;
+    fs::write(
+        dir.join("result.json"),
+        serde_json::to_string_pretty(result).map_err(io::Error::other)?,
+    )?;
+    fs::write(dir.join("series.csv"), series_csv(run))
+}
+
+/// One ParaView frame (VTK XML unstructured grid, ASCII) of the particles still in the domain:
+/// vertices with pressure, velocity, number density and kind (0 fluid, 1 wall, 2 dummy).
+pub fn vtu(p: &Particles) -> String {
+    let keep: Vec<usize> = (0..p.len())
+        .filter(|&i| p.kind[i] != ParticleKind::Outside)
+        .collect();
+    let n = keep.len();
+    let mut s = String::with_capacity(n * 120);
+    let _ = writeln!(
+        s,
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"0.1\" byte_order=\"LittleEndian\">\n\
+         <UnstructuredGrid><Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">\n<Points><DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">"
+    );
+    for &i in &keep {
+        let _ = writeln!(s, "{} {} 0", p.x[i], p.y[i]);
+    }
+    s.push_str("</DataArray></Points>\n<Cells><DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">\n");
+    for k in 0..n {
+        let _ = write!(s, "{k} ");
+    }
+    s.push_str("\n</DataArray><DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n");
+    for k in 1..=n {
+        let _ = write!(s, "{k} ");
+    }
+    s.push_str("\n</DataArray><DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">\n");
+    s.push_str(&"1 ".repeat(n));
+    s.push_str("\n</DataArray></Cells>\n<PointData Scalars=\"pressure\">\n");
+    s.push_str("<DataArray type=\"Float64\" Name=\"pressure\" format=\"ascii\">\n");
+    for &i in &keep {
+        let _ = write!(s, "{} ", p.pressure[i]);
+    }
+    s.push_str("\n</DataArray><DataArray type=\"Float64\" Name=\"velocity\" NumberOfComponents=\"3\" format=\"ascii\">\n");
+    for &i in &keep {
+        let _ = write!(s, "{} {} 0 ", p.vx[i], p.vy[i]);
+    }
+    s.push_str(
+        "\n</DataArray><DataArray type=\"Float64\" Name=\"number_density\" format=\"ascii\">\n",
+    );
+    for &i in &keep {
+        let _ = write!(s, "{} ", p.number_density[i]);
+    }
+    s.push_str("\n</DataArray><DataArray type=\"UInt8\" Name=\"kind\" format=\"ascii\">\n");
+    for &i in &keep {
+        let _ = write!(s, "{} ", p.kind[i] as u8);
+    }
+    s.push_str("\n</DataArray></PointData>\n</Piece></UnstructuredGrid>\n</VTKFile>\n");
+    s
+}
+
+/// The `.pvd` index of frames `(time, file name relative to the index)`.
+pub fn pvd(frames: &[(f64, String)]) -> String {
+    let mut s = String::from(
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\">\n<Collection>\n",
+    );
+    for (t, file) in frames {
+        let _ = writeln!(s, "<DataSet timestep=\"{t}\" file=\"{file}\"/>");
+    }
+    s.push_str("</Collection>\n</VTKFile>\n");
+    s
+}
+
+/// A view of the flume for a snapshot: the rectangle [x0, x1] × [y0, y1] (m) at `scale` px/m.
+#[derive(Debug, Clone, Copy)]
+pub struct View {
+    /// Left (m).
+    pub x0: f64,
+    /// Right (m).
+    pub x1: f64,
+    /// Bottom (m).
+    pub y0: f64,
+    /// Top (m).
+    pub y1: f64,
+    /// Pixels per metre.
+    pub scale: f64,
+}
+
+/// Blue (0) → cyan → yellow → red (1).
+fn colour(v: f64) -> [u8; 3] {
+    let v = v.clamp(0.0, 1.0);
+    let stops = [
+        [30.0, 60.0, 200.0],
+        [40.0, 200.0, 230.0],
+        [250.0, 220.0, 40.0],
+        [210.0, 30.0, 30.0],
+    ];
+    let x = v * 3.0;
+    let k = (x.floor() as usize).min(2);
+    let f = x - k as f64;
+    let mut c = [0u8; 3];
+    for (ch, out) in c.iter_mut().enumerate() {
+        *out = (stops[k][ch] * (1.0 - f) + stops[k + 1][ch] * f) as u8;
+    }
+    c
+}
+
+/// Renders the particles in `view` as an RGB image: fluid coloured by pressure from 0 to
+/// `p_max` (Pa), walls grey, dummies dark grey, on white. Returns (width, height, pixels).
+pub fn render(p: &Particles, view: View, l0: f64, p_max: f64) -> (usize, usize, Vec<u8>) {
+    let w = ((view.x1 - view.x0) * view.scale).ceil().max(1.0) as usize;
+    let h = ((view.y1 - view.y0) * view.scale).ceil().max(1.0) as usize;
+    let mut img = vec![255u8; w * h * 3];
+    let radius = (0.5 * l0 * view.scale).max(1.0);
+    let r = radius.ceil() as i64;
+    for i in 0..p.len() {
+        let c = match p.kind[i] {
+            ParticleKind::Fluid => colour(p.pressure[i] / p_max),
+            ParticleKind::Wall => [140, 140, 140],
+            ParticleKind::Dummy => [90, 90, 90],
+            ParticleKind::Outside => continue,
+        };
+        let px = (p.x[i] - view.x0) * view.scale;
+        let py = (view.y1 - p.y[i]) * view.scale;
+        for dy in -r..=r {
+            for dx in -r..=r {
+                if ((dx * dx + dy * dy) as f64) > radius * radius {
+                    continue;
+                }
+                let (x, y) = (px as i64 + dx, py as i64 + dy);
+                if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
+                    let o = (y as usize * w + x as usize) * 3;
+                    img[o..o + 3].copy_from_slice(&c);
+                }
+            }
+        }
+    }
+    (w, h, img)
+}
+
+/// Encodes an RGB image as PNG (zlib with stored blocks: no compression, no dependency).
+pub fn png(width: usize, height: usize, rgb: &[u8]) -> Vec<u8> {
+    let mut raw = Vec::with_capacity((width * 3 + 1) * height);
+    for row in rgb.chunks(width * 3) {
+        raw.push(0);
+        raw.extend_from_slice(row);
+    }
+    let mut zlib = vec![0x78, 0x01];
+    let blocks: Vec<&[u8]> = raw.chunks(65_535).collect();
+    for (k, block) in blocks.iter().enumerate() {
+        zlib.push(u8::from(k + 1 == blocks.len()));
+        let len = block.len() as u16;
+        zlib.extend_from_slice(&len.to_le_bytes());
+        zlib.extend_from_slice(&(!len).to_le_bytes());
+        zlib.extend_from_slice(block);
+    }
+    zlib.extend_from_slice(&adler32(&raw).to_be_bytes());
+    let mut out = vec![0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
+    let mut header = Vec::with_capacity(13);
+    header.extend_from_slice(&(width as u32).to_be_bytes());
+    header.extend_from_slice(&(height as u32).to_be_bytes());
+    header.extend_from_slice(&[8, 2, 0, 0, 0]);
+    chunk(&mut out, b"IHDR", &header);
+    chunk(&mut out, b"IDAT", &zlib);
+    chunk(&mut out, b"IEND", &[]);
+    out
+}
+
+fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
+    out.extend_from_slice(&(data.len() as u32).to_be_bytes());
+    let start = out.len();
+    out.extend_from_slice(kind);
+    out.extend_from_slice(data);
+    let crc = crc32(&out[start..]);
+    out.extend_from_slice(&crc.to_be_bytes());
+}
+
+fn crc32(data: &[u8]) -> u32 {
+    let mut crc = 0xffff_ffffu32;
+    for &b in data {
+        crc ^= b as u32;
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                0xedb8_8320 ^ (crc >> 1)
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    !crc
+}
+
+fn adler32(data: &[u8]) -> u32 {
+    let (mut a, mut b) = (1u32, 0u32);
+    for chunk in data.chunks(5552) {
+        for &x in chunk {
+            a += x as u32;
+            b += a;
+        }
+        a %= 65_521;
+        b %= 65_521;
+    }
+    (b << 16) | a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checksums_match_known_values() {
+        assert_eq!(crc32(b"123456789"), 0xcbf4_3926);
+        assert_eq!(adler32(b"Wikipedia"), 0x11e6_0398);
+    }
+
+    #[test]
+    fn png_has_the_right_structure() {
+        let img = png(3, 2, &[255; 18]);
+        assert_eq!(&img[..8], &[0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a]);
+        assert_eq!(&img[12..16], b"IHDR");
+        assert_eq!(u32::from_be_bytes(img[16..20].try_into().unwrap()), 3);
+        assert_eq!(u32::from_be_bytes(img[20..24].try_into().unwrap()), 2);
+        assert_eq!(&img[img.len() - 8..img.len() - 4], b"IEND");
+    }
+
+    #[test]
+    fn vtu_lists_every_particle_in_the_domain() {
+        let mut p = Particles::new();
+        p.push(0.1, 0.2, ParticleKind::Fluid, 0);
+        p.push(0.3, 0.0, ParticleKind::Wall, 0);
+        p.push(9.0, 9.0, ParticleKind::Outside, 0);
+        let s = vtu(&p);
+        assert!(s.contains("NumberOfPoints=\"2\""));
+        assert!(s.contains("0.1 0.2 0"));
+        assert!(!s.contains("9 9 0"));
+        let index = pvd(&[(0.5, "frames/f0000.vtu".into())]);
+        assert!(index.contains("timestep=\"0.5\" file=\"frames/f0000.vtu\""));
+    }
+}
