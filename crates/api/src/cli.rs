@@ -44,6 +44,13 @@ enum Source {
     Mixed,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum BenchKind {
+    DamBreak,
+    Flume,
+    All,
+}
+
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum Solver {
     /// Envelope Cholesky or conjugate gradient, by estimated cost each step.
@@ -153,12 +160,18 @@ struct DamBreakArgs {
 
 #[derive(Debug, Args)]
 struct BenchArgs {
+    /// Which benchmark: the dam break, the flume (study case 8, reflective), or both.
+    #[arg(long, value_enum, default_value = "all")]
+    case: BenchKind,
     /// Threads to measure; default: 1 and all cores.
     #[arg(long)]
     threads: Option<usize>,
-    /// Simulated time (s).
+    /// Simulated time of the dam break (s).
     #[arg(long, default_value_t = 0.2)]
     end_time: f64,
+    /// Simulated time of the flume (s); 8 is the study's whole experiment.
+    #[arg(long, default_value_t = 8.0)]
+    flume_end_time: f64,
     /// PPE linear solver.
     #[arg(long, value_enum)]
     pressure_solver: Option<Solver>,
@@ -352,17 +365,35 @@ fn bench(args: BenchArgs) -> Result<()> {
         params.pressure_solver = solver.into();
     }
     let mut reports = Vec::new();
-    for threads in thread_counts {
-        let report = overtop_mps::bench::run(&case, &params, threads)?;
+    let mut runs: Vec<(&str, usize)> = Vec::new();
+    for &threads in &thread_counts {
+        if args.case != BenchKind::Flume {
+            runs.push(("dam break", threads));
+        }
+        if args.case != BenchKind::DamBreak {
+            runs.push(("flume case 8", threads));
+        }
+    }
+    for (name, threads) in runs {
+        let (report, dt) = if name == "dam break" {
+            (
+                overtop_mps::bench::run(&case, &params, threads)?,
+                format!("{} s", case.dt),
+            )
+        } else {
+            (
+                overtop_mps::bench::run_flume(args.flume_end_time, &params, threads)?,
+                "Courant".to_string(),
+            )
+        };
         if !args.json {
             let s = &report.stages;
             println!(
-                "dam break, {} particles ({} fluid), {} steps of {} s, {} thread(s): {:.0} particle-steps/s ({:.0} fluid), \
+                "{name}, {} particles ({} fluid), {} steps (Δt {dt}), {} thread(s): {:.0} particle-steps/s ({:.0} fluid), \
                  {:.1} PPE iterations/step, wall {:.2} s",
                 report.particles,
                 report.fluid,
                 report.steps,
-                case.dt,
                 report.threads,
                 report.particle_steps_per_second,
                 report.fluid_particle_steps_per_second,
@@ -379,7 +410,7 @@ fn bench(args: BenchArgs) -> Result<()> {
                 per_step(s.correction)
             );
         }
-        reports.push(report);
+        reports.push(serde_json::json!({"case": name, "report": report}));
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&reports)?);

@@ -91,3 +91,50 @@ pub fn run(case: &BenchCase, params: &SolverParams, threads: usize) -> Result<Be
         })
     })
 }
+
+/// The flume benchmark: the study's case 8 on the reflective breakwater (l = 0.6 m, h' = 0.05 m,
+/// hc = 0.04 m, l0 = 0.02 m), `end_time` seconds of it (8 s is the whole experiment), on a fresh
+/// pool of `threads` threads.
+pub fn run_flume(end_time: f64, params: &SolverParams, threads: usize) -> Result<BenchReport> {
+    use crate::flume::{BreakwaterKind, BreakwaterSpec, FlumeCase, FlumeRun, SolverSpec, WaveSpec};
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| MpsError::parameter("threads", e.to_string()))?;
+    let case = FlumeCase {
+        wave: WaveSpec {
+            case: Some(8),
+            ..Default::default()
+        },
+        breakwater: BreakwaterSpec {
+            kind: BreakwaterKind::Reflective,
+            slope_length: 0.6,
+            toe_depth: 0.05,
+            crest_height: 0.04,
+            ..Default::default()
+        },
+        solver: SolverSpec {
+            end_time,
+            params: params.clone(),
+        },
+        ..Default::default()
+    };
+    pool.install(|| {
+        let mut run = FlumeRun::new(&case)?;
+        run.run(|_| true)?;
+        let r = run.result();
+        let stats = run.simulation().stats();
+        let steps = stats.steps.max(1) as f64;
+        Ok(BenchReport {
+            threads,
+            particles: r.particles.total,
+            fluid: r.particles.fluid,
+            steps: stats.steps,
+            wall_seconds: r.run.wall_seconds,
+            particle_steps_per_second: r.run.particle_steps_per_second,
+            fluid_particle_steps_per_second: r.particles.fluid as f64 * steps / r.run.wall_seconds,
+            ppe_iterations_per_step: stats.ppe_iterations as f64 / steps,
+            stages: stats.stage_seconds,
+        })
+    })
+}

@@ -12,21 +12,31 @@
 //! ## Measured choices
 //!
 //! **Source term.** Both PPE sources were run on the two validation cases (l0 = 0.02 m still water,
-//! 0.8 m × 0.2 m, 3 s, Δt ≤ 1 ms; dam break a = 0.146 m, l0 = a/45, Courant 0.2; CG tolerance 1e-8):
+//! 0.8 m × 0.2 m, 3 s; dam break a = 0.146 m, l0 = a/45; Courant 0.2, Δt ≤ 2 ms, the default
+//! `auto` pressure solver):
 //!
 //! | source | bottom p mean vs ρgh | gauge p std | one-particle p std | surface (strip) | dam-break deviation |
 //! |---|---|---|---|---|---|
-//! | `pnd` (γ = 0.2) | +5.40 % | 278.6 Pa | 406.9 Pa | 1.20 l0 | 5.83 % |
-//! | `mixed` (γ = 0.01) | +3.63 % | 271.2 Pa | 307.9 Pa | 1.00 l0 | 5.01 % |
+//! | `pnd` (γ = 0.2) | +5.51 % | 127.7 Pa | 143.6 Pa | 1.20 l0 | 5.83 % (at Δt ≤ 1 ms, CG) |
+//! | `mixed` (γ = 0.01) | +2.02 % | 299.0 Pa | 337.5 Pa | 0.80 l0 | 4.94 % |
 //!
-//! `mixed` is better on every figure, so it is the default. Both show the MPS "thermal" particle
-//! jitter at rest (RMS velocity ≈ 0.08 m/s after 2 s at l0 = 0.02 m, whatever Δt between 0.2 and 4 ms).
+//! `mixed` has the right mean pressure and the flatter surface, so it is the default; `pnd` is
+//! quieter at a point but 5.5 % off hydrostatic. Both show the MPS "thermal" particle jitter at rest
+//! (RMS velocity ≈ 0.08 m/s after 2 s at l0 = 0.02 m, whatever Δt between 0.2 and 4 ms).
 //!
-//! **Pressure solver.** On the dam-break benchmark (6219 particles, Δt = 2e-4 s) the Jacobi-PCG takes
-//! ≈ 180 iterations per step (9 ms on one thread); the block incomplete Cholesky halves the
-//! iterations (≈ 98) but each costs over twice as much (15 ms per solve); faer's sparse Cholesky,
-//! symbolic and numeric factorisation every step because the pattern changes, takes ≈ 9 ms. Jacobi-PCG
-//! is the default; the solve is ≈ 75 % of the step.
+//! **Time step.** Δt = min(C l0/|u|max, Δt_max) with C = 0.2 and Δt_max = 2 ms. Δt_max = 1 ms
+//! doubled the flume's cost for no measured gain (case 8: B = 8, 10, 12 at 1, 2, 4 ms, within the
+//! ± 2-particle scatter of the solver choice); 4 ms let fluid escape the dam-break tank.
+//!
+//! **Pressure solver.** [`PressureSolver::Auto`] (default) picks, each step, the cheaper of an
+//! envelope (skyline) Cholesky over the unknowns ordered by x and the Jacobi-PCG, by estimated work.
+//! In the long, shallow flume the envelope is narrow and wins by an order of magnitude: case 8
+//! (3926 particles) 0.84 ms per solve against 11 ms for the Jacobi-PCG (≈ 103 iterations to 1e-8),
+//! so the whole 8 s experiment runs in 11.7 s on one thread and 9.0 s on two. In the square dam-break
+//! tank (6219 particles, Δt = 2e-4 s) the envelope is wide and the Jacobi-PCG is chosen (≈ 180
+//! iterations, 8.9 ms); the block incomplete Cholesky halves the iterations but costs 15 ms per
+//! solve, and faer's sparse Cholesky (symbolic and numeric factorisation every step, as the pattern
+//! changes) about 9 ms.
 
 pub mod bench;
 pub mod error;

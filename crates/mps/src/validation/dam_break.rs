@@ -13,7 +13,7 @@ use crate::simulation::{RunStats, Simulation};
 /// shared data): T = t √(2g/a) and Z = x_front / a.
 const MARTIN_MOYCE_N2_CSV: &str = include_str!("../../data/martin_moyce_1952_n2.csv");
 
-/// The (T, Z) points of [`MARTIN_MOYCE_N2_CSV`], parsed (comment and header lines skipped).
+/// The (T, Z) points of `MARTIN_MOYCE_N2_CSV`, parsed (comment and header lines skipped).
 pub fn martin_moyce_n2() -> Vec<(f64, f64)> {
     MARTIN_MOYCE_N2_CSV
         .lines()
