@@ -1,0 +1,86 @@
+//! `overtop run` end to end: a short flume run writes its folder; bad input names its field.
+
+use overtop_e2e::overtop;
+
+#[test]
+fn run_writes_result_series_frames_and_snapshots() {
+    let dir = std::env::temp_dir().join(format!("overtop-run-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let spec = dir.with_extension("json");
+    std::fs::write(
+        &spec,
+        r#"{"wave": {"case": 8}, "breakwater": {"kind": "transmissive", "toe_depth": 0.1},
+            "solver": {"end_time": 0.5}}"#,
+    )
+    .unwrap();
+    let out = overtop()
+        .arg("run")
+        .arg(&spec)
+        .args([
+            "--crest-height",
+            "0.08",
+            "--frame-interval",
+            "0.25",
+            "--snapshot",
+            "0.4",
+        ])
+        .arg("--out")
+        .arg(&dir)
+        .args(["--threads", "2", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let printed: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("result.json")).unwrap()).unwrap();
+    assert_eq!(printed, written);
+    assert_eq!(written["structure"]["kind"], "transmissive");
+    assert!((written["structure"]["tan_theta"].as_f64().unwrap() - 0.18 / 0.6).abs() < 1e-12);
+    assert!(written["particles"]["fluid"].as_u64().unwrap() > 3000);
+    let series = std::fs::read_to_string(dir.join("series.csv")).unwrap();
+    assert!(series.starts_with("time_s,paddle_m,eta_g1_strip_m"));
+    assert!(series.lines().count() > 40);
+    for file in [
+        "frames.pvd",
+        "frames/frame_00000.vtu",
+        "frames/frame_00002.vtu",
+        "snapshots/t000.400_flume.png",
+        "snapshots/t000.400_structure.png",
+        "spec.json",
+    ] {
+        assert!(dir.join(file).is_file(), "{file} missing");
+    }
+    let png = std::fs::read(dir.join("snapshots/t000.400_structure.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_file(&spec);
+}
+
+#[test]
+fn run_refuses_bad_input_naming_the_field() {
+    for (args, field) in [
+        (
+            vec!["--case", "8", "--toe-depth", "0.5"],
+            "breakwater.toe_depth",
+        ),
+        (vec!["--amplitude=-0.1", "--period", "2"], "wave.amplitude"),
+        (
+            vec!["--case", "8", "--spacing", "0.0001"],
+            "solver.particle_spacing",
+        ),
+        (
+            vec!["--case", "8", "--crest-height=-0.01"],
+            "breakwater.crest_height",
+        ),
+        (vec!["--case", "9"], "wave.case"),
+    ] {
+        let out = overtop().arg("run").args(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(stderr.contains(field), "{args:?}: {stderr}");
+    }
+}
