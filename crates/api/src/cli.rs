@@ -26,8 +26,61 @@ enum Command {
     },
     /// Run one flume experiment (a RunSpec file and/or flags) and write its output folder.
     Run(crate::run::RunArgs),
+    /// Serve the API over the SQLite queue, with local worker slots.
+    Serve(ServeArgs),
+    /// Join a server as a worker: lease jobs over HTTP and run them.
+    Worker(WorkerArgs),
+    /// Print the SHA-256 of a token secret, for the `[[tokens]]` of the config.
+    TokenHash {
+        /// The secret.
+        secret: String,
+    },
     /// Benchmark the solver: the dam break with 4050 fluid particles at a fixed Δt.
     Bench(BenchArgs),
+}
+
+#[derive(Debug, Args)]
+struct ServeArgs {
+    /// Listen address (server.bind), e.g. 127.0.0.1:8080; port 0 picks a free one.
+    #[arg(long)]
+    bind: Option<String>,
+    /// SQLite database file (server.database).
+    #[arg(long)]
+    database: Option<std::path::PathBuf>,
+    /// Local worker slots (server.local_slots); default one per core, 0 for none.
+    #[arg(long)]
+    slots: Option<usize>,
+    /// Solver threads per local slot (server.threads_per_slot).
+    #[arg(long)]
+    threads_per_slot: Option<usize>,
+    /// Lease length in seconds (server.lease_seconds).
+    #[arg(long)]
+    lease_seconds: Option<f64>,
+    /// Configuration file (see config/default.toml).
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct WorkerArgs {
+    /// API base URL, e.g. http://lab-server:8080.
+    #[arg(long)]
+    server: String,
+    /// Bearer token with the `work` role (or OVERTOP_WORKER_TOKEN).
+    #[arg(long, env = "OVERTOP_WORKER_TOKEN")]
+    token: Option<String>,
+    /// Jobs at once (default: one per core).
+    #[arg(long)]
+    slots: Option<usize>,
+    /// Solver threads per slot.
+    #[arg(long, default_value_t = 1)]
+    threads_per_slot: usize,
+    /// Exit after this many seconds without a job.
+    #[arg(long)]
+    max_idle: Option<f64>,
+    /// Long-poll of one claim in seconds.
+    #[arg(long, default_value_t = 20.0)]
+    wait: f64,
 }
 
 #[derive(Debug, Subcommand)]
@@ -249,8 +302,93 @@ fn run(cli: Cli) -> Result<()> {
             case: ValidateCase::DamBreak(args),
         } => dam_break(args),
         Command::Run(args) => crate::run::run(args),
+        Command::Serve(args) => serve(args),
+        Command::Worker(args) => worker(args),
+        Command::TokenHash { secret } => {
+            println!("{}", overtop_api::config::hash_secret(&secret));
+            Ok(())
+        }
         Command::Bench(args) => bench(args),
     }
+}
+
+fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("OVERTOP_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .try_init();
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?)
+}
+
+fn serve(args: ServeArgs) -> Result<()> {
+    init_tracing();
+    let mut config = overtop_api::config::Config::load(args.config.as_deref())?;
+    if let Some(b) = args.bind {
+        config.server.bind = b;
+    }
+    if let Some(d) = args.database {
+        config.server.database = d;
+    }
+    if let Some(n) = args.slots {
+        config.server.local_slots = Some(n);
+    }
+    if let Some(n) = args.threads_per_slot {
+        config.server.threads_per_slot = n;
+    }
+    if let Some(l) = args.lease_seconds {
+        config.server.lease_seconds = l;
+    }
+    config.validate()?;
+    runtime()?.block_on(async move {
+        let shutdown = overtop_api::serve::shutdown_signal();
+        overtop_api::serve::serve(config, shutdown, |addr| {
+            println!("overtop serve: listening on http://{addr}");
+            let _ = std::io::stdout().flush();
+        })
+        .await
+    })
+}
+
+fn worker(args: WorkerArgs) -> Result<()> {
+    init_tracing();
+    let mut wc = overtop_runner::worker::WorkerConfig::new(&args.server);
+    wc.token = args.token;
+    if let Some(n) = args.slots {
+        anyhow::ensure!(
+            (1..=1024).contains(&n),
+            "--slots must be in [1, 1024], got {n}"
+        );
+        wc.slots = n;
+    }
+    anyhow::ensure!(
+        (1..=256).contains(&args.threads_per_slot),
+        "--threads-per-slot must be in [1, 256]"
+    );
+    wc.threads_per_slot = args.threads_per_slot;
+    anyhow::ensure!(
+        (0.0..=60.0).contains(&args.wait),
+        "--wait must be in [0, 60] s"
+    );
+    wc.wait_seconds = args.wait;
+    if let Some(s) = args.max_idle {
+        anyhow::ensure!(
+            s.is_finite() && s >= 0.0,
+            "--max-idle must be a number of seconds ≥ 0"
+        );
+        wc.max_idle = Some(std::time::Duration::from_secs_f64(s));
+    }
+    runtime()?.block_on(async move {
+        let shutdown = overtop_api::serve::shutdown_signal();
+        overtop_api::serve::run_worker(wc, shutdown).await
+    })
 }
 
 /// Runs a validation case on the requested thread pool with a progress bar; prints the report as JSON

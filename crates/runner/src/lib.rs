@@ -6,7 +6,12 @@
 
 pub mod artifacts;
 pub mod execute;
+pub mod http;
+pub mod protocol;
 pub mod spec;
+pub mod store;
+pub mod sweep;
+pub mod worker;
 
 pub use execute::{Progress, RunError, RunOutcome, execute};
 pub use spec::{RunSpec, SpecError};

@@ -1,0 +1,9 @@
+//! # overtop-api
+//!
+//! The HTTP API of overtop ([`server`]: axum over the SQLite queue of `overtop-runner`), its
+//! configuration ([`config`]) and the long-running commands `serve` and `worker` ([`serve`]). The
+//! `overtop` binary (`src/main.rs`) wires these to the command line.
+
+pub mod config;
+pub mod serve;
+pub mod server;

@@ -1,0 +1,1103 @@
+//! The HTTP API (DESIGN §5): jobs, sweeps, results, the worker protocol, health and metrics.
+//!
+//! Every handler checks its role, parses its own body (so every malformed, mistyped or invalid
+//! input gets the JSON error of the table below and touches nothing), makes one store call and
+//! answers. Errors are `{"error": {"code", "message", "field"?}}`: 400 malformed, 401 no or bad
+//! token, 403 wrong role, 404 unknown id or route, 405 wrong method, 409 state conflict or lost
+//! lease, 413 body too large, 415 not JSON, 422 invalid spec (with the field), 503 timeout.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use axum::Router;
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{DefaultBodyLimit, Path, Query, Request, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post, put};
+use serde::Deserialize;
+use serde_json::{Value, json};
+use tokio::sync::Notify;
+use tracing::Instrument;
+
+use crate::config::{Config, Role, hash_secret};
+use overtop_runner::protocol::{
+    ClaimRequest, CompleteRequest, FailRequest, HeartbeatRequest, MAX_WAIT_SECONDS, base64_decode,
+};
+use overtop_runner::spec::RunSpec;
+use overtop_runner::store::{JobState, NewJob, Store, StoreError, Submitted};
+
+/// A JSON error reply.
+#[derive(Debug)]
+pub struct ApiError {
+    status: StatusCode,
+    code: &'static str,
+    message: String,
+    field: Option<String>,
+}
+
+impl ApiError {
+    fn new(status: StatusCode, code: &'static str, message: impl Into<String>) -> Self {
+        Self {
+            status,
+            code,
+            message: message.into(),
+            field: None,
+        }
+    }
+
+    fn field(mut self, field: Option<String>) -> Self {
+        self.field = field;
+        self
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let mut error = json!({"code": self.code, "message": self.message});
+        if let Some(f) = self.field {
+            error["field"] = json!(f);
+        }
+        (self.status, axum::Json(json!({ "error": error }))).into_response()
+    }
+}
+
+impl From<StoreError> for ApiError {
+    fn from(e: StoreError) -> Self {
+        match e {
+            StoreError::NotFound(what) => Self::new(
+                StatusCode::NOT_FOUND,
+                "not_found",
+                format!("{what} not found"),
+            ),
+            StoreError::Conflict(m) => Self::new(StatusCode::CONFLICT, "conflict", m),
+            StoreError::Fenced(m) => Self::new(StatusCode::CONFLICT, "lease_lost", m),
+            other => {
+                tracing::error!(error = %other, "store failure");
+                Self::new(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    "internal",
+                    "internal error; it has been logged with this request's id",
+                )
+            }
+        }
+    }
+}
+
+impl From<overtop_runner::SpecError> for ApiError {
+    fn from(e: overtop_runner::SpecError) -> Self {
+        Self::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_spec", e.message).field(e.field)
+    }
+}
+
+type ApiResult = Result<Response, ApiError>;
+
+/// Counters behind `/metrics`.
+#[derive(Debug, Default)]
+pub struct Metrics {
+    requests: [AtomicU64; 5],
+    latency_micros: AtomicU64,
+    claims: AtomicU64,
+    empty_claims: AtomicU64,
+    completions: AtomicU64,
+    failures: AtomicU64,
+    run_micros: AtomicU64,
+    runs: AtomicU64,
+}
+
+/// What every handler shares.
+#[derive(Debug, Clone)]
+pub struct AppState {
+    /// The queue.
+    pub store: Store,
+    /// Configuration.
+    pub config: Arc<Config>,
+    /// (sha256, name, roles) of every accepted token; empty: auth off.
+    pub tokens: Arc<Vec<(String, String, Vec<Role>)>>,
+    /// Woken when jobs are queued (long-polling claims wait on it).
+    pub queued: Arc<Notify>,
+    /// Counters.
+    pub metrics: Arc<Metrics>,
+}
+
+impl AppState {
+    /// State over `store` with `config`'s tokens plus `extra` (name, secret, role) ones.
+    pub fn new(store: Store, config: Config, extra: &[(String, String, Role)]) -> Self {
+        let mut tokens: Vec<(String, String, Vec<Role>)> = config
+            .tokens
+            .iter()
+            .map(|t| (t.sha256.to_lowercase(), t.name.clone(), t.roles.clone()))
+            .collect();
+        if !tokens.is_empty() {
+            for (name, secret, role) in extra {
+                tokens.push((hash_secret(secret), name.clone(), vec![*role]));
+            }
+        }
+        Self {
+            store,
+            config: Arc::new(config),
+            tokens: Arc::new(tokens),
+            queued: Arc::new(Notify::new()),
+            metrics: Arc::new(Metrics::default()),
+        }
+    }
+
+    fn lease_ms(&self) -> i64 {
+        (self.config.server.lease_seconds * 1000.0) as i64
+    }
+
+    /// Checks the bearer token for `need` (None: a read).
+    fn authorize(&self, headers: &HeaderMap, need: Option<Role>) -> Result<(), ApiError> {
+        if self.tokens.is_empty() {
+            return Ok(());
+        }
+        let bearer = headers
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "));
+        let Some(secret) = bearer else {
+            if need.is_none() && self.config.server.read_without_token {
+                return Ok(());
+            }
+            return Err(ApiError::new(
+                StatusCode::UNAUTHORIZED,
+                "unauthorized",
+                "this request needs an `Authorization: Bearer <token>` header",
+            ));
+        };
+        let hash = hash_secret(secret.trim());
+        let Some((_, name, roles)) = self.tokens.iter().find(|(h, _, _)| *h == hash) else {
+            return Err(ApiError::new(
+                StatusCode::UNAUTHORIZED,
+                "unauthorized",
+                "unknown token",
+            ));
+        };
+        match need {
+            None => Ok(()),
+            Some(role) if roles.contains(&role) || roles.contains(&Role::Admin) => Ok(()),
+            Some(role) => Err(ApiError::new(
+                StatusCode::FORBIDDEN,
+                "forbidden",
+                format!("token `{name}` lacks the `{}` role", role_name(role)),
+            )),
+        }
+    }
+}
+
+fn role_name(r: Role) -> &'static str {
+    match r {
+        Role::Submit => "submit",
+        Role::Work => "work",
+        Role::Admin => "admin",
+    }
+}
+
+/// The routes, for the OpenAPI document: (method, path, role, summary). A test checks that every
+/// one is served.
+pub const ROUTES: &[(&str, &str, &str, &str)] = &[
+    ("get", "/healthz", "none", "Liveness"),
+    ("get", "/readyz", "none", "Readiness: the database answers"),
+    ("get", "/metrics", "none", "Prometheus metrics"),
+    ("get", "/api/v1/openapi.json", "read", "This document"),
+    (
+        "post",
+        "/api/v1/jobs",
+        "submit",
+        "Submit a RunSpec (201 queued; 200 cache hit; \"cache\": false forces a run)",
+    ),
+    (
+        "get",
+        "/api/v1/jobs",
+        "read",
+        "List jobs (?state=&sweep=&after=&limit=)",
+    ),
+    (
+        "get",
+        "/api/v1/jobs/{id}",
+        "read",
+        "One job with progress, and its result when done",
+    ),
+    (
+        "get",
+        "/api/v1/jobs/{id}/result",
+        "read",
+        "The result (409 while not succeeded)",
+    ),
+    (
+        "post",
+        "/api/v1/jobs/{id}/cancel",
+        "submit",
+        "Cancel a queued or running job",
+    ),
+    ("get", "/api/v1/jobs/{id}/events", "read", "State history"),
+    (
+        "get",
+        "/api/v1/jobs/{id}/artifacts",
+        "read",
+        "Artifact names",
+    ),
+    (
+        "get",
+        "/api/v1/jobs/{id}/artifacts/{name}",
+        "read",
+        "One artifact (series.csv, snapshots/…)",
+    ),
+    (
+        "post",
+        "/api/v1/sweeps",
+        "submit",
+        "Create a sweep: name, base RunSpec, grid {field: [values]}",
+    ),
+    ("get", "/api/v1/sweeps", "read", "List sweeps"),
+    (
+        "get",
+        "/api/v1/sweeps/{id}",
+        "read",
+        "A sweep with counts by state",
+    ),
+    (
+        "get",
+        "/api/v1/sweeps/{id}/results",
+        "read",
+        "Every job of the sweep with its result",
+    ),
+    (
+        "get",
+        "/api/v1/sweeps/{id}/results.csv",
+        "read",
+        "One CSV row per job",
+    ),
+    (
+        "post",
+        "/api/v1/sweeps/{id}/retry",
+        "submit",
+        "Queue failed and cancelled jobs again",
+    ),
+    (
+        "post",
+        "/api/v1/sweeps/{id}/cancel",
+        "submit",
+        "Cancel the sweep's queued and running jobs",
+    ),
+    (
+        "post",
+        "/api/v1/leases",
+        "work",
+        "Claim a job (long-poll; 204 when none)",
+    ),
+    (
+        "post",
+        "/api/v1/leases/{token}/heartbeat",
+        "work",
+        "Renew a lease with progress",
+    ),
+    (
+        "put",
+        "/api/v1/leases/{token}/result",
+        "work",
+        "Hand back the result",
+    ),
+    (
+        "post",
+        "/api/v1/leases/{token}/fail",
+        "work",
+        "Report a failure",
+    ),
+];
+
+/// The router over `state`.
+pub fn app(state: AppState) -> Router {
+    let limit = state.config.limits.body_bytes;
+    Router::new()
+        .route(
+            "/healthz",
+            get(|| async { axum::Json(json!({"status": "ok"})) }),
+        )
+        .route("/readyz", get(readyz))
+        .route("/metrics", get(metrics))
+        .route("/api/v1/openapi.json", get(openapi))
+        .route("/api/v1/jobs", post(submit_job).get(list_jobs))
+        .route("/api/v1/jobs/{id}", get(get_job))
+        .route("/api/v1/jobs/{id}/result", get(get_result))
+        .route("/api/v1/jobs/{id}/cancel", post(cancel_job))
+        .route("/api/v1/jobs/{id}/events", get(job_events))
+        .route("/api/v1/jobs/{id}/artifacts", get(artifact_names))
+        .route("/api/v1/jobs/{id}/artifacts/{*name}", get(artifact))
+        .route("/api/v1/sweeps", post(create_sweep).get(list_sweeps))
+        .route("/api/v1/sweeps/{id}", get(get_sweep))
+        .route("/api/v1/sweeps/{id}/results", get(sweep_results))
+        .route("/api/v1/sweeps/{id}/results.csv", get(sweep_results_csv))
+        .route("/api/v1/sweeps/{id}/retry", post(retry_sweep))
+        .route("/api/v1/sweeps/{id}/cancel", post(cancel_sweep))
+        .route("/api/v1/leases", post(claim))
+        .route("/api/v1/leases/{token}/heartbeat", post(heartbeat))
+        .route("/api/v1/leases/{token}/result", put(complete))
+        .route("/api/v1/leases/{token}/fail", post(fail))
+        .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "not_found", "no such route") })
+        .method_not_allowed_fallback(|| async {
+            ApiError::new(
+                StatusCode::METHOD_NOT_ALLOWED,
+                "method_not_allowed",
+                "this route does not take that method",
+            )
+        })
+        .layer(DefaultBodyLimit::max(limit))
+        .layer(middleware::from_fn_with_state(state.clone(), observe))
+        .with_state(state)
+}
+
+static REQUEST_IDS: AtomicU64 = AtomicU64::new(1);
+
+/// A span per request (id, method, route), the timeout, metrics and the response log line.
+async fn observe(State(state): State<AppState>, request: Request, next: Next) -> Response {
+    let id = REQUEST_IDS.fetch_add(1, Ordering::Relaxed);
+    let (method, path) = (request.method().clone(), request.uri().path().to_string());
+    let span = tracing::info_span!("request", id, %method, route = %path);
+    let long_poll = path == "/api/v1/leases";
+    let limit = Duration::from_secs_f64(if long_poll {
+        state
+            .config
+            .limits
+            .request_timeout_seconds
+            .max(MAX_WAIT_SECONDS + 5.0)
+    } else {
+        state.config.limits.request_timeout_seconds
+    });
+    let started = Instant::now();
+    let mut response =
+        match tokio::time::timeout(limit, next.run(request).instrument(span.clone())).await {
+            Ok(r) => r,
+            Err(_) => ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "timeout",
+                "the request took too long",
+            )
+            .into_response(),
+        };
+    let micros = started.elapsed().as_micros() as u64;
+    let status = response.status().as_u16();
+    let m = &state.metrics;
+    m.requests[((status / 100) as usize).clamp(1, 5) - 1].fetch_add(1, Ordering::Relaxed);
+    m.latency_micros.fetch_add(micros, Ordering::Relaxed);
+    span.in_scope(|| tracing::debug!(status, latency_us = micros, "answered"));
+    if let Ok(v) = HeaderValue::from_str(&id.to_string()) {
+        response.headers_mut().insert("x-request-id", v);
+    }
+    response
+}
+
+/// Parses a JSON body: 413 too large, 415 not JSON, 400 not UTF-8 or malformed.
+fn json_body(headers: &HeaderMap, body: Result<Bytes, BytesRejection>) -> Result<Value, ApiError> {
+    let body = body.map_err(|e| {
+        let status = e.status();
+        if status == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::new(
+                status,
+                "payload_too_large",
+                "the request body is larger than limits.body_bytes",
+            )
+        } else {
+            ApiError::new(
+                StatusCode::BAD_REQUEST,
+                "bad_request",
+                "the request body could not be read",
+            )
+        }
+    })?;
+    let json_type = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| {
+            v.trim()
+                .to_ascii_lowercase()
+                .starts_with("application/json")
+        });
+    if !json_type {
+        return Err(ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported_media_type",
+            "the body must be JSON with `Content-Type: application/json`",
+        ));
+    }
+    let text = std::str::from_utf8(&body).map_err(|_| {
+        ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "bad_request",
+            "the body is not valid UTF-8",
+        )
+    })?;
+    serde_json::from_str(text).map_err(|e| {
+        ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "malformed_json",
+            format!("malformed JSON: {e}"),
+        )
+    })
+}
+
+/// Deserialises a typed body from a parsed value: 422 naming the field.
+fn typed<T: serde::de::DeserializeOwned>(value: Value) -> Result<T, ApiError> {
+    serde_json::from_value(value).map_err(|e| {
+        let message = e.to_string();
+        let field = message.split('`').nth(1).map(str::to_string);
+        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_request", message).field(field)
+    })
+}
+
+fn parse_id(raw: &str, what: &str) -> Result<i64, ApiError> {
+    raw.parse::<i64>().map_err(|_| {
+        ApiError::new(
+            StatusCode::NOT_FOUND,
+            "not_found",
+            format!("{what} {raw} not found"),
+        )
+    })
+}
+
+fn ok(status: StatusCode, v: Value) -> ApiResult {
+    Ok((status, axum::Json(v)).into_response())
+}
+
+async fn readyz(State(s): State<AppState>) -> Response {
+    if s.store.ping().await {
+        (StatusCode::OK, axum::Json(json!({"status": "ready"}))).into_response()
+    } else {
+        ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "unavailable",
+            "the database does not answer",
+        )
+        .into_response()
+    }
+}
+
+async fn metrics(State(s): State<AppState>) -> ApiResult {
+    let m = &s.metrics;
+    let mut out = String::new();
+    out.push_str("# HELP overtop_jobs Jobs by state.\n# TYPE overtop_jobs gauge\n");
+    let counts: BTreeMap<String, i64> = s.store.counts().await?.into_iter().collect();
+    for st in JobState::ALL {
+        let _ = writeln!(
+            out,
+            "overtop_jobs{{state=\"{}\"}} {}",
+            st.as_str(),
+            counts.get(st.as_str()).unwrap_or(&0)
+        );
+    }
+    let c = |a: &AtomicU64| a.load(Ordering::Relaxed);
+    let _ = writeln!(
+        out,
+        "# HELP overtop_claims_total Leases handed out.\n# TYPE overtop_claims_total counter\novertop_claims_total {}",
+        c(&m.claims)
+    );
+    let _ = writeln!(
+        out,
+        "# HELP overtop_empty_claims_total Claims answered with no job.\n# TYPE overtop_empty_claims_total counter\novertop_empty_claims_total {}",
+        c(&m.empty_claims)
+    );
+    let _ = writeln!(
+        out,
+        "# HELP overtop_completions_total Results stored.\n# TYPE overtop_completions_total counter\novertop_completions_total {}",
+        c(&m.completions)
+    );
+    let _ = writeln!(
+        out,
+        "# HELP overtop_failures_total Failures reported by workers.\n# TYPE overtop_failures_total counter\novertop_failures_total {}",
+        c(&m.failures)
+    );
+    let _ = writeln!(
+        out,
+        "# HELP overtop_run_seconds Solver wall time of stored results.\n# TYPE overtop_run_seconds summary\novertop_run_seconds_sum {}\novertop_run_seconds_count {}",
+        c(&m.run_micros) as f64 / 1e6,
+        c(&m.runs)
+    );
+    out.push_str("# HELP overtop_http_requests_total HTTP requests by status class.\n# TYPE overtop_http_requests_total counter\n");
+    let mut total = 0;
+    for (k, n) in m.requests.iter().enumerate() {
+        total += c(n);
+        let _ = writeln!(
+            out,
+            "overtop_http_requests_total{{class=\"{}xx\"}} {}",
+            k + 1,
+            c(n)
+        );
+    }
+    let _ = writeln!(
+        out,
+        "# HELP overtop_http_request_seconds HTTP latency.\n# TYPE overtop_http_request_seconds summary\novertop_http_request_seconds_sum {}\novertop_http_request_seconds_count {total}",
+        c(&m.latency_micros) as f64 / 1e6
+    );
+    Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out).into_response())
+}
+
+async fn openapi(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
+    s.authorize(&headers, None)?;
+    let mut paths = serde_json::Map::new();
+    for (method, path, role, summary) in ROUTES {
+        let entry = paths.entry(path.to_string()).or_insert_with(|| json!({}));
+        let params: Vec<Value> = path
+            .split('/')
+            .filter_map(|p| p.strip_prefix('{').and_then(|p| p.strip_suffix('}')))
+            .map(|name| json!({"name": name, "in": "path", "required": true, "schema": {"type": "string"}}))
+            .collect();
+        entry[*method] = json!({
+            "summary": summary,
+            "x-role": role,
+            "parameters": params,
+            "responses": {"default": {"description": "JSON; errors are {\"error\": {\"code\", \"message\", \"field\"?}}"}}
+        });
+    }
+    ok(
+        StatusCode::OK,
+        json!({
+            "openapi": "3.0.3",
+            "info": {"title": "overtop", "version": env!("CARGO_PKG_VERSION"), "description": "Numerical wave-flume experiments on overtopping breakwaters"},
+            "paths": paths,
+            "components": {"securitySchemes": {"bearer": {"type": "http", "scheme": "bearer"}}}
+        }),
+    )
+}
+
+/// Options of a submission, beside the spec.
+fn split_options(
+    mut v: Value,
+    keys: &[&str],
+) -> Result<(Value, BTreeMap<String, Value>), ApiError> {
+    let object = v.as_object_mut().ok_or_else(|| {
+        ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+            "the body must be a JSON object",
+        )
+    })?;
+    let mut options = BTreeMap::new();
+    for k in keys {
+        if let Some(x) = object.remove(*k) {
+            options.insert(k.to_string(), x);
+        }
+    }
+    Ok((v, options))
+}
+
+fn bool_option(o: &BTreeMap<String, Value>, key: &str, default: bool) -> Result<bool, ApiError> {
+    match o.get(key) {
+        None => Ok(default),
+        Some(Value::Bool(b)) => Ok(*b),
+        Some(_) => Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+            format!("`{key}` must be true or false"),
+        )
+        .field(Some(key.to_string()))),
+    }
+}
+
+fn int_option(
+    o: &BTreeMap<String, Value>,
+    key: &str,
+    default: i64,
+    lo: i64,
+    hi: i64,
+) -> Result<i64, ApiError> {
+    match o.get(key) {
+        None => Ok(default),
+        Some(v) => v.as_i64().filter(|x| (lo..=hi).contains(x)).ok_or_else(|| {
+            ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid_request",
+                format!("`{key}` must be an integer in [{lo}, {hi}]"),
+            )
+            .field(Some(key.to_string()))
+        }),
+    }
+}
+
+fn spec_from(value: Value) -> Result<RunSpec, ApiError> {
+    let spec = RunSpec::from_value(value)?;
+    spec.validate()?;
+    Ok(spec)
+}
+
+async fn submit_job(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult {
+    s.authorize(&headers, Some(Role::Submit))?;
+    let (value, options) = split_options(
+        json_body(&headers, body)?,
+        &["cache", "priority", "max_attempts"],
+    )?;
+    let use_cache = bool_option(&options, "cache", true)?;
+    let priority = int_option(&options, "priority", 0, -1000, 1000)?;
+    let max_attempts = int_option(
+        &options,
+        "max_attempts",
+        s.config.server.max_attempts,
+        1,
+        100,
+    )?;
+    let spec = spec_from(value)?;
+    let job = NewJob {
+        spec,
+        parameters: json!({}),
+        priority,
+        max_attempts,
+    };
+    match s.store.submit(job, use_cache).await? {
+        Submitted::Queued(job) => {
+            s.queued.notify_waiters();
+            ok(StatusCode::CREATED, json!({"cache": "miss", "job": job}))
+        }
+        Submitted::CacheHit(job) => {
+            let result = s.store.result(job.id).await?;
+            ok(
+                StatusCode::OK,
+                json!({"cache": "hit", "job": job, "result": result}),
+            )
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+struct ListQuery {
+    state: Option<String>,
+    sweep: Option<String>,
+    after: Option<String>,
+    limit: Option<String>,
+}
+
+async fn list_jobs(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    q: Result<Query<ListQuery>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult {
+    s.authorize(&headers, None)?;
+    let Query(q) =
+        q.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "bad_request", e.body_text()))?;
+    let bad = |field: &str, m: String| {
+        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_request", m)
+            .field(Some(field.to_string()))
+    };
+    let state = q
+        .state
+        .as_deref()
+        .map(str::parse::<JobState>)
+        .transpose()
+        .map_err(|e| bad("state", e))?;
+    let sweep = q
+        .sweep
+        .as_deref()
+        .map(str::parse::<i64>)
+        .transpose()
+        .map_err(|_| bad("sweep", "sweep must be an integer id".into()))?;
+    let after = q
+        .after
+        .as_deref()
+        .map(str::parse::<i64>)
+        .transpose()
+        .map_err(|_| {
+            bad(
+                "after",
+                "after must be a job id (the previous page's next_cursor)".into(),
+            )
+        })?
+        .unwrap_or(0);
+    let limit = q
+        .limit
+        .as_deref()
+        .map(str::parse::<i64>)
+        .transpose()
+        .ok()
+        .flatten()
+        .filter(|l| (1..=1000).contains(l));
+    if q.limit.is_some() && limit.is_none() {
+        return Err(bad("limit", "limit must be an integer in [1, 1000]".into()));
+    }
+    let limit = limit.unwrap_or(100);
+    let jobs = s.store.jobs(state, sweep, after, limit).await?;
+    let next = (jobs.len() as i64 == limit)
+        .then(|| jobs.last().map(|j| j.id))
+        .flatten();
+    ok(StatusCode::OK, json!({"jobs": jobs, "next_cursor": next}))
+}
+
+async fn get_job(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    Path(id): Path<String>,
+) -> ApiResult {
+    s.authorize(&headers, None)?;
+    let job = s.store.job(parse_id(&id, "job")?).await?;
+    let result = if job.state == JobState::Succeeded {
+        Some(s.store.result(job.id).await?)
+    } else {
+        None
+    };
+    ok(StatusCode::OK, json!({"job": job, "result": result}))
+}
+
+async fn get_result(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    Path(id): Path<String>,
+) -> ApiResult {
+    s.authorize(&headers, None)?;
+    ok(StatusCode::OK, s.store.result(parse_id(&id, "job")?).await?)
+}
+
+async fn cancel_job(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    Path(id): Path<String>,
+) -> ApiResult {
+    s.authorize(&headers, Some(Role::Submit))?;
+    let job = s
+        .store
+        .cancel(parse_id(&id, "job")?, "cancelled by a user")
+        .await?;
+    ok(StatusCode::OK, json!({"job": job}))
+}
+
+async fn job_events(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    Path(id): Path<String>,
+) -> ApiResult {
+    s.authorize(&headers, None)?;
+    ok(
+        StatusCode::OK,
+        json!({"events": s.store.events(parse_id(&id, "job")?).await?}),
+    )
+}
+
+async fn artifact_names(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    Path(id): Path<String>,
+) -> ApiResult {
+    s.authorize(&headers, None)?;
+    let id = parse_id(&id, "job")?;
+    s.store.job(id).await?;
+    ok(
+        StatusCode::OK,
+        json!({"artifacts": s.store.artifact_names(id).await?}),
+    )
+}
+
+async fn artifact(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    Path((id, name)): Path<(String, String)>,
+) -> ApiResult {
+    s.authorize(&headers, None)?;
+    let bytes = s.store.artifact(parse_id(&id, "job")?, &name).await?;
+    let kind = if name.ends_with(".csv") {
+        "text/csv"
+    } else if name.ends_with(".png") {
+        "image/png"
+    } else {
+        "application/octet-stream"
+    };
+    Ok(([(header::CONTENT_TYPE, kind)], bytes).into_response())
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SweepRequest {
+    name: String,
+    base: Value,
+    grid: BTreeMap<String, Vec<Value>>,
+    #[serde(default = "yes")]
+    cache: bool,
+    #[serde(default)]
+    priority: i64,
+}
+
+fn yes() -> bool {
+    true
+}
+
+async fn create_sweep(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult {
+    s.authorize(&headers, Some(Role::Submit))?;
+    let request: SweepRequest = typed(json_body(&headers, body)?)?;
+    if request.name.trim().is_empty() || request.name.len() > 200 {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+            "name must have 1 to 200 characters",
+        )
+        .field(Some("name".into())));
+    }
+    let points =
+        overtop_runner::sweep::expand(&request.base, &request.grid, s.config.limits.sweep_jobs)?;
+    let jobs: Vec<NewJob> = points
+        .into_iter()
+        .map(|p| NewJob {
+            spec: p.spec,
+            parameters: p.parameters,
+            priority: request.priority,
+            max_attempts: s.config.server.max_attempts,
+        })
+        .collect();
+    let grid = serde_json::to_value(&request.grid).unwrap_or(Value::Null);
+    let (id, hits) = s
+        .store
+        .create_sweep(&request.name, &request.base, &grid, &jobs, request.cache)
+        .await?;
+    s.queued.notify_waiters();
+    let sweep = s.store.sweep(id).await?;
+    ok(
+        StatusCode::CREATED,
+        json!({"sweep": sweep, "jobs": jobs.len(), "cache_hits": hits}),
+    )
+}
+
+async fn list_sweeps(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
+    s.authorize(&headers, None)?;
+    ok(
+        StatusCode::OK,
+        json!({"sweeps": s.store.sweeps(1000).await?}),
+    )
+}
+
+async fn get_sweep(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    Path(id): Path<String>,
+) -> ApiResult {
+    s.authorize(&headers, None)?;
+    ok(
+        StatusCode::OK,
+        json!({"sweep": s.store.sweep(parse_id(&id, "sweep")?).await?}),
+    )
+}
+
+async fn sweep_results(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    Path(id): Path<String>,
+) -> ApiResult {
+    s.authorize(&headers, None)?;
+    let rows = s.store.sweep_results(parse_id(&id, "sweep")?).await?;
+    let rows: Vec<Value> = rows
+        .into_iter()
+        .map(|(job, result)| json!({"job_id": job.id, "state": job.state, "parameters": job.parameters, "result": result}))
+        .collect();
+    ok(StatusCode::OK, json!({"results": rows}))
+}
+
+/// Result columns of the sweep CSV: (header, JSON pointer into the result).
+pub const CSV_COLUMNS: &[(&str, &str)] = &[
+    ("B", "/overtopping/B"),
+    ("d", "/overtopping/d"),
+    ("Q", "/overtopping/Q"),
+    ("Q_over_HL", "/overtopping/Q_over_HL"),
+    ("quantum_Q_over_HL", "/overtopping/quantum_Q_over_HL"),
+    ("H", "/waves/H"),
+    ("L", "/waves/L"),
+    ("C", "/waves/C"),
+    ("H_over_L", "/waves/steepness"),
+    ("tan_theta", "/structure/tan_theta"),
+    ("wall_seconds", "/run/wall_seconds"),
+];
+
+fn csv_cell(v: &Value) -> String {
+    let text = match v {
+        Value::String(s) => s.clone(),
+        Value::Null => String::new(),
+        other => other.to_string(),
+    };
+    if text.contains([',', '"', '\n']) {
+        format!("\"{}\"", text.replace('"', "\"\""))
+    } else {
+        text
+    }
+}
+
+async fn sweep_results_csv(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    Path(id): Path<String>,
+) -> ApiResult {
+    s.authorize(&headers, None)?;
+    let id = parse_id(&id, "sweep")?;
+    let sweep = s.store.sweep(id).await?;
+    let fields: Vec<String> = sweep
+        .grid
+        .as_object()
+        .map(|g| g.keys().cloned().collect())
+        .unwrap_or_default();
+    let rows = s.store.sweep_results(id).await?;
+    let mut out = String::from("job_id");
+    for f in &fields {
+        let _ = write!(out, ",{f}");
+    }
+    for (h, _) in CSV_COLUMNS {
+        let _ = write!(out, ",{h}");
+    }
+    out.push_str(",state\n");
+    for (job, result) in rows {
+        let _ = write!(out, "{}", job.id);
+        for f in &fields {
+            let _ = write!(
+                out,
+                ",{}",
+                csv_cell(job.parameters.get(f).unwrap_or(&Value::Null))
+            );
+        }
+        for (_, pointer) in CSV_COLUMNS {
+            let v = result
+                .as_ref()
+                .and_then(|r| r.pointer(pointer))
+                .cloned()
+                .unwrap_or(Value::Null);
+            let _ = write!(out, ",{}", csv_cell(&v));
+        }
+        let _ = writeln!(out, ",{}", job.state.as_str());
+    }
+    Ok(([(header::CONTENT_TYPE, "text/csv")], out).into_response())
+}
+
+async fn retry_sweep(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    Path(id): Path<String>,
+) -> ApiResult {
+    s.authorize(&headers, Some(Role::Submit))?;
+    let n = s.store.retry_sweep(parse_id(&id, "sweep")?).await?;
+    s.queued.notify_waiters();
+    ok(StatusCode::OK, json!({"requeued": n}))
+}
+
+async fn cancel_sweep(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    Path(id): Path<String>,
+) -> ApiResult {
+    s.authorize(&headers, Some(Role::Submit))?;
+    ok(
+        StatusCode::OK,
+        json!({"cancelled": s.store.cancel_sweep(parse_id(&id, "sweep")?).await?}),
+    )
+}
+
+async fn claim(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult {
+    s.authorize(&headers, Some(Role::Work))?;
+    let request: ClaimRequest = typed(json_body(&headers, body)?)?;
+    if !(0.0..=MAX_WAIT_SECONDS).contains(&request.wait_seconds) {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+            format!("wait_seconds must be in [0, {MAX_WAIT_SECONDS}]"),
+        )
+        .field(Some("wait_seconds".into())));
+    }
+    s.store.register_worker(&request.worker).await?;
+    let deadline = Instant::now() + Duration::from_secs_f64(request.wait_seconds);
+    loop {
+        let notified = s.queued.notified();
+        if let Some(lease) = s.store.claim(&request.worker.id, s.lease_ms()).await? {
+            s.metrics.claims.fetch_add(1, Ordering::Relaxed);
+            return ok(
+                StatusCode::OK,
+                serde_json::to_value(lease).unwrap_or(Value::Null),
+            );
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            s.metrics.empty_claims.fetch_add(1, Ordering::Relaxed);
+            return Ok(StatusCode::NO_CONTENT.into_response());
+        }
+        // Woken by a submission, or every half second to see expired leases come back.
+        let _ = tokio::time::timeout(left.min(Duration::from_millis(500)), notified).await;
+    }
+}
+
+async fn heartbeat(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    Path(token): Path<String>,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult {
+    s.authorize(&headers, Some(Role::Work))?;
+    let request: HeartbeatRequest = typed(json_body(&headers, body)?)?;
+    let progress = serde_json::to_value(request.progress).unwrap_or(Value::Null);
+    let reply = s.store.heartbeat(&token, &progress, s.lease_ms()).await?;
+    ok(
+        StatusCode::OK,
+        serde_json::to_value(reply).unwrap_or(Value::Null),
+    )
+}
+
+async fn complete(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    Path(token): Path<String>,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult {
+    s.authorize(&headers, Some(Role::Work))?;
+    let request: CompleteRequest = typed(json_body(&headers, body)?)?;
+    let mut artifacts = Vec::with_capacity(request.artifacts.len());
+    for (name, content) in &request.artifacts {
+        let valid_name =
+            !name.is_empty() && name.len() <= 200 && !name.contains("..") && !name.starts_with('/');
+        let bytes = base64_decode(content)
+            .filter(|_| valid_name)
+            .ok_or_else(|| {
+                ApiError::new(
+                    StatusCode::UNPROCESSABLE_ENTITY,
+                    "invalid_request",
+                    format!("artifact `{name}`: bad name or not base64"),
+                )
+                .field(Some("artifacts".into()))
+            })?;
+        artifacts.push((name.clone(), bytes));
+    }
+    let id = s
+        .store
+        .complete(&token, &request.result, &artifacts)
+        .await?;
+    s.metrics.completions.fetch_add(1, Ordering::Relaxed);
+    if let Some(w) = request
+        .result
+        .pointer("/run/wall_seconds")
+        .and_then(Value::as_f64)
+    {
+        s.metrics
+            .run_micros
+            .fetch_add((w * 1e6) as u64, Ordering::Relaxed);
+        s.metrics.runs.fetch_add(1, Ordering::Relaxed);
+    }
+    ok(StatusCode::OK, json!({"job_id": id, "state": "succeeded"}))
+}
+
+async fn fail(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    Path(token): Path<String>,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult {
+    s.authorize(&headers, Some(Role::Work))?;
+    let request: FailRequest = typed(json_body(&headers, body)?)?;
+    let state = s.store.fail(&token, request.kind, &request.message).await?;
+    s.metrics.failures.fetch_add(1, Ordering::Relaxed);
+    if state == JobState::Queued {
+        s.queued.notify_waiters();
+    }
+    ok(StatusCode::OK, json!({"state": state}))
+}

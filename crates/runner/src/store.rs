@@ -1,0 +1,1065 @@
+//! The job store: SQLite (WAL) through sqlx, with leases fenced by random tokens (DESIGN §4).
+//!
+//! Every read-then-write runs in a `BEGIN IMMEDIATE` transaction, the claim is one `UPDATE …
+//! RETURNING` statement, and no transaction is ever held across network I/O: the HTTP layer calls
+//! one method per request and each method commits before it returns.
+
+use std::str::FromStr;
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::{Row, SqlitePool};
+
+use crate::spec::RunSpec;
+
+/// Milliseconds since the Unix epoch.
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as i64)
+}
+
+/// 128 random bits as hex, from the OS (`/dev/urandom`), mixed with the std hasher's random keys.
+pub fn random_token() -> String {
+    use std::hash::{BuildHasher, Hasher};
+    let mut bytes = [0u8; 16];
+    if let Ok(mut f) = std::fs::File::open("/dev/urandom") {
+        use std::io::Read;
+        let _ = f.read_exact(&mut bytes);
+    }
+    let state = std::collections::hash_map::RandomState::new();
+    for (k, half) in bytes.chunks_mut(8).enumerate() {
+        let mut h = state.build_hasher();
+        h.write_u64(now_ms() as u64 ^ k as u64);
+        h.write_u32(std::process::id());
+        let mix = h.finish().to_le_bytes();
+        for (b, m) in half.iter_mut().zip(mix) {
+            *b ^= m;
+        }
+    }
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The state of a job.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JobState {
+    /// Waiting for a worker.
+    Queued,
+    /// Leased to a worker.
+    Running,
+    /// Finished with a result.
+    Succeeded,
+    /// Finished without one (final error or attempts exhausted).
+    Failed,
+    /// Cancelled by a user.
+    Cancelled,
+}
+
+impl JobState {
+    /// Every state, in lifecycle order.
+    pub const ALL: [JobState; 5] = [
+        Self::Queued,
+        Self::Running,
+        Self::Succeeded,
+        Self::Failed,
+        Self::Cancelled,
+    ];
+
+    /// Name in the database and the API.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Queued => "queued",
+            Self::Running => "running",
+            Self::Succeeded => "succeeded",
+            Self::Failed => "failed",
+            Self::Cancelled => "cancelled",
+        }
+    }
+
+    /// True for succeeded, failed and cancelled.
+    pub fn is_finished(self) -> bool {
+        matches!(self, Self::Succeeded | Self::Failed | Self::Cancelled)
+    }
+}
+
+impl FromStr for JobState {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|st| st.as_str() == s)
+            .ok_or_else(|| {
+                format!(
+                    "unknown state `{s}`: expected queued, running, succeeded, failed or cancelled"
+                )
+            })
+    }
+}
+
+/// Errors of the store.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// The database failed.
+    #[error("database: {0}")]
+    Db(#[from] sqlx::Error),
+    /// Migrations failed at start.
+    #[error("migrations: {0}")]
+    Migrate(#[from] sqlx::migrate::MigrateError),
+    /// No such job, sweep or artifact.
+    #[error("{0} not found")]
+    NotFound(String),
+    /// The operation does not fit the job's state (cancel a finished job, result of a running one).
+    #[error("{0}")]
+    Conflict(String),
+    /// A lease token that is not (or no longer) the job's: the caller changes nothing.
+    #[error("lease refused: {0}")]
+    Fenced(String),
+}
+
+/// Why a worker gives a job back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FailureKind {
+    /// Bad input or a deterministic solver error: no retry.
+    Final,
+    /// A crash or an environment failure: retried while attempts are left.
+    Retryable,
+    /// The worker is shutting down: back to the queue, and the attempt is not counted.
+    Shutdown,
+}
+
+/// A job as the API shows it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Job {
+    /// Id.
+    pub id: i64,
+    /// Sweep it belongs to.
+    pub sweep_id: Option<i64>,
+    /// State.
+    pub state: JobState,
+    /// The canonical spec.
+    pub spec: Value,
+    /// Spec hash.
+    pub spec_hash: String,
+    /// The sweep's grid values of this job (`{}` outside sweeps).
+    pub parameters: Value,
+    /// Claim priority (higher first).
+    pub priority: i64,
+    /// Attempts started.
+    pub attempts: i64,
+    /// Attempts allowed.
+    pub max_attempts: i64,
+    /// Worker holding the lease.
+    pub lease_owner: Option<String>,
+    /// Lease expiry (Unix ms).
+    pub lease_expires_at: Option<i64>,
+    /// Last progress (simulated time, fraction, ETA, steps).
+    pub progress: Option<Value>,
+    /// Error kind of the last failure.
+    pub error_kind: Option<String>,
+    /// Error message of the last failure.
+    pub error: Option<String>,
+    /// Created (Unix ms).
+    pub created_at: i64,
+    /// First started (Unix ms).
+    pub started_at: Option<i64>,
+    /// Finished (Unix ms).
+    pub finished_at: Option<i64>,
+    /// Last change (Unix ms).
+    pub updated_at: i64,
+}
+
+const JOB_COLUMNS: &str = "id, sweep_id, state, spec, spec_hash, parameters, priority, attempts, max_attempts, \
+     lease_owner, lease_expires_at, progress, error_kind, error, created_at, started_at, finished_at, updated_at";
+
+fn job_from_row(row: &sqlx::sqlite::SqliteRow) -> Result<Job, StoreError> {
+    let parse = |s: String| serde_json::from_str(&s).unwrap_or(Value::Null);
+    let state: String = row.try_get("state")?;
+    Ok(Job {
+        id: row.try_get("id")?,
+        sweep_id: row.try_get("sweep_id")?,
+        state: state.parse().map_err(|e: String| StoreError::Conflict(e))?,
+        spec: parse(row.try_get("spec")?),
+        spec_hash: row.try_get("spec_hash")?,
+        parameters: parse(row.try_get("parameters")?),
+        priority: row.try_get("priority")?,
+        attempts: row.try_get("attempts")?,
+        max_attempts: row.try_get("max_attempts")?,
+        lease_owner: row.try_get("lease_owner")?,
+        lease_expires_at: row.try_get("lease_expires_at")?,
+        progress: row.try_get::<Option<String>, _>("progress")?.map(parse),
+        error_kind: row.try_get("error_kind")?,
+        error: row.try_get("error")?,
+        created_at: row.try_get("created_at")?,
+        started_at: row.try_get("started_at")?,
+        finished_at: row.try_get("finished_at")?,
+        updated_at: row.try_get("updated_at")?,
+    })
+}
+
+/// One state transition.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobEvent {
+    /// Time (Unix ms).
+    pub at: i64,
+    /// State before (none at creation).
+    pub from_state: Option<String>,
+    /// State after.
+    pub to_state: String,
+    /// Why.
+    pub reason: String,
+    /// Worker involved.
+    pub worker_id: Option<String>,
+}
+
+/// A lease handed to a worker.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Lease {
+    /// The job.
+    pub job_id: i64,
+    /// The fencing token: every later call about this run carries it.
+    pub token: String,
+    /// The spec to run.
+    pub spec: Value,
+    /// This attempt's number (1 for the first).
+    pub attempt: i64,
+    /// Expiry (Unix ms), renewed by heartbeats.
+    pub expires_at: i64,
+    /// Lease length (ms): heartbeat at a third of it.
+    pub lease_ms: i64,
+}
+
+/// What a heartbeat learns.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum HeartbeatReply {
+    /// Go on; the lease now expires at `expires_at` (Unix ms).
+    Continue {
+        /// New expiry.
+        expires_at: i64,
+    },
+    /// The job was cancelled: stop.
+    Cancel,
+    /// The lease is no longer this worker's: stop, and do not report.
+    Lost {
+        /// Why.
+        reason: String,
+    },
+}
+
+/// A worker as registered.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorkerInfo {
+    /// Fresh id per process.
+    pub id: String,
+    /// Host name.
+    pub host: String,
+    /// Process id.
+    pub pid: i64,
+    /// Slots.
+    pub slots: i64,
+    /// Slurm / Kubernetes ids and the like.
+    pub metadata: Value,
+}
+
+/// A sweep with its job counts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Sweep {
+    /// Id.
+    pub id: i64,
+    /// Name.
+    pub name: String,
+    /// Base spec as submitted.
+    pub base_spec: Value,
+    /// Grid.
+    pub grid: Value,
+    /// Created (Unix ms).
+    pub created_at: i64,
+    /// Jobs by state.
+    pub counts: std::collections::BTreeMap<String, i64>,
+    /// All jobs.
+    pub total: i64,
+    /// Finished jobs over all jobs.
+    pub fraction_done: f64,
+}
+
+/// How a submitted spec was taken.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Submitted {
+    /// A new queued job.
+    Queued(Job),
+    /// The same spec already succeeded: its job (the result is there).
+    CacheHit(Job),
+}
+
+/// A new job for [`Store::submit`] and [`Store::create_sweep`].
+#[derive(Debug, Clone)]
+pub struct NewJob {
+    /// The validated spec.
+    pub spec: RunSpec,
+    /// Grid values (for sweeps).
+    pub parameters: Value,
+    /// Priority (higher first).
+    pub priority: i64,
+    /// Attempts allowed.
+    pub max_attempts: i64,
+}
+
+/// The SQLite job store.
+#[derive(Debug, Clone)]
+pub struct Store {
+    pool: SqlitePool,
+}
+
+static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");
+
+impl Store {
+    /// Opens (creating if needed) the database file at `path`, in WAL mode with a busy timeout, and
+    /// applies the migrations.
+    pub async fn open(path: &std::path::Path) -> Result<Self, StoreError> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| StoreError::Db(sqlx::Error::Io(e)))?;
+        }
+        let options = SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Normal)
+            .busy_timeout(Duration::from_secs(10))
+            .foreign_keys(true);
+        let pool = SqlitePoolOptions::new()
+            .max_connections(8)
+            .connect_with(options)
+            .await?;
+        MIGRATOR.run(&pool).await?;
+        Ok(Self { pool })
+    }
+
+    /// True when the database answers.
+    pub async fn ping(&self) -> bool {
+        sqlx::query("SELECT 1").execute(&self.pool).await.is_ok()
+    }
+
+    async fn event(
+        tx: &mut sqlx::SqliteConnection,
+        job_id: i64,
+        from: Option<&str>,
+        to: &str,
+        reason: &str,
+        worker: Option<&str>,
+    ) -> Result<(), StoreError> {
+        sqlx::query(
+            "INSERT INTO job_events (job_id, at, from_state, to_state, reason, worker_id) VALUES (?, ?, ?, ?, ?, ?)",
+        )
+        .bind(job_id)
+        .bind(now_ms())
+        .bind(from)
+        .bind(to)
+        .bind(reason)
+        .bind(worker)
+        .execute(&mut *tx)
+        .await?;
+        Ok(())
+    }
+
+    async fn insert_job(
+        tx: &mut sqlx::SqliteConnection,
+        sweep_id: Option<i64>,
+        job: &NewJob,
+    ) -> Result<i64, StoreError> {
+        let now = now_ms();
+        let id: i64 = sqlx::query_scalar(
+            "INSERT INTO jobs (sweep_id, spec, spec_hash, parameters, priority, max_attempts, created_at, updated_at) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+        )
+        .bind(sweep_id)
+        .bind(job.spec.canonical_json())
+        .bind(job.spec.hash())
+        .bind(job.parameters.to_string())
+        .bind(job.priority)
+        .bind(job.max_attempts)
+        .bind(now)
+        .bind(now)
+        .fetch_one(&mut *tx)
+        .await?;
+        Self::event(tx, id, None, "queued", "submitted", None).await?;
+        Ok(id)
+    }
+
+    /// Queues `job`, or returns the job that already succeeded with the same spec hash when
+    /// `use_cache` (a visible cache hit).
+    pub async fn submit(&self, job: NewJob, use_cache: bool) -> Result<Submitted, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        if use_cache {
+            let hit: Option<i64> = sqlx::query_scalar(
+                "SELECT id FROM jobs WHERE spec_hash = ? AND state = 'succeeded' ORDER BY id LIMIT 1",
+            )
+            .bind(job.spec.hash())
+            .fetch_optional(&mut *tx)
+            .await?;
+            if let Some(id) = hit {
+                tx.commit().await?;
+                return Ok(Submitted::CacheHit(self.job(id).await?));
+            }
+        }
+        let id = Self::insert_job(&mut tx, None, &job).await?;
+        tx.commit().await?;
+        Ok(Submitted::Queued(self.job(id).await?))
+    }
+
+    /// Creates a sweep and all its jobs in one transaction (all or nothing). With `use_cache`, jobs
+    /// whose spec already succeeded start succeeded with that result. Returns the sweep id and the
+    /// number of cache hits.
+    pub async fn create_sweep(
+        &self,
+        name: &str,
+        base_spec: &Value,
+        grid: &Value,
+        jobs: &[NewJob],
+        use_cache: bool,
+    ) -> Result<(i64, usize), StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let id: i64 = sqlx::query_scalar(
+            "INSERT INTO sweeps (name, base_spec, grid, created_at) VALUES (?, ?, ?, ?) RETURNING id",
+        )
+        .bind(name)
+        .bind(base_spec.to_string())
+        .bind(grid.to_string())
+        .bind(now_ms())
+        .fetch_one(&mut *tx)
+        .await?;
+        let mut hits = 0;
+        for job in jobs {
+            let job_id = Self::insert_job(&mut tx, Some(id), job).await?;
+            if use_cache && Self::fill_from_cache(&mut tx, job_id, &job.spec.hash()).await? {
+                hits += 1;
+            }
+        }
+        tx.commit().await?;
+        Ok((id, hits))
+    }
+
+    /// When a job with the same hash already succeeded, copies its result into `job_id` and marks it
+    /// succeeded (a cache hit, recorded in the history). Returns whether it did.
+    async fn fill_from_cache(
+        tx: &mut sqlx::SqliteConnection,
+        job_id: i64,
+        hash: &str,
+    ) -> Result<bool, StoreError> {
+        let hit = sqlx::query(
+            "SELECT jobs.id AS id, results.result AS result, results.worker_id AS worker FROM jobs \
+             JOIN results ON results.job_id = jobs.id \
+             WHERE jobs.spec_hash = ? AND jobs.state = 'succeeded' AND jobs.id <> ? ORDER BY jobs.id LIMIT 1",
+        )
+        .bind(hash)
+        .bind(job_id)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let Some(hit) = hit else {
+            return Ok(false);
+        };
+        let (source, result, worker): (i64, String, String) = (
+            hit.try_get("id")?,
+            hit.try_get("result")?,
+            hit.try_get("worker")?,
+        );
+        let now = now_ms();
+        sqlx::query(
+            "UPDATE jobs SET state = 'succeeded', finished_at = ?, updated_at = ? WHERE id = ?",
+        )
+        .bind(now)
+        .bind(now)
+        .bind(job_id)
+        .execute(&mut *tx)
+        .await?;
+        sqlx::query(
+            "INSERT INTO results (job_id, result, worker_id, created_at) VALUES (?, ?, ?, ?)",
+        )
+        .bind(job_id)
+        .bind(result)
+        .bind(worker)
+        .bind(now)
+        .execute(&mut *tx)
+        .await?;
+        sqlx::query(
+            "INSERT INTO artifacts (job_id, name, content) SELECT ?, name, content FROM artifacts WHERE job_id = ?",
+        )
+        .bind(job_id)
+        .bind(source)
+        .execute(&mut *tx)
+        .await?;
+        Self::event(
+            tx,
+            job_id,
+            Some("queued"),
+            "succeeded",
+            &format!("cache hit: result of job {source}"),
+            None,
+        )
+        .await?;
+        Ok(true)
+    }
+
+    /// One job.
+    pub async fn job(&self, id: i64) -> Result<Job, StoreError> {
+        let row = sqlx::query(&format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = ?"))
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?
+            .ok_or_else(|| StoreError::NotFound(format!("job {id}")))?;
+        job_from_row(&row)
+    }
+
+    /// Jobs with id > `after`, oldest first, optionally of one state and/or sweep; at most `limit`.
+    pub async fn jobs(
+        &self,
+        state: Option<JobState>,
+        sweep: Option<i64>,
+        after: i64,
+        limit: i64,
+    ) -> Result<Vec<Job>, StoreError> {
+        let rows = sqlx::query(&format!(
+            "SELECT {JOB_COLUMNS} FROM jobs WHERE id > ? AND (? IS NULL OR state = ?) \
+             AND (? IS NULL OR sweep_id = ?) ORDER BY id LIMIT ?"
+        ))
+        .bind(after)
+        .bind(state.map(JobState::as_str))
+        .bind(state.map(JobState::as_str))
+        .bind(sweep)
+        .bind(sweep)
+        .bind(limit)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(job_from_row).collect()
+    }
+
+    /// The event history of a job, oldest first.
+    pub async fn events(&self, id: i64) -> Result<Vec<JobEvent>, StoreError> {
+        self.job(id).await?;
+        let rows = sqlx::query(
+            "SELECT at, from_state, to_state, reason, worker_id FROM job_events WHERE job_id = ? ORDER BY id",
+        )
+        .bind(id)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                Ok(JobEvent {
+                    at: r.try_get("at")?,
+                    from_state: r.try_get("from_state")?,
+                    to_state: r.try_get("to_state")?,
+                    reason: r.try_get("reason")?,
+                    worker_id: r.try_get("worker_id")?,
+                })
+            })
+            .collect()
+    }
+
+    /// The result of a succeeded job; a conflict for a job that has none (yet).
+    pub async fn result(&self, id: i64) -> Result<Value, StoreError> {
+        let job = self.job(id).await?;
+        let text: Option<String> =
+            sqlx::query_scalar("SELECT result FROM results WHERE job_id = ?")
+                .bind(id)
+                .fetch_optional(&self.pool)
+                .await?;
+        match text {
+            Some(t) => Ok(serde_json::from_str(&t).unwrap_or(Value::Null)),
+            None => Err(StoreError::Conflict(format!(
+                "job {id} is {} and has no result",
+                job.state.as_str()
+            ))),
+        }
+    }
+
+    /// Names of a job's artifacts.
+    pub async fn artifact_names(&self, id: i64) -> Result<Vec<String>, StoreError> {
+        Ok(
+            sqlx::query_scalar("SELECT name FROM artifacts WHERE job_id = ? ORDER BY name")
+                .bind(id)
+                .fetch_all(&self.pool)
+                .await?,
+        )
+    }
+
+    /// One artifact's bytes.
+    pub async fn artifact(&self, id: i64, name: &str) -> Result<Vec<u8>, StoreError> {
+        self.job(id).await?;
+        sqlx::query_scalar("SELECT content FROM artifacts WHERE job_id = ? AND name = ?")
+            .bind(id)
+            .bind(name)
+            .fetch_optional(&self.pool)
+            .await?
+            .ok_or_else(|| StoreError::NotFound(format!("artifact `{name}` of job {id}")))
+    }
+
+    /// Records (or refreshes) a worker.
+    pub async fn register_worker(&self, w: &WorkerInfo) -> Result<(), StoreError> {
+        let now = now_ms();
+        sqlx::query(
+            "INSERT INTO workers (id, host, pid, slots, metadata, first_seen, last_seen) VALUES (?, ?, ?, ?, ?, ?, ?) \
+             ON CONFLICT (id) DO UPDATE SET last_seen = excluded.last_seen, slots = excluded.slots",
+        )
+        .bind(&w.id)
+        .bind(&w.host)
+        .bind(w.pid)
+        .bind(w.slots)
+        .bind(w.metadata.to_string())
+        .bind(now)
+        .bind(now)
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    /// Returns expired leases to the queue (attempts left) or fails them (exhausted), each with an
+    /// event saying why. Returns how many it reaped.
+    pub async fn reap(&self) -> Result<usize, StoreError> {
+        let now = now_ms();
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let rows = sqlx::query(
+            "UPDATE jobs SET state = CASE WHEN attempts < max_attempts THEN 'queued' ELSE 'failed' END, \
+             error_kind = 'lease_lost', error = 'lease of worker ' || COALESCE(lease_owner, '?') || ' expired', \
+             lease_token = NULL, lease_expires_at = NULL, updated_at = ?1, \
+             finished_at = CASE WHEN attempts < max_attempts THEN NULL ELSE ?1 END \
+             WHERE state = 'running' AND lease_expires_at < ?1 RETURNING id, state, lease_owner, attempts, max_attempts",
+        )
+        .bind(now)
+        .fetch_all(&mut *tx)
+        .await?;
+        for r in &rows {
+            let (id, state): (i64, String) = (r.try_get("id")?, r.try_get("state")?);
+            let owner: Option<String> = r.try_get("lease_owner")?;
+            let (attempts, max): (i64, i64) = (r.try_get("attempts")?, r.try_get("max_attempts")?);
+            let reason = if state == "queued" {
+                format!("lease lost: expired (attempt {attempts} of {max}); queued again")
+            } else {
+                format!("lease lost: expired on the last attempt ({attempts} of {max})")
+            };
+            Self::event(
+                &mut tx,
+                id,
+                Some("running"),
+                &state,
+                &reason,
+                owner.as_deref(),
+            )
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(rows.len())
+    }
+
+    /// Leases the best queued job to `worker` for `lease_ms`, or `None` when nothing is queued.
+    pub async fn claim(&self, worker: &str, lease_ms: i64) -> Result<Option<Lease>, StoreError> {
+        self.reap().await?;
+        let (now, token) = (now_ms(), random_token());
+        let expires_at = now + lease_ms;
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let row = sqlx::query(
+            "UPDATE jobs SET state = 'running', lease_owner = ?, lease_token = ?, lease_expires_at = ?, \
+             attempts = attempts + 1, started_at = COALESCE(started_at, ?), updated_at = ?, progress = NULL \
+             WHERE id = (SELECT id FROM jobs WHERE state = 'queued' ORDER BY priority DESC, id LIMIT 1) \
+             RETURNING id, spec, attempts",
+        )
+        .bind(worker)
+        .bind(&token)
+        .bind(expires_at)
+        .bind(now)
+        .bind(now)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let Some(row) = row else {
+            tx.commit().await?;
+            return Ok(None);
+        };
+        let (job_id, attempt): (i64, i64) = (row.try_get("id")?, row.try_get("attempts")?);
+        let spec: String = row.try_get("spec")?;
+        Self::event(
+            &mut tx,
+            job_id,
+            Some("queued"),
+            "running",
+            &format!("claimed (attempt {attempt})"),
+            Some(worker),
+        )
+        .await?;
+        tx.commit().await?;
+        Ok(Some(Lease {
+            job_id,
+            token,
+            spec: serde_json::from_str(&spec).unwrap_or(Value::Null),
+            attempt,
+            expires_at,
+            lease_ms,
+        }))
+    }
+
+    /// Renews the lease of `token` and stores `progress`; tells the worker to go on, stop (cancelled)
+    /// or that the lease is lost.
+    pub async fn heartbeat(
+        &self,
+        token: &str,
+        progress: &Value,
+        lease_ms: i64,
+    ) -> Result<HeartbeatReply, StoreError> {
+        let now = now_ms();
+        let expires_at = now + lease_ms;
+        let renewed = sqlx::query(
+            "UPDATE jobs SET lease_expires_at = ?, progress = ?, updated_at = ? \
+             WHERE lease_token = ? AND state = 'running' AND lease_expires_at >= ?",
+        )
+        .bind(expires_at)
+        .bind(progress.to_string())
+        .bind(now)
+        .bind(token)
+        .bind(now)
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        if renewed == 1 {
+            return Ok(HeartbeatReply::Continue { expires_at });
+        }
+        let state: Option<String> =
+            sqlx::query_scalar("SELECT state FROM jobs WHERE lease_token = ?")
+                .bind(token)
+                .fetch_optional(&self.pool)
+                .await?;
+        Ok(match state.as_deref() {
+            Some("cancelled") => HeartbeatReply::Cancel,
+            Some("running") => HeartbeatReply::Lost {
+                reason: "the lease expired".into(),
+            },
+            Some(other) => HeartbeatReply::Lost {
+                reason: format!("the job is {other}"),
+            },
+            None => HeartbeatReply::Lost {
+                reason: "the lease expired or belongs to another worker now".into(),
+            },
+        })
+    }
+
+    /// Stores the result of the run holding `token` and marks the job succeeded. A stale token is
+    /// refused ([`StoreError::Fenced`]) and changes nothing; repeating a completion that already
+    /// went through (a retried upload) is accepted and changes nothing either.
+    pub async fn complete(
+        &self,
+        token: &str,
+        result: &Value,
+        artifacts: &[(String, Vec<u8>)],
+    ) -> Result<i64, StoreError> {
+        let now = now_ms();
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let row = sqlx::query(
+            "SELECT id, state, lease_owner, lease_expires_at FROM jobs WHERE lease_token = ?",
+        )
+        .bind(token)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let Some(row) = row else {
+            return Err(StoreError::Fenced(
+                "this lease expired and the job was handed to another worker".into(),
+            ));
+        };
+        let (id, state): (i64, String) = (row.try_get("id")?, row.try_get("state")?);
+        let owner: Option<String> = row.try_get("lease_owner")?;
+        let expires: Option<i64> = row.try_get("lease_expires_at")?;
+        match state.as_str() {
+            "succeeded" => return Ok(id),
+            "running" if expires.is_some_and(|e| e >= now) => {}
+            "running" => {
+                return Err(StoreError::Fenced(format!(
+                    "the lease of job {id} expired; it will be run again"
+                )));
+            }
+            other => {
+                return Err(StoreError::Fenced(format!("job {id} is {other}")));
+            }
+        }
+        sqlx::query(
+            "UPDATE jobs SET state = 'succeeded', finished_at = ?, updated_at = ?, lease_expires_at = NULL, \
+             error_kind = NULL, error = NULL WHERE id = ?",
+        )
+        .bind(now)
+        .bind(now)
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+        sqlx::query(
+            "INSERT INTO results (job_id, result, worker_id, created_at) VALUES (?, ?, ?, ?)",
+        )
+        .bind(id)
+        .bind(result.to_string())
+        .bind(owner.as_deref().unwrap_or("?"))
+        .bind(now)
+        .execute(&mut *tx)
+        .await?;
+        for (name, content) in artifacts {
+            sqlx::query(
+                "INSERT OR REPLACE INTO artifacts (job_id, name, content) VALUES (?, ?, ?)",
+            )
+            .bind(id)
+            .bind(name)
+            .bind(content)
+            .execute(&mut *tx)
+            .await?;
+        }
+        Self::event(
+            &mut tx,
+            id,
+            Some("running"),
+            "succeeded",
+            "result stored",
+            owner.as_deref(),
+        )
+        .await?;
+        tx.commit().await?;
+        Ok(id)
+    }
+
+    /// Records the failure of the run holding `token`: final → failed; retryable → queued while
+    /// attempts are left; shutdown → queued without counting the attempt.
+    pub async fn fail(
+        &self,
+        token: &str,
+        kind: FailureKind,
+        message: &str,
+    ) -> Result<JobState, StoreError> {
+        let now = now_ms();
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let row = sqlx::query(
+            "SELECT id, state, attempts, max_attempts, lease_owner, lease_expires_at FROM jobs WHERE lease_token = ?",
+        )
+        .bind(token)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let Some(row) = row else {
+            return Err(StoreError::Fenced(
+                "this lease expired and the job was handed to another worker".into(),
+            ));
+        };
+        let (id, state): (i64, String) = (row.try_get("id")?, row.try_get("state")?);
+        if state != "running" {
+            return Err(StoreError::Fenced(format!("job {id} is {state}")));
+        }
+        let expires: Option<i64> = row.try_get("lease_expires_at")?;
+        if expires.is_none_or(|e| e < now) {
+            return Err(StoreError::Fenced(format!(
+                "the lease of job {id} expired; it will be run again"
+            )));
+        }
+        let (attempts, max): (i64, i64) = (row.try_get("attempts")?, row.try_get("max_attempts")?);
+        let owner: Option<String> = row.try_get("lease_owner")?;
+        let (next, attempts, label) = match kind {
+            FailureKind::Final => (JobState::Failed, attempts, "final"),
+            FailureKind::Retryable if attempts < max => (JobState::Queued, attempts, "retryable"),
+            FailureKind::Retryable => (JobState::Failed, attempts, "retryable"),
+            FailureKind::Shutdown => (JobState::Queued, (attempts - 1).max(0), "shutdown"),
+        };
+        sqlx::query(
+            "UPDATE jobs SET state = ?, attempts = ?, error_kind = ?, error = ?, lease_token = NULL, \
+             lease_expires_at = NULL, updated_at = ?, finished_at = ? WHERE id = ?",
+        )
+        .bind(next.as_str())
+        .bind(attempts)
+        .bind(label)
+        .bind(message)
+        .bind(now)
+        .bind(next.is_finished().then_some(now))
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+        let reason = match kind {
+            FailureKind::Shutdown => format!("handed back by a worker shutting down: {message}"),
+            _ => format!("{label} failure: {message}"),
+        };
+        Self::event(
+            &mut tx,
+            id,
+            Some("running"),
+            next.as_str(),
+            &reason,
+            owner.as_deref(),
+        )
+        .await?;
+        tx.commit().await?;
+        Ok(next)
+    }
+
+    /// Cancels a queued or running job (a running job's worker learns it at its next heartbeat).
+    pub async fn cancel(&self, id: i64, reason: &str) -> Result<Job, StoreError> {
+        let now = now_ms();
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let state: Option<String> = sqlx::query_scalar("SELECT state FROM jobs WHERE id = ?")
+            .bind(id)
+            .fetch_optional(&mut *tx)
+            .await?;
+        let state = state.ok_or_else(|| StoreError::NotFound(format!("job {id}")))?;
+        if state != "queued" && state != "running" {
+            return Err(StoreError::Conflict(format!(
+                "job {id} is {state}: only queued and running jobs can be cancelled"
+            )));
+        }
+        sqlx::query(
+            "UPDATE jobs SET state = 'cancelled', finished_at = ?, updated_at = ?, lease_expires_at = NULL, \
+             error_kind = 'cancelled', error = ? WHERE id = ?",
+        )
+        .bind(now)
+        .bind(now)
+        .bind(reason)
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+        Self::event(&mut tx, id, Some(&state), "cancelled", reason, None).await?;
+        tx.commit().await?;
+        self.job(id).await
+    }
+
+    /// Puts failed and cancelled jobs of a sweep back in the queue (history kept, attempts reset).
+    pub async fn retry_sweep(&self, sweep: i64) -> Result<usize, StoreError> {
+        self.sweep(sweep).await?;
+        let now = now_ms();
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let rows = sqlx::query(
+            "UPDATE jobs SET state = 'queued', attempts = 0, lease_token = NULL, lease_owner = NULL, \
+             lease_expires_at = NULL, finished_at = NULL, updated_at = ? \
+             WHERE sweep_id = ? AND state IN ('failed', 'cancelled') RETURNING id, error_kind",
+        )
+        .bind(now)
+        .bind(sweep)
+        .fetch_all(&mut *tx)
+        .await?;
+        for r in &rows {
+            let id: i64 = r.try_get("id")?;
+            let was: Option<String> = r.try_get("error_kind")?;
+            let from = if was.as_deref() == Some("cancelled") {
+                "cancelled"
+            } else {
+                "failed"
+            };
+            Self::event(&mut tx, id, Some(from), "queued", "sweep retried", None).await?;
+        }
+        tx.commit().await?;
+        Ok(rows.len())
+    }
+
+    /// Cancels every queued and running job of a sweep.
+    pub async fn cancel_sweep(&self, sweep: i64) -> Result<usize, StoreError> {
+        self.sweep(sweep).await?;
+        let ids: Vec<i64> = sqlx::query_scalar(
+            "SELECT id FROM jobs WHERE sweep_id = ? AND state IN ('queued', 'running') ORDER BY id",
+        )
+        .bind(sweep)
+        .fetch_all(&self.pool)
+        .await?;
+        let mut n = 0;
+        for id in ids {
+            // A job may finish in between: that is not an error of the sweep's cancel.
+            if self.cancel(id, "sweep cancelled").await.is_ok() {
+                n += 1;
+            }
+        }
+        Ok(n)
+    }
+
+    /// A sweep with its counts.
+    pub async fn sweep(&self, id: i64) -> Result<Sweep, StoreError> {
+        let row =
+            sqlx::query("SELECT id, name, base_spec, grid, created_at FROM sweeps WHERE id = ?")
+                .bind(id)
+                .fetch_optional(&self.pool)
+                .await?
+                .ok_or_else(|| StoreError::NotFound(format!("sweep {id}")))?;
+        self.sweep_from_row(&row).await
+    }
+
+    async fn sweep_from_row(&self, row: &sqlx::sqlite::SqliteRow) -> Result<Sweep, StoreError> {
+        let id: i64 = row.try_get("id")?;
+        let mut counts: std::collections::BTreeMap<String, i64> = JobState::ALL
+            .iter()
+            .map(|s| (s.as_str().to_string(), 0))
+            .collect();
+        let rows =
+            sqlx::query("SELECT state, COUNT(*) AS n FROM jobs WHERE sweep_id = ? GROUP BY state")
+                .bind(id)
+                .fetch_all(&self.pool)
+                .await?;
+        for r in rows {
+            counts.insert(r.try_get("state")?, r.try_get("n")?);
+        }
+        let total: i64 = counts.values().sum();
+        let done = counts["succeeded"] + counts["failed"] + counts["cancelled"];
+        let parse = |s: String| serde_json::from_str(&s).unwrap_or(Value::Null);
+        Ok(Sweep {
+            id,
+            name: row.try_get("name")?,
+            base_spec: parse(row.try_get("base_spec")?),
+            grid: parse(row.try_get("grid")?),
+            created_at: row.try_get("created_at")?,
+            counts,
+            total,
+            fraction_done: if total > 0 {
+                done as f64 / total as f64
+            } else {
+                1.0
+            },
+        })
+    }
+
+    /// Sweeps, newest first.
+    pub async fn sweeps(&self, limit: i64) -> Result<Vec<Sweep>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT id, name, base_spec, grid, created_at FROM sweeps ORDER BY id DESC LIMIT ?",
+        )
+        .bind(limit)
+        .fetch_all(&self.pool)
+        .await?;
+        let mut out = Vec::with_capacity(rows.len());
+        for r in &rows {
+            out.push(self.sweep_from_row(r).await?);
+        }
+        Ok(out)
+    }
+
+    /// Every job of a sweep with its result when it has one.
+    pub async fn sweep_results(&self, id: i64) -> Result<Vec<(Job, Option<Value>)>, StoreError> {
+        self.sweep(id).await?;
+        let rows = sqlx::query(&format!(
+            "SELECT {JOB_COLUMNS}, (SELECT result FROM results WHERE job_id = jobs.id) AS result \
+             FROM jobs WHERE sweep_id = ? ORDER BY id"
+        ))
+        .bind(id)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                let result: Option<String> = r.try_get("result")?;
+                Ok((
+                    job_from_row(r)?,
+                    result.and_then(|t| serde_json::from_str(&t).ok()),
+                ))
+            })
+            .collect()
+    }
+
+    /// Jobs by state (for metrics).
+    pub async fn counts(&self) -> Result<Vec<(String, i64)>, StoreError> {
+        let rows =
+            sqlx::query("SELECT state, COUNT(*) AS n FROM jobs GROUP BY state ORDER BY state")
+                .fetch_all(&self.pool)
+                .await?;
+        rows.iter()
+            .map(|r| Ok((r.try_get("state")?, r.try_get("n")?)))
+            .collect()
+    }
+
+    /// Rows in the results table (tests and metrics).
+    pub async fn result_count(&self) -> Result<i64, StoreError> {
+        Ok(sqlx::query_scalar("SELECT COUNT(*) FROM results")
+            .fetch_one(&self.pool)
+            .await?)
+    }
+}
