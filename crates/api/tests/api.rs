@@ -1,0 +1,482 @@
+//! Every route through `app(state)`, without a socket: successes, each error status, roles, and a
+//! table of bad inputs that must leave the database unchanged.
+
+use axum::body::{Body, to_bytes};
+use axum::http::{Request, StatusCode};
+use overtop_api::config::{Config, Role, TokenConfig, hash_secret};
+use overtop_api::server::{AppState, ROUTES, app};
+use overtop_runner::store::Store;
+use serde_json::{Value, json};
+use tower::ServiceExt;
+
+async fn state(name: &str, tokens: bool) -> AppState {
+    let dir = std::env::temp_dir().join(format!("overtop-api-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let store = Store::open(&dir.join("q.db")).await.unwrap();
+    let mut config = Config::default();
+    config.limits.body_bytes = 64 * 1024;
+    config.limits.sweep_jobs = 50;
+    if tokens {
+        for (name, role) in [
+            ("alice", Role::Submit),
+            ("bob", Role::Work),
+            ("root", Role::Admin),
+        ] {
+            config.tokens.push(TokenConfig {
+                name: name.into(),
+                sha256: hash_secret(&format!("{name}-secret")),
+                roles: vec![role],
+            });
+        }
+    }
+    AppState::new(store, config, &[])
+}
+
+async fn call(
+    s: &AppState,
+    method: &str,
+    uri: &str,
+    token: Option<&str>,
+    body: Option<Body>,
+    ctype: Option<&str>,
+) -> (StatusCode, Value, Vec<u8>) {
+    let mut r = Request::builder().method(method).uri(uri);
+    if let Some(t) = token {
+        r = r.header("authorization", format!("Bearer {t}-secret"));
+    }
+    if let Some(c) = ctype {
+        r = r.header("content-type", c);
+    }
+    let response = app(s.clone())
+        .oneshot(r.body(body.unwrap_or_else(Body::empty)).unwrap())
+        .await
+        .unwrap();
+    let status = response.status();
+    let bytes = to_bytes(response.into_body(), 1 << 26)
+        .await
+        .unwrap()
+        .to_vec();
+    let v = serde_json::from_slice(&bytes).unwrap_or(Value::Null);
+    (status, v, bytes)
+}
+
+async fn post(s: &AppState, uri: &str, token: Option<&str>, v: &Value) -> (StatusCode, Value) {
+    let (st, v, _) = call(
+        s,
+        "POST",
+        uri,
+        token,
+        Some(Body::from(v.to_string())),
+        Some("application/json"),
+    )
+    .await;
+    (st, v)
+}
+
+const SPEC: &str = r#"{"wave": {"case": 8}, "breakwater": {"kind": "reflective", "toe_depth": 0.05}, "solver": {"end_time": 0.05}}"#;
+
+fn worker(id: &str) -> Value {
+    json!({"worker": {"id": id, "host": "h", "pid": 1, "slots": 1, "metadata": {}}, "wait_seconds": 0})
+}
+
+#[tokio::test]
+async fn job_lifecycle_through_every_route() {
+    let s = state("lifecycle", false).await;
+    let spec: Value = serde_json::from_str(SPEC).unwrap();
+    let (st, v) = post(&s, "/api/v1/jobs", None, &spec).await;
+    assert_eq!(st, StatusCode::CREATED, "{v}");
+    assert_eq!(v["cache"], "miss");
+    let id = v["job"]["id"].as_i64().unwrap();
+    let (st, v, _) = call(
+        &s,
+        "GET",
+        &format!("/api/v1/jobs/{id}/result"),
+        None,
+        None,
+        None,
+    )
+    .await;
+    assert_eq!(
+        (st, v["error"]["code"].as_str()),
+        (StatusCode::CONFLICT, Some("conflict"))
+    );
+    // A worker claims, heartbeats and completes.
+    let (st, lease) = post(&s, "/api/v1/leases", None, &worker("w1")).await;
+    assert_eq!(st, StatusCode::OK, "{lease}");
+    let token = lease["token"].as_str().unwrap().to_string();
+    let (st, _) = post(&s, "/api/v1/leases", None, &worker("w2")).await;
+    assert_eq!(st, StatusCode::NO_CONTENT);
+    let progress = json!({"progress": {"time": 0.02, "end_time": 0.05, "fraction": 0.4, "steps": 10, "wall_seconds": 0.1, "eta_seconds": 0.15}});
+    let (st, v) = post(
+        &s,
+        &format!("/api/v1/leases/{token}/heartbeat"),
+        None,
+        &progress,
+    )
+    .await;
+    assert_eq!(
+        (st, v["status"].as_str()),
+        (StatusCode::OK, Some("continue"))
+    );
+    let (_, v, _) = call(&s, "GET", &format!("/api/v1/jobs/{id}"), None, None, None).await;
+    assert_eq!(v["job"]["state"], "running");
+    assert_eq!(v["job"]["progress"]["fraction"], 0.4);
+    let done =
+        json!({"result": {"overtopping": {"B": 4}}, "artifacts": {"series.csv": "dCxCCjAsMAo="}});
+    let (st, v, _) = call(
+        &s,
+        "PUT",
+        &format!("/api/v1/leases/{token}/result"),
+        None,
+        Some(Body::from(done.to_string())),
+        Some("application/json"),
+    )
+    .await;
+    assert_eq!(st, StatusCode::OK, "{v}");
+    let (st, v, _) = call(
+        &s,
+        "GET",
+        &format!("/api/v1/jobs/{id}/result"),
+        None,
+        None,
+        None,
+    )
+    .await;
+    assert_eq!(
+        (st, v["overtopping"]["B"].as_i64()),
+        (StatusCode::OK, Some(4))
+    );
+    let (_, v, _) = call(
+        &s,
+        "GET",
+        &format!("/api/v1/jobs/{id}/artifacts"),
+        None,
+        None,
+        None,
+    )
+    .await;
+    assert_eq!(v["artifacts"], json!(["series.csv"]));
+    let (st, _, bytes) = call(
+        &s,
+        "GET",
+        &format!("/api/v1/jobs/{id}/artifacts/series.csv"),
+        None,
+        None,
+        None,
+    )
+    .await;
+    assert_eq!(
+        (st, bytes.as_slice()),
+        (StatusCode::OK, b"t,B\n0,0\n".as_slice())
+    );
+    let (_, v, _) = call(
+        &s,
+        "GET",
+        &format!("/api/v1/jobs/{id}/events"),
+        None,
+        None,
+        None,
+    )
+    .await;
+    assert_eq!(v["events"].as_array().unwrap().len(), 3);
+    // Cache hit, then a forced new run.
+    let (st, v) = post(&s, "/api/v1/jobs", None, &spec).await;
+    assert_eq!(
+        (
+            st,
+            v["cache"].as_str(),
+            v["result"]["overtopping"]["B"].as_i64()
+        ),
+        (StatusCode::OK, Some("hit"), Some(4))
+    );
+    let mut forced = spec.clone();
+    forced["cache"] = json!(false);
+    let (st, v) = post(&s, "/api/v1/jobs", None, &forced).await;
+    assert_eq!(st, StatusCode::CREATED);
+    let second = v["job"]["id"].as_i64().unwrap();
+    let (st, v) = post(
+        &s,
+        &format!("/api/v1/jobs/{second}/cancel"),
+        None,
+        &json!({}),
+    )
+    .await;
+    assert_eq!(
+        (st, v["job"]["state"].as_str()),
+        (StatusCode::OK, Some("cancelled"))
+    );
+    let (st, v) = post(&s, &format!("/api/v1/jobs/{id}/cancel"), None, &json!({})).await;
+    assert_eq!(
+        (st, v["error"]["code"].as_str()),
+        (StatusCode::CONFLICT, Some("conflict"))
+    );
+    // Listing with a filter and cursor pagination.
+    let (_, v, _) = call(&s, "GET", "/api/v1/jobs?limit=1", None, None, None).await;
+    assert_eq!(v["jobs"].as_array().unwrap().len(), 1);
+    let cursor = v["next_cursor"].as_i64().unwrap();
+    let (_, v, _) = call(
+        &s,
+        "GET",
+        &format!("/api/v1/jobs?after={cursor}&state=cancelled"),
+        None,
+        None,
+        None,
+    )
+    .await;
+    assert_eq!(v["jobs"][0]["id"].as_i64(), Some(second));
+    // A stale token gets a clear refusal.
+    let (st, v, _) = call(
+        &s,
+        "PUT",
+        &format!("/api/v1/leases/{token}x/result"),
+        None,
+        Some(Body::from(done.to_string())),
+        Some("application/json"),
+    )
+    .await;
+    assert_eq!(
+        (st, v["error"]["code"].as_str()),
+        (StatusCode::CONFLICT, Some("lease_lost"))
+    );
+    // Health, readiness, metrics and the OpenAPI document.
+    for uri in ["/healthz", "/readyz", "/metrics", "/api/v1/openapi.json"] {
+        let (st, _, _) = call(&s, "GET", uri, None, None, None).await;
+        assert_eq!(st, StatusCode::OK, "{uri}");
+    }
+    let (_, _, metrics) = call(&s, "GET", "/metrics", None, None, None).await;
+    let metrics = String::from_utf8(metrics).unwrap();
+    assert!(
+        metrics.contains("overtop_jobs{state=\"succeeded\"} 1")
+            && metrics.contains("overtop_claims_total 1"),
+        "{metrics}"
+    );
+}
+
+#[tokio::test]
+async fn every_documented_route_is_served() {
+    let s = state("routes", false).await;
+    let (_, doc, _) = call(&s, "GET", "/api/v1/openapi.json", None, None, None).await;
+    for (method, path, _, _) in ROUTES {
+        assert!(
+            doc["paths"][path][method].is_object(),
+            "{method} {path} missing from the document"
+        );
+        let uri = path
+            .replace("{id}", "1")
+            .replace("{token}", "t")
+            .replace("{name}", "series.csv");
+        let (st, v, _) = call(
+            &s,
+            &method.to_uppercase(),
+            &uri,
+            None,
+            Some(Body::from("{}")),
+            Some("application/json"),
+        )
+        .await;
+        assert!(
+            st != StatusCode::METHOD_NOT_ALLOWED
+                && !(st == StatusCode::NOT_FOUND && v["error"]["message"] == "no such route"),
+            "{method} {uri}: {st} {v}"
+        );
+    }
+}
+
+#[tokio::test]
+async fn sweeps_expand_validate_and_report_csv() {
+    let s = state("sweeps", false).await;
+    let body = json!({"name": "fig7", "base": serde_json::from_str::<Value>(SPEC).unwrap(),
+        "grid": {"breakwater.toe_depth": [0.0, 0.05, 0.1], "breakwater.kind": ["reflective", "transmissive"]}});
+    let (st, v) = post(&s, "/api/v1/sweeps", None, &body).await;
+    assert_eq!(
+        (st, v["jobs"].as_i64()),
+        (StatusCode::CREATED, Some(6)),
+        "{v}"
+    );
+    let sweep = v["sweep"]["id"].as_i64().unwrap();
+    let (_, v, _) = call(
+        &s,
+        "GET",
+        &format!("/api/v1/sweeps/{sweep}"),
+        None,
+        None,
+        None,
+    )
+    .await;
+    assert_eq!(v["sweep"]["counts"]["queued"], 6);
+    let (_, csv, _) = call(
+        &s,
+        "GET",
+        &format!("/api/v1/sweeps/{sweep}/results.csv"),
+        None,
+        None,
+        None,
+    )
+    .await;
+    assert!(csv.is_null());
+    let (_, _, csv) = call(
+        &s,
+        "GET",
+        &format!("/api/v1/sweeps/{sweep}/results.csv"),
+        None,
+        None,
+        None,
+    )
+    .await;
+    let csv = String::from_utf8(csv).unwrap();
+    assert!(
+        csv.starts_with("job_id,breakwater.kind,breakwater.toe_depth,B,d,Q,Q_over_HL"),
+        "{csv}"
+    );
+    assert_eq!(csv.lines().count(), 7);
+    // One invalid point rejects the whole sweep: nothing stored.
+    let mut bad = body.clone();
+    bad["grid"]["breakwater.toe_depth"] = json!([0.0, 0.5]);
+    let (st, v) = post(&s, "/api/v1/sweeps", None, &bad).await;
+    assert_eq!(
+        (st, v["error"]["field"].as_str()),
+        (
+            StatusCode::UNPROCESSABLE_ENTITY,
+            Some("breakwater.toe_depth")
+        ),
+        "{v}"
+    );
+    let mut huge = body.clone();
+    huge["grid"]["wave.case"] = json!([1, 2, 3, 4, 5, 6, 7, 8, 1, 2]);
+    let (st, v) = post(&s, "/api/v1/sweeps", None, &huge).await;
+    assert!(
+        st == StatusCode::UNPROCESSABLE_ENTITY
+            && v["error"]["message"]
+                .as_str()
+                .unwrap()
+                .contains("cap of 50"),
+        "{v}"
+    );
+    let (_, v, _) = call(&s, "GET", "/api/v1/sweeps", None, None, None).await;
+    assert_eq!(v["sweeps"].as_array().unwrap().len(), 1);
+    let (st, v) = post(
+        &s,
+        &format!("/api/v1/sweeps/{sweep}/cancel"),
+        None,
+        &json!({}),
+    )
+    .await;
+    assert_eq!((st, v["cancelled"].as_i64()), (StatusCode::OK, Some(6)));
+    let (st, v) = post(
+        &s,
+        &format!("/api/v1/sweeps/{sweep}/retry"),
+        None,
+        &json!({}),
+    )
+    .await;
+    assert_eq!((st, v["requeued"].as_i64()), (StatusCode::OK, Some(6)));
+    let (_, v, _) = call(
+        &s,
+        "GET",
+        &format!("/api/v1/sweeps/{sweep}/results"),
+        None,
+        None,
+        None,
+    )
+    .await;
+    assert_eq!(v["results"].as_array().unwrap().len(), 6);
+}
+
+#[tokio::test]
+async fn roles_and_tokens() {
+    let s = state("auth", true).await;
+    let spec: Value = serde_json::from_str(SPEC).unwrap();
+    let (st, v) = post(&s, "/api/v1/jobs", None, &spec).await;
+    assert_eq!(
+        (st, v["error"]["code"].as_str()),
+        (StatusCode::UNAUTHORIZED, Some("unauthorized"))
+    );
+    let (st, _) = post(&s, "/api/v1/jobs", Some("mallory"), &spec).await;
+    assert_eq!(st, StatusCode::UNAUTHORIZED);
+    let (st, v) = post(&s, "/api/v1/jobs", Some("bob"), &spec).await;
+    assert_eq!(
+        (st, v["error"]["code"].as_str()),
+        (StatusCode::FORBIDDEN, Some("forbidden")),
+        "a worker token cannot submit"
+    );
+    let (st, _) = post(&s, "/api/v1/jobs", Some("alice"), &spec).await;
+    assert_eq!(st, StatusCode::CREATED);
+    let (st, _) = post(&s, "/api/v1/leases", Some("alice"), &worker("w")).await;
+    assert_eq!(st, StatusCode::FORBIDDEN, "a submit token cannot claim");
+    let (st, _) = post(&s, "/api/v1/leases", Some("bob"), &worker("w")).await;
+    assert_eq!(st, StatusCode::OK);
+    let (st, _) = post(&s, "/api/v1/jobs/1/cancel", Some("root"), &json!({})).await;
+    assert_eq!(st, StatusCode::OK, "admin may do everything");
+    // Reading is open by default configuration.
+    let (st, _, _) = call(&s, "GET", "/api/v1/jobs/1", None, None, None).await;
+    assert_eq!(st, StatusCode::OK);
+}
+
+#[tokio::test]
+async fn bad_inputs_get_their_status_and_change_nothing() {
+    let s = state("bad", false).await;
+    let spec = SPEC.to_string();
+    let deep = format!("{}{}", "[".repeat(5000), "]".repeat(5000));
+    let ten_mb = format!(
+        "{{\"wave\": {{\"case\": 8}}, \"pad\": \"{}\"}}",
+        "x".repeat(10 << 20)
+    );
+    let cases: Vec<(&str, &str, Vec<u8>, Option<&str>, StatusCode, &str)> = vec![
+        ("POST", "/api/v1/jobs", b"{\"wave\": ".to_vec(), Some("application/json"), StatusCode::BAD_REQUEST, "malformed JSON"),
+        ("POST", "/api/v1/jobs", vec![0xff, 0xfe, b'{', b'}'], Some("application/json"), StatusCode::BAD_REQUEST, "UTF-8"),
+        ("POST", "/api/v1/jobs", spec.clone().into_bytes(), Some("text/plain"), StatusCode::UNSUPPORTED_MEDIA_TYPE, "Content-Type"),
+        ("POST", "/api/v1/jobs", spec.clone().into_bytes(), None, StatusCode::UNSUPPORTED_MEDIA_TYPE, "Content-Type"),
+        ("POST", "/api/v1/jobs", b"{\"wave\": {\"case\": \"8\"}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
+        ("POST", "/api/v1/jobs", b"{\"wave\": {\"amplitude\": \"NaN\", \"period\": 2}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
+        ("POST", "/api/v1/jobs", b"{\"wave\": {\"amplitude\": \"Infinity\", \"period\": 2}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
+        ("POST", "/api/v1/jobs", b"{\"wave\": {\"case\": 8}, \"colour\": 1}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "unknown field"),
+        ("POST", "/api/v1/jobs", b"{}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "wave.amplitude"),
+        ("POST", "/api/v1/jobs", b"[1, 2]".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "object"),
+        ("POST", "/api/v1/jobs", b"{\"wave\": {\"amplitude\": -0.1, \"period\": 2}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "wave.amplitude"),
+        ("POST", "/api/v1/jobs", b"{\"wave\": {\"case\": 8}, \"solver\": {\"particle_spacing\": 1e-9}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "solver.particle_spacing"),
+        ("POST", "/api/v1/jobs", b"{\"wave\": {\"case\": 8}, \"solver\": {\"end_time\": 1e300}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "solver.end_time"),
+        ("POST", "/api/v1/jobs", b"{\"wave\": {\"case\": 8}, \"breakwater\": {\"toe_depth\": 0.3}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "breakwater.toe_depth"),
+        ("POST", "/api/v1/jobs", b"{\"wave\": {\"case\": 8}, \"cache\": \"no\"}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "cache"),
+        ("POST", "/api/v1/jobs", deep.into_bytes(), Some("application/json"), StatusCode::BAD_REQUEST, "recursion limit"),
+        ("POST", "/api/v1/jobs", ten_mb.into_bytes(), Some("application/json"), StatusCode::PAYLOAD_TOO_LARGE, "limits.body_bytes"),
+        ("POST", "/api/v1/sweeps", b"{\"name\": \"x\", \"base\": {}, \"grid\": {\"wave.case\": 3}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
+        ("POST", "/api/v1/sweeps", b"{\"name\": \"x\", \"base\": {\"wave\": {\"case\": 8}}, \"grid\": {\"wave..case\": [1]}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "field path"),
+        ("GET", "/api/v1/jobs/12345", vec![], None, StatusCode::NOT_FOUND, "job 12345"),
+        ("GET", "/api/v1/jobs/abc", vec![], None, StatusCode::NOT_FOUND, "job abc"),
+        ("GET", "/api/v1/sweeps/7/results.csv", vec![], None, StatusCode::NOT_FOUND, "sweep 7"),
+        ("GET", "/api/v1/jobs?state=done", vec![], None, StatusCode::UNPROCESSABLE_ENTITY, "unknown state"),
+        ("GET", "/api/v1/jobs?limit=0", vec![], None, StatusCode::UNPROCESSABLE_ENTITY, "limit"),
+        ("GET", "/api/v2/jobs", vec![], None, StatusCode::NOT_FOUND, "no such route"),
+        ("DELETE", "/api/v1/jobs", vec![], None, StatusCode::METHOD_NOT_ALLOWED, "method"),
+        ("PUT", "/api/v1/jobs/1/cancel", vec![], None, StatusCode::METHOD_NOT_ALLOWED, "method"),
+        ("POST", "/api/v1/leases", b"{\"worker\": {\"id\": 1}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
+        ("POST", "/api/v1/leases/nope/heartbeat", b"{\"progress\": {}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "missing field"),
+    ];
+    let before = s.store.counts().await.unwrap();
+    for (method, uri, body, ctype, status, needle) in cases {
+        let (st, v, raw) = call(&s, method, uri, None, Some(Body::from(body)), ctype).await;
+        let message = v["error"]["message"]
+            .as_str()
+            .unwrap_or_default()
+            .to_string()
+            + " "
+            + v["error"]["field"].as_str().unwrap_or_default();
+        assert_eq!(
+            st,
+            status,
+            "{method} {uri}: {}",
+            String::from_utf8_lossy(&raw[..raw.len().min(300)])
+        );
+        assert!(
+            message.contains(needle),
+            "{method} {uri}: `{message}` lacks `{needle}`"
+        );
+        assert!(v["error"]["code"].is_string());
+    }
+    assert_eq!(
+        s.store.counts().await.unwrap(),
+        before,
+        "a refused request stored something"
+    );
+    assert!(before.is_empty());
+}

@@ -1,0 +1,290 @@
+//! The SQLite store on real files: lifecycle, fencing, expiry, failure kinds, cancel, sweeps, cache
+//! and concurrent claims.
+
+use std::collections::HashSet;
+use std::sync::Arc;
+
+use overtop_runner::spec::RunSpec;
+use overtop_runner::store::{
+    FailureKind, HeartbeatReply, JobState, NewJob, Store, StoreError, Submitted,
+};
+use serde_json::json;
+
+async fn store(name: &str) -> Store {
+    let dir = std::env::temp_dir().join(format!("overtop-store-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    Store::open(&dir.join("queue.db")).await.unwrap()
+}
+
+fn job(end_time: f64) -> NewJob {
+    let spec = RunSpec::from_value(json!({"wave": {"case": 8}, "solver": {"end_time": end_time}}))
+        .unwrap();
+    NewJob {
+        spec,
+        parameters: json!({}),
+        priority: 0,
+        max_attempts: 2,
+    }
+}
+
+fn id_of(s: Submitted) -> i64 {
+    match s {
+        Submitted::Queued(j) | Submitted::CacheHit(j) => j.id,
+    }
+}
+
+#[tokio::test]
+async fn lifecycle_with_results_written_once_and_cache() {
+    let s = store("lifecycle").await;
+    let id = id_of(s.submit(job(0.1), true).await.unwrap());
+    let lease = s.claim("w1", 10_000).await.unwrap().unwrap();
+    assert_eq!((lease.job_id, lease.attempt), (id, 1));
+    assert!(
+        s.claim("w2", 10_000).await.unwrap().is_none(),
+        "one job, one lease"
+    );
+    let reply = s
+        .heartbeat(&lease.token, &json!({"fraction": 0.5}), 10_000)
+        .await
+        .unwrap();
+    assert!(matches!(reply, HeartbeatReply::Continue { .. }));
+    assert_eq!(
+        s.job(id).await.unwrap().progress,
+        Some(json!({"fraction": 0.5}))
+    );
+    assert!(matches!(s.result(id).await, Err(StoreError::Conflict(_))));
+    s.complete(
+        &lease.token,
+        &json!({"overtopping": {"B": 3}}),
+        &[("series.csv".into(), b"t\n".to_vec())],
+    )
+    .await
+    .unwrap();
+    // A repeated upload (the reply was lost) is accepted and changes nothing.
+    s.complete(&lease.token, &json!({"overtopping": {"B": 999}}), &[])
+        .await
+        .unwrap();
+    assert_eq!(
+        s.result(id).await.unwrap(),
+        json!({"overtopping": {"B": 3}})
+    );
+    assert_eq!(s.result_count().await.unwrap(), 1);
+    assert_eq!(s.artifact(id, "series.csv").await.unwrap(), b"t\n");
+    // The same spec is a cache hit; with the cache off it is a new job.
+    assert!(
+        matches!(s.submit(job(0.1), true).await.unwrap(), Submitted::CacheHit(j) if j.id == id)
+    );
+    assert!(matches!(s.submit(job(0.1), false).await.unwrap(), Submitted::Queued(j) if j.id != id));
+    let states: Vec<String> = s
+        .events(id)
+        .await
+        .unwrap()
+        .into_iter()
+        .map(|e| e.to_state)
+        .collect();
+    assert_eq!(states, ["queued", "running", "succeeded"]);
+}
+
+#[tokio::test]
+async fn an_expired_lease_is_fenced_and_the_job_runs_again() {
+    let s = store("fencing").await;
+    let id = id_of(s.submit(job(0.2), true).await.unwrap());
+    let stale = s.claim("w1", 50).await.unwrap().unwrap();
+    tokio::time::sleep(std::time::Duration::from_millis(80)).await;
+    // Expired but not reaped yet: already refused, and nothing changes.
+    let err = s
+        .complete(&stale.token, &json!({"x": 1}), &[])
+        .await
+        .unwrap_err();
+    assert!(
+        matches!(err, StoreError::Fenced(ref m) if m.contains("expired")),
+        "{err}"
+    );
+    assert!(matches!(
+        s.heartbeat(&stale.token, &json!({}), 50).await.unwrap(),
+        HeartbeatReply::Lost { .. }
+    ));
+    // The next claim reaps it and hands it to another worker.
+    let fresh = s.claim("w2", 10_000).await.unwrap().unwrap();
+    assert_eq!((fresh.job_id, fresh.attempt), (id, 2));
+    let err = s
+        .complete(&stale.token, &json!({"x": 1}), &[])
+        .await
+        .unwrap_err();
+    assert!(matches!(err, StoreError::Fenced(_)), "{err}");
+    assert!(matches!(
+        s.fail(&stale.token, FailureKind::Final, "late").await,
+        Err(StoreError::Fenced(_))
+    ));
+    assert_eq!(s.result_count().await.unwrap(), 0);
+    s.complete(&fresh.token, &json!({"x": 2}), &[])
+        .await
+        .unwrap();
+    assert_eq!(s.result(id).await.unwrap(), json!({"x": 2}));
+    let events = s.events(id).await.unwrap();
+    assert!(
+        events
+            .iter()
+            .any(|e| e.reason.contains("lease lost") && e.worker_id.as_deref() == Some("w1"))
+    );
+}
+
+#[tokio::test]
+async fn failure_kinds_and_exhausted_attempts() {
+    let s = store("failures").await;
+    // Final: no retry.
+    let a = id_of(s.submit(job(0.3), true).await.unwrap());
+    let l = s.claim("w", 10_000).await.unwrap().unwrap();
+    assert_eq!(
+        s.fail(&l.token, FailureKind::Final, "bad input")
+            .await
+            .unwrap(),
+        JobState::Failed
+    );
+    assert_eq!(s.job(a).await.unwrap().error_kind.as_deref(), Some("final"));
+    // Retryable: back to the queue while attempts are left (max 2), then failed.
+    let b = id_of(s.submit(job(0.4), true).await.unwrap());
+    let l = s.claim("w", 10_000).await.unwrap().unwrap();
+    assert_eq!(
+        s.fail(&l.token, FailureKind::Retryable, "crash")
+            .await
+            .unwrap(),
+        JobState::Queued
+    );
+    let l = s.claim("w", 10_000).await.unwrap().unwrap();
+    assert_eq!(l.attempt, 2);
+    assert_eq!(
+        s.fail(&l.token, FailureKind::Retryable, "crash")
+            .await
+            .unwrap(),
+        JobState::Failed
+    );
+    assert_eq!(s.job(b).await.unwrap().state, JobState::Failed);
+    // Shutdown hands back without using an attempt.
+    let c = id_of(s.submit(job(0.5), true).await.unwrap());
+    for _ in 0..3 {
+        let l = s.claim("w", 10_000).await.unwrap().unwrap();
+        assert_eq!(l.job_id, c);
+        assert_eq!(
+            s.fail(&l.token, FailureKind::Shutdown, "SIGTERM")
+                .await
+                .unwrap(),
+            JobState::Queued
+        );
+    }
+    assert_eq!(s.job(c).await.unwrap().attempts, 0);
+    // Expiry on the last attempt fails the job.
+    let d = id_of(s.submit(job(0.6), false).await.unwrap());
+    s.cancel(c, "not needed").await.unwrap();
+    for attempt in 1..=2 {
+        let l = s.claim("w", 1).await.unwrap().unwrap();
+        assert_eq!((l.job_id, l.attempt), (d, attempt));
+        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+    }
+    s.reap().await.unwrap();
+    let j = s.job(d).await.unwrap();
+    assert_eq!(
+        (j.state, j.error_kind.as_deref()),
+        (JobState::Failed, Some("lease_lost"))
+    );
+}
+
+#[tokio::test]
+async fn cancel_queued_and_running_jobs() {
+    let s = store("cancel").await;
+    let queued = id_of(s.submit(job(0.7), true).await.unwrap());
+    let running = id_of(s.submit(job(0.8), true).await.unwrap());
+    s.cancel(queued, "user").await.unwrap();
+    let l = s.claim("w", 10_000).await.unwrap().unwrap();
+    assert_eq!(l.job_id, running, "a cancelled job is never claimed");
+    s.cancel(running, "user").await.unwrap();
+    assert_eq!(
+        s.heartbeat(&l.token, &json!({}), 10_000).await.unwrap(),
+        HeartbeatReply::Cancel
+    );
+    assert!(matches!(
+        s.complete(&l.token, &json!({}), &[]).await,
+        Err(StoreError::Fenced(_))
+    ));
+    assert!(matches!(
+        s.cancel(running, "again").await,
+        Err(StoreError::Conflict(_))
+    ));
+    assert!(matches!(
+        s.cancel(999, "none").await,
+        Err(StoreError::NotFound(_))
+    ));
+    assert_eq!(s.job(running).await.unwrap().state, JobState::Cancelled);
+}
+
+#[tokio::test]
+async fn sweeps_retry_and_resume_from_the_cache() {
+    let s = store("sweeps").await;
+    let jobs = vec![job(0.11), job(0.12), job(0.13)];
+    let (sweep, hits) = s
+        .create_sweep("t", &json!({}), &json!({"x": [1, 2, 3]}), &jobs, true)
+        .await
+        .unwrap();
+    assert_eq!(hits, 0);
+    let l1 = s.claim("w", 10_000).await.unwrap().unwrap();
+    s.complete(&l1.token, &json!({"r": 1}), &[]).await.unwrap();
+    let l2 = s.claim("w", 10_000).await.unwrap().unwrap();
+    s.fail(&l2.token, FailureKind::Final, "no").await.unwrap();
+    assert_eq!(s.cancel_sweep(sweep).await.unwrap(), 1);
+    let view = s.sweep(sweep).await.unwrap();
+    assert_eq!(
+        (
+            view.counts["succeeded"],
+            view.counts["failed"],
+            view.counts["cancelled"]
+        ),
+        (1, 1, 1)
+    );
+    assert_eq!(view.fraction_done, 1.0);
+    assert_eq!(s.retry_sweep(sweep).await.unwrap(), 2);
+    assert_eq!(s.sweep(sweep).await.unwrap().counts["queued"], 2);
+    // The same sweep again: the finished point comes from the cache.
+    let (again, hits) = s
+        .create_sweep("t2", &json!({}), &json!({}), &jobs, true)
+        .await
+        .unwrap();
+    assert_eq!(hits, 1);
+    let rows = s.sweep_results(again).await.unwrap();
+    assert_eq!(rows.len(), 3);
+    assert_eq!(rows[0].1, Some(json!({"r": 1})));
+    assert!(
+        s.events(rows[0].0.id)
+            .await
+            .unwrap()
+            .iter()
+            .any(|e| e.reason.contains("cache hit"))
+    );
+}
+
+/// 8 concurrent claimers over 200 jobs: each job is leased once and completed once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn concurrent_claims_never_share_a_job() {
+    let s = store("concurrent").await;
+    let jobs: Vec<NewJob> = (0..200).map(|k| job(0.01 + k as f64 * 1e-4)).collect();
+    s.create_sweep("many", &json!({}), &json!({}), &jobs, false)
+        .await
+        .unwrap();
+    let seen = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let mut tasks = Vec::new();
+    for w in 0..8 {
+        let (s, seen) = (s.clone(), seen.clone());
+        tasks.push(tokio::spawn(async move {
+            while let Some(l) = s.claim(&format!("w{w}"), 60_000).await.unwrap() {
+                seen.lock().unwrap().push(l.job_id);
+                s.complete(&l.token, &json!({"by": w}), &[]).await.unwrap();
+            }
+        }));
+    }
+    for t in tasks {
+        t.await.unwrap();
+    }
+    let seen = seen.lock().unwrap();
+    assert_eq!(seen.len(), 200);
+    assert_eq!(seen.iter().collect::<HashSet<_>>().len(), 200);
+    assert_eq!(s.result_count().await.unwrap(), 200);
+}
