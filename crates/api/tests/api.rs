@@ -412,6 +412,9 @@ async fn roles_and_tokens() {
     assert_eq!(st, StatusCode::OK);
 }
 
+/// (method, uri, body, content type, expected status, text the message or field must contain).
+type BadInput = (&'static str, &'static str, Vec<u8>, Option<&'static str>, StatusCode, &'static str);
+
 #[tokio::test]
 async fn bad_inputs_get_their_status_and_change_nothing() {
     let s = state("bad", false).await;
@@ -421,7 +424,7 @@ async fn bad_inputs_get_their_status_and_change_nothing() {
         "{{\"wave\": {{\"case\": 8}}, \"pad\": \"{}\"}}",
         "x".repeat(10 << 20)
     );
-    let cases: Vec<(&str, &str, Vec<u8>, Option<&str>, StatusCode, &str)> = vec![
+    let cases: Vec<BadInput> = vec![
         ("POST", "/api/v1/jobs", b"{\"wave\": ".to_vec(), Some("application/json"), StatusCode::BAD_REQUEST, "malformed JSON"),
         ("POST", "/api/v1/jobs", vec![0xff, 0xfe, b'{', b'}'], Some("application/json"), StatusCode::BAD_REQUEST, "UTF-8"),
         ("POST", "/api/v1/jobs", spec.clone().into_bytes(), Some("text/plain"), StatusCode::UNSUPPORTED_MEDIA_TYPE, "Content-Type"),
