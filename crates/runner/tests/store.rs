@@ -283,7 +283,7 @@ async fn concurrent_claims_never_share_a_job() {
     for t in tasks {
         t.await.unwrap();
     }
-    let seen = seen.lock().unwrap();
+    let seen = seen.lock().unwrap().clone();
     assert_eq!(seen.len(), 200);
     assert_eq!(seen.iter().collect::<HashSet<_>>().len(), 200);
     assert_eq!(s.result_count().await.unwrap(), 200);
