@@ -119,7 +119,12 @@ impl Drop for Worker {
 }
 
 /// One blocking HTTP/1.1 request (`Connection: close`): returns (status, body).
-pub fn http(addr: &str, method: &str, path: &str, body: Option<&str>) -> std::io::Result<(u16, String)> {
+pub fn http(
+    addr: &str,
+    method: &str,
+    path: &str,
+    body: Option<&str>,
+) -> std::io::Result<(u16, String)> {
     use std::io::{Read, Write};
     let mut stream = std::net::TcpStream::connect(addr)?;
     stream.set_read_timeout(Some(std::time::Duration::from_secs(30)))?;
@@ -138,8 +143,14 @@ pub fn http(addr: &str, method: &str, path: &str, body: Option<&str>) -> std::io
         .and_then(|s| s.parse().ok())
         .unwrap_or(0);
     let (head, rest) = text.split_once("\r\n\r\n").unwrap_or((&text, ""));
-    let chunked = head.to_ascii_lowercase().contains("transfer-encoding: chunked");
-    let body = if chunked { dechunk(rest) } else { rest.to_string() };
+    let chunked = head
+        .to_ascii_lowercase()
+        .contains("transfer-encoding: chunked");
+    let body = if chunked {
+        dechunk(rest)
+    } else {
+        rest.to_string()
+    };
     Ok((status, body))
 }
 
@@ -166,11 +177,18 @@ pub fn get_json(addr: &str, path: &str) -> serde_json::Value {
 /// POST JSON returning (status, JSON).
 pub fn post_json(addr: &str, path: &str, body: &serde_json::Value) -> (u16, serde_json::Value) {
     let (status, text) = http(addr, "POST", path, Some(&body.to_string())).expect("server answers");
-    (status, serde_json::from_str(&text).unwrap_or(serde_json::Value::Null))
+    (
+        status,
+        serde_json::from_str(&text).unwrap_or(serde_json::Value::Null),
+    )
 }
 
 /// Polls `check` every 50 ms until it returns Some, or panics after `limit`.
-pub fn wait_for<T>(limit: std::time::Duration, what: &str, mut check: impl FnMut() -> Option<T>) -> T {
+pub fn wait_for<T>(
+    limit: std::time::Duration,
+    what: &str,
+    mut check: impl FnMut() -> Option<T>,
+) -> T {
     let started = std::time::Instant::now();
     loop {
         if let Some(v) = check() {

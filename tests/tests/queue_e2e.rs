@@ -42,26 +42,50 @@ fn a_sweep_runs_on_a_worker_process_and_reports_csv() {
         (s["sweep"]["counts"]["succeeded"] == 6).then_some(())
     });
     let results = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}/results"));
-    let (status, csv) = http(&server.addr, "GET", &format!("/api/v1/sweeps/{sweep}/results.csv"), None).unwrap();
+    let (status, csv) = http(
+        &server.addr,
+        "GET",
+        &format!("/api/v1/sweeps/{sweep}/results.csv"),
+        None,
+    )
+    .unwrap();
     assert_eq!(status, 200);
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), 7, "{csv}");
     let header: Vec<&str> = lines[0].split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-    for (row, r) in lines[1..].iter().zip(results["results"].as_array().unwrap()) {
+    for (row, r) in lines[1..]
+        .iter()
+        .zip(results["results"].as_array().unwrap())
+    {
         let cells: Vec<&str> = row.split(',').collect();
         let result = &r["result"];
         assert_eq!(cells[col("job_id")], r["job_id"].to_string());
         assert_eq!(cells[col("B")], result["overtopping"]["B"].to_string());
         assert_eq!(cells[col("H")], result["waves"]["H"].to_string());
-        assert_eq!(cells[col("tan_theta")], result["structure"]["tan_theta"].to_string());
-        assert_eq!(cells[col("breakwater.kind")], r["parameters"]["breakwater.kind"].as_str().unwrap());
+        assert_eq!(
+            cells[col("tan_theta")],
+            result["structure"]["tan_theta"].to_string()
+        );
+        assert_eq!(
+            cells[col("breakwater.kind")],
+            r["parameters"]["breakwater.kind"].as_str().unwrap()
+        );
         assert_eq!(cells[col("state")], "succeeded");
     }
     // The series came back as an artifact.
     let id = results["results"][0]["job_id"].as_i64().unwrap();
-    let (status, series) = http(&server.addr, "GET", &format!("/api/v1/jobs/{id}/artifacts/series.csv"), None).unwrap();
-    assert!(status == 200 && series.starts_with("time_s,paddle_m"), "{status} {series}");
+    let (status, series) = http(
+        &server.addr,
+        "GET",
+        &format!("/api/v1/jobs/{id}/artifacts/series.csv"),
+        None,
+    )
+    .unwrap();
+    assert!(
+        status == 200 && series.starts_with("time_s,paddle_m"),
+        "{status} {series}"
+    );
 }
 
 /// 4 worker processes × 300 short jobs: each succeeds exactly once, no job was claimed twice,
@@ -76,7 +100,9 @@ fn four_workers_three_hundred_jobs() {
     let (status, v) = post_json(&server.addr, "/api/v1/sweeps", &body);
     assert_eq!(status, 201, "{v}");
     let sweep = v["sweep"]["id"].as_i64().unwrap();
-    let workers: Vec<Worker> = (0..4).map(|_| Worker::start(&server.url, &["--slots", "1"])).collect();
+    let workers: Vec<Worker> = (0..4)
+        .map(|_| Worker::start(&server.url, &["--slots", "1"]))
+        .collect();
     wait_for(Duration::from_secs(300), "300 jobs", || {
         let s = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}"));
         (s["sweep"]["counts"]["succeeded"] == 300).then_some(())
@@ -85,7 +111,10 @@ fn four_workers_three_hundred_jobs() {
     let rows = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}/results"));
     let rows = rows["results"].as_array().unwrap();
     assert_eq!(rows.len(), 300);
-    assert!(rows.iter().all(|r| r["state"] == "succeeded" && r["result"]["run"]["steps"].as_u64() > Some(0)));
+    assert!(
+        rows.iter()
+            .all(|r| r["state"] == "succeeded" && r["result"]["run"]["steps"].as_u64() > Some(0))
+    );
     let mut owners = std::collections::HashSet::new();
     for r in rows {
         let ev = events(&server.addr, r["job_id"].as_i64().unwrap());
@@ -96,16 +125,29 @@ fn four_workers_three_hundred_jobs() {
     }
     assert!(owners.len() >= 2, "the work was shared: {owners:?}");
     let metrics = http(&server.addr, "GET", "/metrics", None).unwrap().1;
-    assert!(metrics.contains("overtop_jobs{state=\"succeeded\"} 300"), "{metrics}");
-    assert!(metrics.contains("overtop_completions_total 300"), "{metrics}");
+    assert!(
+        metrics.contains("overtop_jobs{state=\"succeeded\"} 300"),
+        "{metrics}"
+    );
+    assert!(
+        metrics.contains("overtop_completions_total 300"),
+        "{metrics}"
+    );
 }
 
 /// kill -9 of a worker mid-run: the lease expires and another worker runs the job.
 #[test]
 fn a_killed_worker_loses_its_lease_and_the_job_runs_elsewhere() {
     let dir = scratch("kill");
-    let server = Server::start("127.0.0.1:0", &dir.join("q.db"), &["--slots", "0", "--lease-seconds", "1.5"]);
-    let id = submit(&server.addr, json!({"wave": {"case": 8}, "solver": {"end_time": 1.0}}));
+    let server = Server::start(
+        "127.0.0.1:0",
+        &dir.join("q.db"),
+        &["--slots", "0", "--lease-seconds", "1.5"],
+    );
+    let id = submit(
+        &server.addr,
+        json!({"wave": {"case": 8}, "solver": {"end_time": 1.0}}),
+    );
     let mut first = Worker::start(&server.url, &["--slots", "1"]);
     wait_for(MINUTE, "the first worker to run the job", || {
         let job = get_json(&server.addr, &format!("/api/v1/jobs/{id}"));
@@ -117,35 +159,76 @@ fn a_killed_worker_loses_its_lease_and_the_job_runs_elsewhere() {
         (job_state(&server.addr, id) == "succeeded").then_some(())
     });
     let ev = events(&server.addr, id);
-    assert!(ev.iter().any(|e| e["reason"].as_str().unwrap().contains("lease lost")), "{ev:?}");
+    assert!(
+        ev.iter()
+            .any(|e| e["reason"].as_str().unwrap().contains("lease lost")),
+        "{ev:?}"
+    );
     let claimers: std::collections::HashSet<&str> = ev
         .iter()
         .filter(|e| e["to_state"] == "running")
         .map(|e| e["worker_id"].as_str().unwrap())
         .collect();
     assert_eq!(claimers.len(), 2, "{ev:?}");
-    assert_eq!(get_json(&server.addr, &format!("/api/v1/jobs/{id}"))["job"]["attempts"], 2);
+    assert_eq!(
+        get_json(&server.addr, &format!("/api/v1/jobs/{id}"))["job"]["attempts"],
+        2
+    );
 }
 
 /// Cancel a queued and a running job; the running job's worker stops and takes the next job.
 #[test]
 fn cancel_a_queued_and_a_running_job() {
     let dir = scratch("cancel");
-    let server = Server::start("127.0.0.1:0", &dir.join("q.db"), &["--slots", "0", "--lease-seconds", "1.5"]);
-    let long = submit(&server.addr, json!({"wave": {"case": 8}, "solver": {"end_time": 30.0}}));
-    let queued = submit(&server.addr, json!({"wave": {"case": 8}, "solver": {"end_time": 29.0}}));
-    let (status, _) = post_json(&server.addr, &format!("/api/v1/jobs/{queued}/cancel"), &json!({}));
+    let server = Server::start(
+        "127.0.0.1:0",
+        &dir.join("q.db"),
+        &["--slots", "0", "--lease-seconds", "1.5"],
+    );
+    let long = submit(
+        &server.addr,
+        json!({"wave": {"case": 8}, "solver": {"end_time": 30.0}}),
+    );
+    let queued = submit(
+        &server.addr,
+        json!({"wave": {"case": 8}, "solver": {"end_time": 29.0}}),
+    );
+    let (status, _) = post_json(
+        &server.addr,
+        &format!("/api/v1/jobs/{queued}/cancel"),
+        &json!({}),
+    );
     assert_eq!(status, 200);
     let _worker = Worker::start(&server.url, &["--slots", "1"]);
-    wait_for(MINUTE, "the long job to run", || (job_state(&server.addr, long) == "running").then_some(()));
-    let (status, v) = post_json(&server.addr, &format!("/api/v1/jobs/{long}/cancel"), &json!({}));
-    assert_eq!((status, v["job"]["state"].as_str()), (200, Some("cancelled")));
+    wait_for(MINUTE, "the long job to run", || {
+        (job_state(&server.addr, long) == "running").then_some(())
+    });
+    let (status, v) = post_json(
+        &server.addr,
+        &format!("/api/v1/jobs/{long}/cancel"),
+        &json!({}),
+    );
+    assert_eq!(
+        (status, v["job"]["state"].as_str()),
+        (200, Some("cancelled"))
+    );
     // The worker learns it at its next heartbeat and is free for the next job.
-    let next = submit(&server.addr, json!({"wave": {"case": 8}, "solver": {"end_time": 0.02}}));
-    wait_for(MINUTE, "the next job", || (job_state(&server.addr, next) == "succeeded").then_some(()));
+    let next = submit(
+        &server.addr,
+        json!({"wave": {"case": 8}, "solver": {"end_time": 0.02}}),
+    );
+    wait_for(MINUTE, "the next job", || {
+        (job_state(&server.addr, next) == "succeeded").then_some(())
+    });
     assert_eq!(job_state(&server.addr, long), "cancelled");
     assert_eq!(job_state(&server.addr, queued), "cancelled");
-    let (status, v) = http(&server.addr, "GET", &format!("/api/v1/jobs/{long}/result"), None).unwrap();
+    let (status, v) = http(
+        &server.addr,
+        "GET",
+        &format!("/api/v1/jobs/{long}/result"),
+        None,
+    )
+    .unwrap();
     assert_eq!(status, 409, "{v}");
 }
 
@@ -156,24 +239,48 @@ fn cancel_a_queued_and_a_running_job() {
 fn server_restart_loses_nothing() {
     let dir = scratch("restart");
     let db = dir.join("q.db");
-    let mut server = Server::start("127.0.0.1:0", &db, &["--slots", "0", "--lease-seconds", "4"]);
+    let mut server = Server::start(
+        "127.0.0.1:0",
+        &db,
+        &["--slots", "0", "--lease-seconds", "4"],
+    );
     let addr = server.addr.clone();
-    let done = submit(&addr, json!({"wave": {"case": 8}, "solver": {"end_time": 0.02}}));
+    let done = submit(
+        &addr,
+        json!({"wave": {"case": 8}, "solver": {"end_time": 0.02}}),
+    );
     let _worker = Worker::start(&server.url, &["--slots", "1"]);
-    wait_for(MINUTE, "the first job", || (job_state(&addr, done) == "succeeded").then_some(()));
+    wait_for(MINUTE, "the first job", || {
+        (job_state(&addr, done) == "succeeded").then_some(())
+    });
     let before = get_json(&addr, &format!("/api/v1/jobs/{done}/result"));
-    let running = submit(&addr, json!({"wave": {"case": 8}, "solver": {"end_time": 0.6}}));
+    let running = submit(
+        &addr,
+        json!({"wave": {"case": 8}, "solver": {"end_time": 0.6}}),
+    );
     let queued: Vec<i64> = (0..3)
-        .map(|k| submit(&addr, json!({"wave": {"case": 8}, "solver": {"end_time": 0.03 + 0.001 * k as f64}})))
+        .map(|k| {
+            submit(
+                &addr,
+                json!({"wave": {"case": 8}, "solver": {"end_time": 0.03 + 0.001 * k as f64}}),
+            )
+        })
         .collect();
-    wait_for(MINUTE, "the long job to run", || (job_state(&addr, running) == "running").then_some(()));
+    wait_for(MINUTE, "the long job to run", || {
+        (job_state(&addr, running) == "running").then_some(())
+    });
     server.kill();
     std::thread::sleep(Duration::from_secs(2));
     let server = Server::start(&addr, &db, &["--slots", "0", "--lease-seconds", "4"]);
     for id in queued.iter().copied().chain([running]) {
-        wait_for(MINUTE, "every job after the restart", || (job_state(&server.addr, id) == "succeeded").then_some(()));
+        wait_for(MINUTE, "every job after the restart", || {
+            (job_state(&server.addr, id) == "succeeded").then_some(())
+        });
     }
-    assert_eq!(get_json(&server.addr, &format!("/api/v1/jobs/{done}/result")), before);
+    assert_eq!(
+        get_json(&server.addr, &format!("/api/v1/jobs/{done}/result")),
+        before
+    );
     let jobs = get_json(&server.addr, "/api/v1/jobs?limit=100");
     assert_eq!(jobs["jobs"].as_array().unwrap().len(), 5);
 }

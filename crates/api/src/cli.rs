@@ -101,6 +101,8 @@ enum Source {
 enum BenchKind {
     DamBreak,
     Flume,
+    /// The job queue: claims + completions per second, on the store and over HTTP.
+    Queue,
     All,
 }
 
@@ -503,6 +505,24 @@ fn bench(args: BenchArgs) -> Result<()> {
         params.pressure_solver = solver.into();
     }
     let mut reports = Vec::new();
+    if matches!(args.case, BenchKind::Queue | BenchKind::All) {
+        let queue = runtime()?.block_on(overtop_api::bench_queue::run(2000))?;
+        for q in &queue {
+            if !args.json {
+                println!(
+                    "queue via {}, {} concurrent claimer(s): {} jobs in {:.2} s = {:.0} claims+completions/s ({:.2} ms per job and claimer)",
+                    q.path, q.workers, q.jobs, q.seconds, q.jobs_per_second, q.ms_per_job
+                );
+            }
+            reports.push(serde_json::json!({"case": "queue", "report": q}));
+        }
+        if args.case == BenchKind::Queue {
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&reports)?);
+            }
+            return Ok(());
+        }
+    }
     let mut runs: Vec<(&str, usize)> = Vec::new();
     for &threads in &thread_counts {
         if args.case != BenchKind::Flume {

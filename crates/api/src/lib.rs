@@ -4,6 +4,7 @@
 //! configuration ([`config`]) and the long-running commands `serve` and `worker` ([`serve`]). The
 //! `overtop` binary (`src/main.rs`) wires these to the command line.
 
+pub mod bench_queue;
 pub mod config;
 pub mod serve;
 pub mod server;

@@ -413,7 +413,14 @@ async fn roles_and_tokens() {
 }
 
 /// (method, uri, body, content type, expected status, text the message or field must contain).
-type BadInput = (&'static str, &'static str, Vec<u8>, Option<&'static str>, StatusCode, &'static str);
+type BadInput = (
+    &'static str,
+    &'static str,
+    Vec<u8>,
+    Option<&'static str>,
+    StatusCode,
+    &'static str,
+);
 
 #[tokio::test]
 async fn bad_inputs_get_their_status_and_change_nothing() {

@@ -312,6 +312,10 @@ pub struct NewJob {
 #[derive(Debug, Clone)]
 pub struct Store {
     pool: SqlitePool,
+    /// Writers of this process queue here instead of in SQLite's busy handler, whose sleeps
+    /// (milliseconds each) would dominate under contention; other processes still meet the busy
+    /// timeout.
+    writer: std::sync::Arc<tokio::sync::Mutex<()>>,
 }
 
 static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");
@@ -335,7 +339,25 @@ impl Store {
             .connect_with(options)
             .await?;
         MIGRATOR.run(&pool).await?;
-        Ok(Self { pool })
+        Ok(Self {
+            pool,
+            writer: Default::default(),
+        })
+    }
+
+    /// A `BEGIN IMMEDIATE` transaction, holding this process's writer lock.
+    async fn write(
+        &self,
+    ) -> Result<
+        (
+            tokio::sync::OwnedMutexGuard<()>,
+            sqlx::Transaction<'static, sqlx::Sqlite>,
+        ),
+        StoreError,
+    > {
+        let guard = self.writer.clone().lock_owned().await;
+        let tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        Ok((guard, tx))
     }
 
     /// True when the database answers.
@@ -392,7 +414,7 @@ impl Store {
     /// Queues `job`, or returns the job that already succeeded with the same spec hash when
     /// `use_cache` (a visible cache hit).
     pub async fn submit(&self, job: NewJob, use_cache: bool) -> Result<Submitted, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (_writer, mut tx) = self.write().await?;
         if use_cache {
             let hit: Option<i64> = sqlx::query_scalar(
                 "SELECT id FROM jobs WHERE spec_hash = ? AND state = 'succeeded' ORDER BY id LIMIT 1",
@@ -421,7 +443,7 @@ impl Store {
         jobs: &[NewJob],
         use_cache: bool,
     ) -> Result<(i64, usize), StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (_writer, mut tx) = self.write().await?;
         let id: i64 = sqlx::query_scalar(
             "INSERT INTO sweeps (name, base_spec, grid, created_at) VALUES (?, ?, ?, ?) RETURNING id",
         )
@@ -619,7 +641,17 @@ impl Store {
     /// event saying why. Returns how many it reaped.
     pub async fn reap(&self) -> Result<usize, StoreError> {
         let now = now_ms();
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        // A read first (no write lock): claims call this every time.
+        let expired: bool = sqlx::query_scalar(
+            "SELECT EXISTS (SELECT 1 FROM jobs WHERE state = 'running' AND lease_expires_at < ?)",
+        )
+        .bind(now)
+        .fetch_one(&self.pool)
+        .await?;
+        if !expired {
+            return Ok(0);
+        }
+        let (_writer, mut tx) = self.write().await?;
         let rows = sqlx::query(
             "UPDATE jobs SET state = CASE WHEN attempts < max_attempts THEN 'queued' ELSE 'failed' END, \
              error_kind = 'lease_lost', error = 'lease of worker ' || COALESCE(lease_owner, '?') || ' expired', \
@@ -658,7 +690,7 @@ impl Store {
         self.reap().await?;
         let (now, token) = (now_ms(), random_token());
         let expires_at = now + lease_ms;
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (_writer, mut tx) = self.write().await?;
         let row = sqlx::query(
             "UPDATE jobs SET state = 'running', lease_owner = ?, lease_token = ?, lease_expires_at = ?, \
              attempts = attempts + 1, started_at = COALESCE(started_at, ?), updated_at = ?, progress = NULL \
@@ -752,7 +784,7 @@ impl Store {
         artifacts: &[(String, Vec<u8>)],
     ) -> Result<i64, StoreError> {
         let now = now_ms();
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (_writer, mut tx) = self.write().await?;
         let row = sqlx::query(
             "SELECT id, state, lease_owner, lease_expires_at FROM jobs WHERE lease_token = ?",
         )
@@ -829,7 +861,7 @@ impl Store {
         message: &str,
     ) -> Result<JobState, StoreError> {
         let now = now_ms();
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (_writer, mut tx) = self.write().await?;
         let row = sqlx::query(
             "SELECT id, state, attempts, max_attempts, lease_owner, lease_expires_at FROM jobs WHERE lease_token = ?",
         )
@@ -892,7 +924,7 @@ impl Store {
     /// Cancels a queued or running job (a running job's worker learns it at its next heartbeat).
     pub async fn cancel(&self, id: i64, reason: &str) -> Result<Job, StoreError> {
         let now = now_ms();
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (_writer, mut tx) = self.write().await?;
         let state: Option<String> = sqlx::query_scalar("SELECT state FROM jobs WHERE id = ?")
             .bind(id)
             .fetch_optional(&mut *tx)
@@ -922,7 +954,7 @@ impl Store {
     pub async fn retry_sweep(&self, sweep: i64) -> Result<usize, StoreError> {
         self.sweep(sweep).await?;
         let now = now_ms();
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let (_writer, mut tx) = self.write().await?;
         let rows = sqlx::query(
             "UPDATE jobs SET state = 'queued', attempts = 0, lease_token = NULL, lease_owner = NULL, \
              lease_expires_at = NULL, finished_at = NULL, updated_at = ? \

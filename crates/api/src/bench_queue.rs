@@ -1,0 +1,141 @@
+//! `overtop bench --case queue`: claims + completions per second on the SQLite store (1 and 8
+//! concurrent claimers, no HTTP), and the same over the HTTP API on loopback (the API's overhead
+//! per job).
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::Result;
+use serde_json::json;
+
+use crate::config::Config;
+use crate::server::{AppState, app};
+use overtop_runner::http::Client;
+use overtop_runner::spec::RunSpec;
+use overtop_runner::store::{Lease, NewJob, Store};
+
+/// One measurement.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct QueueBench {
+    /// `store` or `http`.
+    pub path: &'static str,
+    /// Concurrent claimers.
+    pub workers: usize,
+    /// Jobs claimed and completed.
+    pub jobs: usize,
+    /// Wall time (s).
+    pub seconds: f64,
+    /// Jobs per second (one claim + one completion each).
+    pub jobs_per_second: f64,
+    /// Mean wall time per job and claimer (ms).
+    pub ms_per_job: f64,
+}
+
+async fn fresh_store(tag: &str, jobs: usize) -> Result<Store> {
+    let dir = std::env::temp_dir().join(format!("overtop-bench-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let store = Store::open(&dir.join("q.db")).await?;
+    let base = RunSpec::from_value(json!({"wave": {"case": 8}, "solver": {"end_time": 0.01}}))?;
+    let new: Vec<NewJob> = (0..jobs)
+        .map(|k| {
+            let mut spec = base.clone();
+            spec.solver.end_time = 0.01 + k as f64 * 1e-6;
+            NewJob {
+                spec,
+                parameters: json!({}),
+                priority: 0,
+                max_attempts: 3,
+            }
+        })
+        .collect();
+    store
+        .create_sweep("bench", &json!({}), &json!({}), &new, false)
+        .await?;
+    Ok(store)
+}
+
+/// Runs the benchmark.
+pub async fn run(jobs: usize) -> Result<Vec<QueueBench>> {
+    let result = json!({"overtopping": {"B": 1, "d": 1}, "run": {"wall_seconds": 0.0}});
+    let mut out = Vec::new();
+    for workers in [1usize, 8] {
+        let store = fresh_store(&format!("store{workers}"), jobs).await?;
+        let started = Instant::now();
+        let mut tasks = Vec::new();
+        for w in 0..workers {
+            let (store, result) = (store.clone(), result.clone());
+            tasks.push(tokio::spawn(async move {
+                let mut n = 0usize;
+                while let Some(l) = store.claim(&format!("bench-{w}"), 60_000).await? {
+                    store.complete(&l.token, &result, &[]).await?;
+                    n += 1;
+                }
+                anyhow::Ok(n)
+            }));
+        }
+        let mut done = 0;
+        for t in tasks {
+            done += t.await??;
+        }
+        out.push(measure(
+            "store",
+            workers,
+            done,
+            started.elapsed().as_secs_f64(),
+        ));
+    }
+    for workers in [1usize, 8] {
+        let store = fresh_store(&format!("http{workers}"), jobs / 2).await?;
+        let state = AppState::new(store, Config::default(), &[]);
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+        let addr = listener.local_addr()?;
+        let server = tokio::spawn(async move { axum::serve(listener, app(state)).await });
+        let client = Arc::new(Client::new(&format!("http://{addr}"), None)?);
+        let started = Instant::now();
+        let mut tasks = Vec::new();
+        for w in 0..workers {
+            let (client, result) = (client.clone(), result.clone());
+            tasks.push(tokio::spawn(async move {
+                let claim = json!({"worker": {"id": format!("bench-{w}"), "host": "bench", "pid": 0, "slots": 1, "metadata": {}}, "wait_seconds": 0});
+                let mut n = 0usize;
+                loop {
+                    let r = client.request("POST", "/api/v1/leases", Some(&claim), None).await?;
+                    if r.status != 200 {
+                        break;
+                    }
+                    let lease: Lease = r.json()?;
+                    let body = json!({"result": result});
+                    let r = client
+                        .request("PUT", &format!("/api/v1/leases/{}/result", lease.token), Some(&body), None)
+                        .await?;
+                    anyhow::ensure!(r.status == 200, "completion refused: {}", r.error_message());
+                    n += 1;
+                }
+                anyhow::Ok(n)
+            }));
+        }
+        let mut done = 0;
+        for t in tasks {
+            done += t.await??;
+        }
+        out.push(measure(
+            "http",
+            workers,
+            done,
+            started.elapsed().as_secs_f64(),
+        ));
+        server.abort();
+    }
+    Ok(out)
+}
+
+fn measure(path: &'static str, workers: usize, jobs: usize, seconds: f64) -> QueueBench {
+    QueueBench {
+        path,
+        workers,
+        jobs,
+        seconds,
+        jobs_per_second: jobs as f64 / seconds,
+        ms_per_job: 1e3 * seconds * workers as f64 / jobs.max(1) as f64,
+    }
+}
