@@ -30,6 +30,8 @@ enum Command {
     Serve(ServeArgs),
     /// Join a server as a worker: lease jobs over HTTP and run them.
     Worker(WorkerArgs),
+    /// Reproduce the reference study's figures through the service and write REPORT.md.
+    Reproduce(ReproduceArgs),
     /// Print the SHA-256 of a token secret, for the `[[tokens]]` of the config.
     TokenHash {
         /// The secret.
@@ -59,6 +61,34 @@ struct ServeArgs {
     /// Configuration file (see config/default.toml).
     #[arg(long)]
     config: Option<std::path::PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct ReproduceArgs {
+    /// A running server to submit to; default: an embedded server with local workers.
+    #[arg(long)]
+    server: Option<String>,
+    /// Bearer token with the submit role (or OVERTOP_TOKEN).
+    #[arg(long, env = "OVERTOP_TOKEN")]
+    token: Option<String>,
+    /// Output folder.
+    #[arg(long, short, default_value = "reproduction")]
+    out: std::path::PathBuf,
+    /// SQLite file of the embedded server (default: <out>/reproduce.db, so a rerun resumes).
+    #[arg(long)]
+    database: Option<std::path::PathBuf>,
+    /// Particle spacing l0 in m (the study's 0.02; the quick set uses 0.04).
+    #[arg(long, default_value_t = 0.02)]
+    spacing: f64,
+    /// Simulated time per run in s.
+    #[arg(long, default_value_t = 8.0)]
+    end_time: f64,
+    /// The reduced set for CI: 13 runs at l0 = 0.04 m.
+    #[arg(long)]
+    quick: bool,
+    /// Local worker slots of the embedded server (default: one per core).
+    #[arg(long)]
+    slots: Option<usize>,
 }
 
 #[derive(Debug, Args)]
@@ -306,6 +336,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Run(args) => crate::run::run(args),
         Command::Serve(args) => serve(args),
         Command::Worker(args) => worker(args),
+        Command::Reproduce(args) => reproduce(args),
         Command::TokenHash { secret } => {
             println!("{}", overtop_api::config::hash_secret(&secret));
             Ok(())
@@ -357,6 +388,28 @@ fn serve(args: ServeArgs) -> Result<()> {
         })
         .await
     })
+}
+
+fn reproduce(args: ReproduceArgs) -> Result<()> {
+    if std::env::var_os("OVERTOP_LOG").is_some() {
+        init_tracing();
+    }
+    let options = overtop_api::reproduce::ReproduceOptions {
+        server: args.server,
+        token: args.token,
+        out: args.out.clone(),
+        database: args.database,
+        spacing: args.spacing,
+        end_time: args.end_time,
+        quick: args.quick,
+        slots: args.slots,
+        progress: true,
+    };
+    let report = runtime()?.block_on(overtop_api::reproduce::run(options))?;
+    let table: Vec<&str> = report.lines().filter(|l| l.starts_with("| ") && l.contains("**")).collect();
+    println!("{}", table.join("\n"));
+    println!("wrote {}", args.out.join("REPORT.md").display());
+    Ok(())
 }
 
 fn worker(args: WorkerArgs) -> Result<()> {

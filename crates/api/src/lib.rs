@@ -6,5 +6,7 @@
 
 pub mod bench_queue;
 pub mod config;
+pub mod plot;
+pub mod reproduce;
 pub mod serve;
 pub mod server;
