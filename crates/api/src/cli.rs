@@ -89,6 +89,9 @@ struct ReproduceArgs {
     /// Local worker slots of the embedded server (default: one per core).
     #[arg(long)]
     slots: Option<usize>,
+    /// Only these figures, comma separated (fig3, fig5, fig7, fig9, fig10, fig12).
+    #[arg(long, value_delimiter = ',')]
+    figures: Vec<String>,
 }
 
 #[derive(Debug, Args)]
@@ -403,6 +406,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         end_time: args.end_time,
         quick: args.quick,
         slots: args.slots,
+        only: args.figures,
         progress: true,
     };
     let report = runtime()?.block_on(overtop_api::reproduce::run(options))?;

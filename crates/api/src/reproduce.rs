@@ -29,6 +29,8 @@ pub struct ReproduceOptions {
     pub end_time: f64,
     /// The reduced set (fewer points, l0 = 0.04 m) for CI.
     pub quick: bool,
+    /// Only these figures (`fig3`, …); empty: all.
+    pub only: Vec<String>,
     /// Local worker slots of the embedded server (default: one per core).
     pub slots: Option<usize>,
     /// Print progress on stderr.
@@ -158,7 +160,19 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
         }
     };
     let client = Client::new(&base_url, o.token.clone())?;
-    let figs = figures(o.quick);
+    let figs: Vec<Figure> = figures(o.quick)
+        .into_iter()
+        .filter(|f| o.only.is_empty() || o.only.iter().any(|x| x == f.id))
+        .collect();
+    if figs.is_empty() {
+        bail!("--figures names none of fig3, fig5, fig7, fig9, fig10, fig12");
+    }
+    // At another spacing than the study's, the study's resolution runs too (from the cache when
+    // it was run before) for the convergence table.
+    let reference = (!o.quick && (o.spacing - 0.02).abs() > 1e-12).then(|| ReproduceOptions {
+        spacing: 0.02,
+        ..o.clone()
+    });
     let mut sweeps = Vec::new();
     let mut hits = 0;
     for f in &figs {
@@ -167,7 +181,18 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
         hits += v["cache_hits"].as_u64().unwrap_or(0);
         sweeps.push(v["sweep"]["id"].as_i64().context("sweep id")?);
     }
-    let total: u64 = figs.iter().map(|f| (f.cases.len() * f.toe_depths.len()) as u64).sum();
+    let mut reference_sweeps = Vec::new();
+    if let Some(r) = &reference {
+        for f in &figs {
+            let body = json!({"name": format!("{} l0={} T={}", f.id, r.spacing, r.end_time), "base": base_spec(f, r), "grid": grid(f), "cache": true});
+            let v = request(&client, "POST", "/api/v1/sweeps", Some(&body)).await?;
+            hits += v["cache_hits"].as_u64().unwrap_or(0);
+            reference_sweeps.push(v["sweep"]["id"].as_i64().context("sweep id")?);
+        }
+    }
+    let per_set: u64 = figs.iter().map(|f| (f.cases.len() * f.toe_depths.len()) as u64).sum();
+    let total = per_set * if reference.is_some() { 2 } else { 1 };
+    let all_sweeps: Vec<i64> = sweeps.iter().chain(&reference_sweeps).copied().collect();
     if o.progress {
         eprintln!("overtop reproduce: {total} runs in {} sweeps on {base_url} ({hits} from the cache)", sweeps.len());
     }
@@ -175,7 +200,7 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
     loop {
         let mut done = 0;
         let mut failed = 0;
-        for id in &sweeps {
+        for id in &all_sweeps {
             let s = request(&client, "GET", &format!("/api/v1/sweeps/{id}"), None).await?;
             let c = &s["sweep"]["counts"];
             done += c["succeeded"].as_u64().unwrap_or(0) + c["failed"].as_u64().unwrap_or(0) + c["cancelled"].as_u64().unwrap_or(0);
@@ -205,10 +230,19 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
         let points = v["results"].as_array().cloned().unwrap_or_default().iter().map(|r| point(f, r)).collect();
         data.push((f.clone(), points));
     }
+    let mut reference_data: Vec<(Figure, Vec<Point>)> = Vec::new();
+    for (f, id) in figs.iter().zip(&reference_sweeps) {
+        let v = request(&client, "GET", &format!("/api/v1/sweeps/{id}/results"), None).await?;
+        let points = v["results"].as_array().cloned().unwrap_or_default().iter().map(|r| point(f, r)).collect();
+        reference_data.push((f.clone(), points));
+    }
     let wall = started.elapsed().as_secs_f64();
     write_outputs(&o, &data)?;
     snapshots(&o, &data).await?;
-    let report = report(&o, &data, wall, hits, total, &base_url);
+    let mut report = report(&o, &data, wall, hits, total, &base_url);
+    if !reference_data.is_empty() {
+        report.push_str(&convergence(&o, &data, &reference_data)?);
+    }
     std::fs::write(o.out.join("REPORT.md"), &report)?;
     let _ = stop_tx.send(true);
     if let Some(h) = embedded {
@@ -306,6 +340,26 @@ async fn snapshots(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)]) -> Resul
     Ok(())
 }
 
+/// The convergence table (Q/HL per point at l0 = 0.02 m and at the run's spacing) and its CSV.
+fn convergence(o: &ReproduceOptions, fine: &[(Figure, Vec<Point>)], coarse: &[(Figure, Vec<Point>)]) -> Result<String> {
+    let mut md = format!(
+        "\n## Convergence: l0 = 0.02 m against l0 = {} m\n\n| figure | case | h' (m) | tanθ | Q/HL (0.02) | Q/HL ({}) | relative change | B (0.02 → {}) | d |\n|---|---|---|---|---|---|---|---|---|\n",
+        o.spacing, o.spacing, o.spacing
+    );
+    let mut csv = String::from("figure,case,toe_depth_m,tan_theta,Q_over_HL_coarse,Q_over_HL_fine,relative_change,B_coarse,B_fine,d_coarse,d_fine\n");
+    for ((f, fp), (_, cp)) in fine.iter().zip(coarse) {
+        for p in fp {
+            let Some(c) = cp.iter().find(|c| c.case == p.case && (c.toe_depth - p.toe_depth).abs() < 1e-12) else { continue };
+            let change = if c.q_hl > 0.0 { format!("{:+.0} %", 100.0 * (p.q_hl / c.q_hl - 1.0)) } else { "—".into() };
+            let _ = writeln!(md, "| {} | {} | {} | {:.3} | {:.4} | {:.4} | {} | {} → {} | {} → {} |", f.id, p.case, p.toe_depth, p.tan_theta, c.q_hl, p.q_hl, change, c.b, p.b, c.d, p.d);
+            let _ = writeln!(csv, "{},{},{},{:.4},{:.6e},{:.6e},{},{},{},{},{}", f.id, p.case, p.toe_depth, p.tan_theta, c.q_hl, p.q_hl,
+                if c.q_hl > 0.0 { format!("{:.4}", p.q_hl / c.q_hl - 1.0) } else { String::new() }, c.b, p.b, c.d, p.d);
+        }
+    }
+    std::fs::write(o.out.join("convergence.csv"), csv)?;
+    Ok(md)
+}
+
 struct Finding {
     text: &'static str,
     holds: Option<bool>,
@@ -324,7 +378,7 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
     let (f3, f5, f7, f9, f10, f12) = (by(data, "fig3"), by(data, "fig5"), by(data, "fig7"), by(data, "fig9"), by(data, "fig10"), by(data, "fig12"));
     let over = |ps: &[Point]| ps.iter().filter(|p| p.q_hl > 0.0).cloned().collect::<Vec<_>>();
     let case = |ps: &[Point], c: u8| ps.iter().find(|p| p.case == c).map_or(0.0, |p| p.q_hl);
-    let sum = |ps: &[Point]| ps.iter().map(|p| p.q_hl).filter(|v| v.is_finite()).sum::<f64>();
+    let sum = |ps: &[Point]| ps.iter().map(|p| p.q_hl).filter(|v| v.is_finite()).fold(0.0, |a, b| a + b);
     let sorted = |ps: &[Point]| {
         let mut v = ps.to_vec();
         v.sort_by(|a, b| a.tan_theta.total_cmp(&b.tan_theta));
@@ -380,7 +434,15 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
         holds: Some(mean(&f7) > mean(&f10) && mean(&f9) >= mean(&f12)),
         evidence: format!("mean Q/HL over h': hc 0.04: reflective {:.4} vs transmissive {:.4}; hc 0.08: {:.4} vs {:.4}", mean(&f7), mean(&f10), mean(&f9), mean(&f12)),
     };
-    vec![f1, f2, f3f, f4, f5f, f6]
+    let mut out = vec![f1, f2, f3f, f4, f5f, f6];
+    let needs: [&[&[Point]]; 6] = [&[&f3], &[&f3, &f5], &[&f7], &[&f7, &f9, &f10, &f12], &[&f10], &[&f7, &f9, &f10, &f12]];
+    for (f, need) in out.iter_mut().zip(needs) {
+        if need.iter().any(|ps| ps.is_empty()) {
+            f.holds = None;
+            f.evidence = "not run: its figures were left out (`--figures`)".into();
+        }
+    }
+    out
 }
 
 fn report(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)], wall: f64, hits: u64, total: u64, url: &str) -> String {
@@ -391,7 +453,7 @@ fn report(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)], wall: f64, hits: 
     let _ = writeln!(s, "Wall time {:.0} s ({} runs from the cache); solver compute {:.0} s in all; through {}.\n", wall, hits, compute, if o.server.is_some() { url.to_string() } else { "an embedded server with local workers".into() });
     let _ = writeln!(s, "## The six findings\n\n| # | finding | verdict | numbers |\n|---|---|---|---|");
     for (k, f) in findings(data).iter().enumerate() {
-        let verdict = match f.holds { Some(true) => "holds", Some(false) => "does not hold", None => "undecided" };
+        let verdict = match f.holds { Some(true) => "holds", Some(false) => "does not hold", None => "not decided" };
         let _ = writeln!(s, "| {} | {} | **{}** | {} |", k + 1, f.text, verdict, f.evidence);
     }
     let _ = writeln!(s, "\n## Figures\n");
@@ -407,7 +469,7 @@ fn report(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)], wall: f64, hits: 
     let _ = writeln!(s, "* Q = (B/d)(V/n_w) per wave; d counts the crests at the toe gauge (x_t − 0.1 m) over the whole run, so in {} s a T = 3 s wave gives d = 1–2: each point rests on one or two waves. Values within one particle (the grey band, l0²/(HL)) of each other are not distinguishable.", o.end_time);
     let _ = writeln!(s, "* H and L come from gauges at 1 m and 2 m, in the window before the structure's reflection returns (see `overtop_mps::flume`); with a one-period ramp and T = 3 s the measured wave is the first full crest after the ramp.");
     let _ = writeln!(s, "* EurOtop 2018 (eqs. 5.10/5.11, smooth slope, all γ = 1) is converted with Q = q T. It is a formula for irregular waves on plane slopes, outside its range for tanθ < 1/8 and for the composite (vertical toe + slope) fronts with h' > 0; it is drawn as orientation, not as a target.");
-    let _ = writeln!(s, "* Snapshots of an overtopping moment for each type are in `snapshots/` (fluid coloured by pressure).");
+    let _ = writeln!(s, "* Snapshots of an overtopping moment for each type are in `snapshots/` (fluid coloured by pressure). The PNG copies of the plots carry the same marks, band and line without text; the SVGs carry the axes and labels.");
     let _ = writeln!(s, "\nRegenerate: `overtop reproduce --out {}{}`.", o.out.display(), if o.quick { " --quick" } else { "" });
     s
 }

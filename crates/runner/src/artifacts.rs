@@ -173,7 +173,7 @@ pub fn render(p: &Particles, view: View, l0: f64, p_max: f64) -> (usize, usize, 
     (w, h, img)
 }
 
-/// Encodes an RGB image as PNG (zlib with stored blocks: no compression, no dependency).
+/// Encodes an RGB image as PNG, compressed with [`deflate`] (no dependency).
 pub fn png(width: usize, height: usize, rgb: &[u8]) -> Vec<u8> {
     let mut raw = Vec::with_capacity((width * 3 + 1) * height);
     for row in rgb.chunks(width * 3) {
@@ -181,14 +181,7 @@ pub fn png(width: usize, height: usize, rgb: &[u8]) -> Vec<u8> {
         raw.extend_from_slice(row);
     }
     let mut zlib = vec![0x78, 0x01];
-    let blocks: Vec<&[u8]> = raw.chunks(65_535).collect();
-    for (k, block) in blocks.iter().enumerate() {
-        zlib.push(u8::from(k + 1 == blocks.len()));
-        let len = block.len() as u16;
-        zlib.extend_from_slice(&len.to_le_bytes());
-        zlib.extend_from_slice(&(!len).to_le_bytes());
-        zlib.extend_from_slice(block);
-    }
+    zlib.extend_from_slice(&deflate(&raw));
     zlib.extend_from_slice(&adler32(&raw).to_be_bytes());
     let mut out = vec![0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
     let mut header = Vec::with_capacity(13);
@@ -199,6 +192,119 @@ pub fn png(width: usize, height: usize, rgb: &[u8]) -> Vec<u8> {
     chunk(&mut out, b"IDAT", &zlib);
     chunk(&mut out, b"IEND", &[]);
     out
+}
+
+/// Bits written least-significant first, as deflate wants.
+struct BitWriter {
+    out: Vec<u8>,
+    acc: u64,
+    n: u32,
+}
+
+impl BitWriter {
+    fn put(&mut self, value: u32, bits: u32) {
+        self.acc |= (value as u64) << self.n;
+        self.n += bits;
+        while self.n >= 8 {
+            self.out.push(self.acc as u8);
+            self.acc >>= 8;
+            self.n -= 8;
+        }
+    }
+
+    /// A Huffman code (given most-significant bit first).
+    fn code(&mut self, code: u32, len: u32) {
+        let reversed = code.reverse_bits() >> (32 - len);
+        self.put(reversed, len);
+    }
+
+    fn finish(mut self) -> Vec<u8> {
+        if self.n > 0 {
+            self.out.push(self.acc as u8);
+        }
+        self.out
+    }
+}
+
+/// The fixed-Huffman code of a literal/length symbol (RFC 1951 §3.2.6).
+fn fixed_code(symbol: u32) -> (u32, u32) {
+    match symbol {
+        0..=143 => (0x30 + symbol, 8),
+        144..=255 => (0x190 + symbol - 144, 9),
+        256..=279 => (symbol - 256, 7),
+        _ => (0xc0 + symbol - 280, 8),
+    }
+}
+
+const LENGTH_BASE: [u32; 29] = [
+    3, 4, 5, 6, 7, 8, 9, 10, 11, 13, 15, 17, 19, 23, 27, 31, 35, 43, 51, 59, 67, 83, 99, 115, 131,
+    163, 195, 227, 258,
+];
+const LENGTH_EXTRA: [u32; 29] = [
+    0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 0,
+];
+const DIST_BASE: [u32; 30] = [
+    1, 2, 3, 4, 5, 7, 9, 13, 17, 25, 33, 49, 65, 97, 129, 193, 257, 385, 513, 769, 1025, 1537,
+    2049, 3073, 4097, 6145, 8193, 12289, 16385, 24577,
+];
+const DIST_EXTRA: [u32; 30] = [
+    0, 0, 0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 8, 8, 9, 9, 10, 10, 11, 11, 12, 12, 13, 13,
+];
+
+/// Deflate (RFC 1951) in one fixed-Huffman block with greedy LZ77 matching over a 32 KiB window
+/// (a hash of 3-byte prefixes, the latest position per hash): plain, fast, and plenty for
+/// images that are mostly background.
+pub fn deflate(data: &[u8]) -> Vec<u8> {
+    const WINDOW: usize = 32 * 1024;
+    const HASH: usize = 1 << 15;
+    let mut w = BitWriter {
+        out: Vec::with_capacity(data.len() / 8 + 16),
+        acc: 0,
+        n: 0,
+    };
+    w.put(1, 1); // final block
+    w.put(1, 2); // fixed Huffman
+    let mut head = vec![usize::MAX; HASH];
+    let hash = |i: usize| {
+        ((data[i] as usize) << 10 ^ (data[i + 1] as usize) << 5 ^ data[i + 2] as usize) & (HASH - 1)
+    };
+    let mut i = 0;
+    while i < data.len() {
+        let mut best = (0usize, 0usize);
+        if i + 3 <= data.len() {
+            let h = hash(i);
+            let candidate = head[h];
+            head[h] = i;
+            if candidate != usize::MAX && i - candidate <= WINDOW {
+                let max = (data.len() - i).min(258);
+                let len = (0..max).take_while(|&k| data[candidate + k] == data[i + k]).count();
+                if len >= 3 {
+                    best = (len, i - candidate);
+                }
+            }
+        }
+        if best.0 >= 3 {
+            let (len, dist) = best;
+            let li = LENGTH_BASE.iter().rposition(|&b| b as usize <= len).unwrap_or(0);
+            let (code, bits) = fixed_code(257 + li as u32);
+            w.code(code, bits);
+            w.put(len as u32 - LENGTH_BASE[li], LENGTH_EXTRA[li]);
+            let di = DIST_BASE.iter().rposition(|&b| b as usize <= dist).unwrap_or(0);
+            w.code(di as u32, 5);
+            w.put(dist as u32 - DIST_BASE[di], DIST_EXTRA[di]);
+            for k in i + 1..(i + len).min(data.len().saturating_sub(2)) {
+                head[hash(k)] = k;
+            }
+            i += len;
+        } else {
+            let (code, bits) = fixed_code(data[i] as u32);
+            w.code(code, bits);
+            i += 1;
+        }
+    }
+    let (code, bits) = fixed_code(256);
+    w.code(code, bits);
+    w.finish()
 }
 
 fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
@@ -246,6 +352,66 @@ mod tests {
     fn checksums_match_known_values() {
         assert_eq!(crc32(b"123456789"), 0xcbf4_3926);
         assert_eq!(adler32(b"Wikipedia"), 0x11e6_0398);
+    }
+
+    #[test]
+    fn deflate_output_decodes_to_the_input() {
+        // A tiny inflater for fixed-Huffman blocks, enough to check the encoder.
+        fn inflate(data: &[u8]) -> Vec<u8> {
+            let mut pos = 0usize;
+            let mut bit = |n: u32| -> u32 {
+                let mut v = 0;
+                for k in 0..n {
+                    let b = (data[pos / 8] >> (pos % 8)) & 1;
+                    v |= (b as u32) << k;
+                    pos += 1;
+                }
+                v
+            };
+            assert_eq!(bit(1), 1);
+            assert_eq!(bit(2), 1);
+            let mut out: Vec<u8> = Vec::new();
+            loop {
+                // Read a fixed-Huffman symbol, most-significant bit first.
+                let mut code = 0u32;
+                let mut len = 0;
+                let symbol = loop {
+                    code = code << 1 | bit(1);
+                    len += 1;
+                    match len {
+                        7 if code <= 0x17 => break code + 256,
+                        8 if (0x30..=0xbf).contains(&code) => break code - 0x30,
+                        8 if (0xc0..=0xc7).contains(&code) => break code - 0xc0 + 280,
+                        9 if code >= 0x190 => break code - 0x190 + 144,
+                        _ => {}
+                    }
+                };
+                match symbol {
+                    0..=255 => out.push(symbol as u8),
+                    256 => return out,
+                    _ => {
+                        let li = (symbol - 257) as usize;
+                        let length = LENGTH_BASE[li] + bit(LENGTH_EXTRA[li]);
+                        let mut d = 0;
+                        for _ in 0..5 {
+                            d = d << 1 | bit(1);
+                        }
+                        let dist = DIST_BASE[d as usize] + bit(DIST_EXTRA[d as usize]);
+                        for _ in 0..length {
+                            out.push(out[out.len() - dist as usize]);
+                        }
+                    }
+                }
+            }
+        }
+        let mut data: Vec<u8> = (0..20_000u32).map(|k| ((k * 7919) % 251) as u8).collect();
+        data.extend(std::iter::repeat_n(255u8, 50_000));
+        data.extend(b"abcabcabcabcabcabd".iter().cycle().take(5_000));
+        let packed = deflate(&data);
+        assert!(packed.len() < data.len() / 2, "{} bytes", packed.len());
+        assert_eq!(inflate(&packed), data);
+        assert_eq!(inflate(&deflate(b"")), b"");
+        assert_eq!(inflate(&deflate(b"ab")), b"ab");
     }
 
     #[test]

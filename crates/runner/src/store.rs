@@ -308,6 +308,31 @@ pub struct NewJob {
     pub max_attempts: i64,
 }
 
+/// The job row a lease token points at.
+#[derive(Debug)]
+struct LeaseRow {
+    id: i64,
+    state: String,
+    owner: Option<String>,
+    attempts: i64,
+    max_attempts: i64,
+    expires_at: Option<i64>,
+}
+
+impl LeaseRow {
+    /// The fence: the job must still be running under this lease, and the lease not expired.
+    fn check_live(&self, now: i64) -> Result<(), StoreError> {
+        let id = self.id;
+        match self.state.as_str() {
+            "running" if self.expires_at.is_some_and(|e| e >= now) => Ok(()),
+            "running" => Err(StoreError::Fenced(format!(
+                "the lease of job {id} expired; it will be run again"
+            ))),
+            other => Err(StoreError::Fenced(format!("job {id} is {other}"))),
+        }
+    }
+}
+
 /// The SQLite job store.
 #[derive(Debug, Clone)]
 pub struct Store {
@@ -685,6 +710,27 @@ impl Store {
         Ok(rows.len())
     }
 
+    /// The job holding `token`; a fenced refusal when no job does (any more).
+    async fn lease_row(tx: &mut sqlx::SqliteConnection, token: &str) -> Result<LeaseRow, StoreError> {
+        let row = sqlx::query(
+            "SELECT id, state, lease_owner, attempts, max_attempts, lease_expires_at FROM jobs WHERE lease_token = ?",
+        )
+        .bind(token)
+        .fetch_optional(&mut *tx)
+        .await?
+        .ok_or_else(|| {
+            StoreError::Fenced("this lease expired and the job was handed to another worker".into())
+        })?;
+        Ok(LeaseRow {
+            id: row.try_get("id")?,
+            state: row.try_get("state")?,
+            owner: row.try_get("lease_owner")?,
+            attempts: row.try_get("attempts")?,
+            max_attempts: row.try_get("max_attempts")?,
+            expires_at: row.try_get("lease_expires_at")?,
+        })
+    }
+
     /// Leases the best queued job to `worker` for `lease_ms`, or `None` when nothing is queued.
     pub async fn claim(&self, worker: &str, lease_ms: i64) -> Result<Option<Lease>, StoreError> {
         self.reap().await?;
@@ -785,32 +831,13 @@ impl Store {
     ) -> Result<i64, StoreError> {
         let now = now_ms();
         let (_writer, mut tx) = self.write().await?;
-        let row = sqlx::query(
-            "SELECT id, state, lease_owner, lease_expires_at FROM jobs WHERE lease_token = ?",
-        )
-        .bind(token)
-        .fetch_optional(&mut *tx)
-        .await?;
-        let Some(row) = row else {
-            return Err(StoreError::Fenced(
-                "this lease expired and the job was handed to another worker".into(),
-            ));
-        };
-        let (id, state): (i64, String) = (row.try_get("id")?, row.try_get("state")?);
-        let owner: Option<String> = row.try_get("lease_owner")?;
-        let expires: Option<i64> = row.try_get("lease_expires_at")?;
-        match state.as_str() {
-            "succeeded" => return Ok(id),
-            "running" if expires.is_some_and(|e| e >= now) => {}
-            "running" => {
-                return Err(StoreError::Fenced(format!(
-                    "the lease of job {id} expired; it will be run again"
-                )));
-            }
-            other => {
-                return Err(StoreError::Fenced(format!("job {id} is {other}")));
-            }
+        let lease = Self::lease_row(&mut tx, token).await?;
+        if lease.state == "succeeded" {
+            // A retried upload of a completion that went through: accepted, nothing changes.
+            return Ok(lease.id);
         }
+        lease.check_live(now)?;
+        let (id, owner) = (lease.id, lease.owner);
         sqlx::query(
             "UPDATE jobs SET state = 'succeeded', finished_at = ?, updated_at = ?, lease_expires_at = NULL, \
              error_kind = NULL, error = NULL WHERE id = ?",
@@ -862,29 +889,9 @@ impl Store {
     ) -> Result<JobState, StoreError> {
         let now = now_ms();
         let (_writer, mut tx) = self.write().await?;
-        let row = sqlx::query(
-            "SELECT id, state, attempts, max_attempts, lease_owner, lease_expires_at FROM jobs WHERE lease_token = ?",
-        )
-        .bind(token)
-        .fetch_optional(&mut *tx)
-        .await?;
-        let Some(row) = row else {
-            return Err(StoreError::Fenced(
-                "this lease expired and the job was handed to another worker".into(),
-            ));
-        };
-        let (id, state): (i64, String) = (row.try_get("id")?, row.try_get("state")?);
-        if state != "running" {
-            return Err(StoreError::Fenced(format!("job {id} is {state}")));
-        }
-        let expires: Option<i64> = row.try_get("lease_expires_at")?;
-        if expires.is_none_or(|e| e < now) {
-            return Err(StoreError::Fenced(format!(
-                "the lease of job {id} expired; it will be run again"
-            )));
-        }
-        let (attempts, max): (i64, i64) = (row.try_get("attempts")?, row.try_get("max_attempts")?);
-        let owner: Option<String> = row.try_get("lease_owner")?;
+        let lease = Self::lease_row(&mut tx, token).await?;
+        lease.check_live(now)?;
+        let (id, attempts, max, owner) = (lease.id, lease.attempts, lease.max_attempts, lease.owner);
         let (next, attempts, label) = match kind {
             FailureKind::Final => (JobState::Failed, attempts, "final"),
             FailureKind::Retryable if attempts < max => (JobState::Queued, attempts, "retryable"),
