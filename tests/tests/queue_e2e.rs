@@ -291,21 +291,36 @@ fn server_restart_loses_nothing() {
 #[test]
 fn sigterm_hands_the_running_job_back() {
     let dir = scratch("sigterm");
-    let server = Server::start("127.0.0.1:0", &dir.join("q.db"), &["--slots", "0", "--lease-seconds", "30"]);
-    let id = submit(&server.addr, json!({"wave": {"case": 8}, "solver": {"end_time": 20.0}}));
+    let server = Server::start(
+        "127.0.0.1:0",
+        &dir.join("q.db"),
+        &["--slots", "0", "--lease-seconds", "30"],
+    );
+    let id = submit(
+        &server.addr,
+        json!({"wave": {"case": 8}, "solver": {"end_time": 20.0}}),
+    );
     let mut first = Worker::start(&server.url, &["--slots", "1"]);
-    wait_for(MINUTE, "the job to run", || (job_state(&server.addr, id) == "running").then_some(()));
+    wait_for(MINUTE, "the job to run", || {
+        (job_state(&server.addr, id) == "running").then_some(())
+    });
     let status = std::process::Command::new("kill")
         .args(["-TERM", &first.child.id().to_string()])
         .status()
         .unwrap();
     assert!(status.success());
-    let exit = wait_for(MINUTE, "the worker to exit", || first.child.try_wait().unwrap());
+    let exit = wait_for(MINUTE, "the worker to exit", || {
+        first.child.try_wait().unwrap()
+    });
     assert!(exit.success(), "worker exit {exit:?}");
     // Handed back at once, long before the 30 s lease would have expired.
     let job = get_json(&server.addr, &format!("/api/v1/jobs/{id}"));
     assert_eq!(job["job"]["state"], "queued", "{job}");
     assert_eq!(job["job"]["attempts"], 0);
     let ev = events(&server.addr, id);
-    assert!(ev.iter().any(|e| e["reason"].as_str().unwrap().contains("shutting down")), "{ev:?}");
+    assert!(
+        ev.iter()
+            .any(|e| e["reason"].as_str().unwrap().contains("shutting down")),
+        "{ev:?}"
+    );
 }

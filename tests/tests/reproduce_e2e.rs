@@ -15,7 +15,11 @@ fn quick_reproduction_writes_every_file_and_decides_every_finding() {
             .unwrap()
     };
     let first = run();
-    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
     for fig in ["fig3", "fig5", "fig7", "fig9", "fig10", "fig12"] {
         for ext in ["csv", "svg", "png"] {
             let path = out.join(format!("{fig}.{ext}"));
@@ -23,21 +27,40 @@ fn quick_reproduction_writes_every_file_and_decides_every_finding() {
         }
         let csv = std::fs::read_to_string(out.join(format!("{fig}.csv"))).unwrap();
         assert!(csv.lines().count() >= 2, "{fig}.csv has no rows");
-        assert!(csv.lines().skip(1).all(|l| l.ends_with(",succeeded")), "{csv}");
+        assert!(
+            csv.lines().skip(1).all(|l| l.ends_with(",succeeded")),
+            "{csv}"
+        );
     }
     let svg = std::fs::read_to_string(out.join("fig7.svg")).unwrap();
     assert!(svg.contains("tanθ") && svg.contains("Q/(H·L)") && svg.contains("EurOtop"));
     let snapshots: Vec<_> = std::fs::read_dir(out.join("snapshots")).unwrap().collect();
-    assert!(!snapshots.is_empty(), "no snapshot of an overtopping moment");
+    assert!(
+        !snapshots.is_empty(),
+        "no snapshot of an overtopping moment"
+    );
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
     let rows: Vec<&str> = report
         .lines()
-        .filter(|l| l.starts_with("| 1 |") || l.starts_with("| 2 |") || l.starts_with("| 3 |") || l.starts_with("| 4 |") || l.starts_with("| 5 |") || l.starts_with("| 6 |"))
+        .filter(|l| {
+            l.starts_with("| 1 |")
+                || l.starts_with("| 2 |")
+                || l.starts_with("| 3 |")
+                || l.starts_with("| 4 |")
+                || l.starts_with("| 5 |")
+                || l.starts_with("| 6 |")
+        })
         .collect();
     assert_eq!(rows.len(), 6, "{report}");
     for row in rows {
-        assert!(row.contains("**holds**") || row.contains("**does not hold**"), "no verdict: {row}");
-        assert!(row.chars().any(|c| c.is_ascii_digit()) && row.contains("Q/HL"), "no numbers: {row}");
+        assert!(
+            row.contains("**holds**") || row.contains("**does not hold**"),
+            "no verdict: {row}"
+        );
+        assert!(
+            row.chars().any(|c| c.is_ascii_digit()) && row.contains("Q/HL"),
+            "no numbers: {row}"
+        );
     }
     assert!(report.contains("overtop-mps"), "solver version missing");
     // A second run takes every point from the cache.

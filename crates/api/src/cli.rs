@@ -410,7 +410,10 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         progress: true,
     };
     let report = runtime()?.block_on(overtop_api::reproduce::run(options))?;
-    let table: Vec<&str> = report.lines().filter(|l| l.starts_with("| ") && l.contains("**")).collect();
+    let table: Vec<&str> = report
+        .lines()
+        .filter(|l| l.starts_with("| ") && l.contains("**"))
+        .collect();
     println!("{}", table.join("\n"));
     println!("wrote {}", args.out.join("REPORT.md").display());
     Ok(())

@@ -45,14 +45,22 @@ fn nice_max(v: f64) -> f64 {
 }
 
 fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 impl Plot {
     /// Axis ranges from 0 to a round number above the data.
     fn ranges(&self) -> (f64, f64) {
-        let xs = self.series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
-        let ys = self.series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
+        let xs = self
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.0));
+        let ys = self
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.1));
         let x_max = nice_max(xs.fold(0.0, f64::max) * 1.1);
         let y_max = nice_max(ys.fold(self.band.as_ref().map_or(0.0, |b| b.0), f64::max) * 1.1);
         (x_max, y_max)
@@ -65,9 +73,17 @@ impl Plot {
         let px = |x: f64| left + x / x_max * (w - left - right);
         let py = |y: f64| h - bottom - y / y_max * (h - top - bottom);
         let mut s = String::new();
-        let _ = writeln!(s, "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">");
+        let _ = writeln!(
+            s,
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">"
+        );
         let _ = writeln!(s, "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>");
-        let _ = writeln!(s, "<text x=\"{}\" y=\"22\" text-anchor=\"middle\" font-size=\"14\">{}</text>", w / 2.0, escape(&self.title));
+        let _ = writeln!(
+            s,
+            "<text x=\"{}\" y=\"22\" text-anchor=\"middle\" font-size=\"14\">{}</text>",
+            w / 2.0,
+            escape(&self.title)
+        );
         if let Some((band, label)) = &self.band {
             let _ = writeln!(
                 s,
@@ -80,28 +96,90 @@ impl Plot {
                 escape(label)
             );
         }
-        let _ = writeln!(s, "<line x1=\"{left}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>", py(0.0), w - right, py(0.0));
-        let _ = writeln!(s, "<line x1=\"{left}\" y1=\"{}\" x2=\"{left}\" y2=\"{top}\" stroke=\"black\"/>", py(0.0));
+        let _ = writeln!(
+            s,
+            "<line x1=\"{left}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>",
+            py(0.0),
+            w - right,
+            py(0.0)
+        );
+        let _ = writeln!(
+            s,
+            "<line x1=\"{left}\" y1=\"{}\" x2=\"{left}\" y2=\"{top}\" stroke=\"black\"/>",
+            py(0.0)
+        );
         for k in 0..=5 {
             let (xv, yv) = (x_max * k as f64 / 5.0, y_max * k as f64 / 5.0);
-            let _ = writeln!(s, "<line x1=\"{0}\" y1=\"{1}\" x2=\"{0}\" y2=\"{2}\" stroke=\"black\"/><text x=\"{0}\" y=\"{3}\" text-anchor=\"middle\">{4}</text>", px(xv), py(0.0), py(0.0) + 5.0, py(0.0) + 18.0, fmt(xv));
-            let _ = writeln!(s, "<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"black\"/><text x=\"{3}\" y=\"{4}\" text-anchor=\"end\">{5}</text>", left - 5.0, py(yv), left, left - 8.0, py(yv) + 4.0, fmt(yv));
+            let _ = writeln!(
+                s,
+                "<line x1=\"{0}\" y1=\"{1}\" x2=\"{0}\" y2=\"{2}\" stroke=\"black\"/><text x=\"{0}\" y=\"{3}\" text-anchor=\"middle\">{4}</text>",
+                px(xv),
+                py(0.0),
+                py(0.0) + 5.0,
+                py(0.0) + 18.0,
+                fmt(xv)
+            );
+            let _ = writeln!(
+                s,
+                "<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"black\"/><text x=\"{3}\" y=\"{4}\" text-anchor=\"end\">{5}</text>",
+                left - 5.0,
+                py(yv),
+                left,
+                left - 8.0,
+                py(yv) + 4.0,
+                fmt(yv)
+            );
         }
-        let _ = writeln!(s, "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>", (left + w - right) / 2.0, h - 20.0, escape(&self.x_label));
-        let _ = writeln!(s, "<text x=\"18\" y=\"{}\" text-anchor=\"middle\" transform=\"rotate(-90 18 {})\">{}</text>", (top + h - bottom) / 2.0, (top + h - bottom) / 2.0, escape(&self.y_label));
+        let _ = writeln!(
+            s,
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>",
+            (left + w - right) / 2.0,
+            h - 20.0,
+            escape(&self.x_label)
+        );
+        let _ = writeln!(
+            s,
+            "<text x=\"18\" y=\"{}\" text-anchor=\"middle\" transform=\"rotate(-90 18 {})\">{}</text>",
+            (top + h - bottom) / 2.0,
+            (top + h - bottom) / 2.0,
+            escape(&self.y_label)
+        );
         for (k, series) in self.series.iter().enumerate() {
             let mut pts = series.points.clone();
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
             if series.line {
-                let path: Vec<String> = pts.iter().map(|(x, y)| format!("{:.1},{:.1}", px(*x), py(y.min(y_max)))).collect();
-                let _ = writeln!(s, "<polyline points=\"{}\" fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\" stroke-dasharray=\"5,3\"/>", path.join(" "), series.colour);
+                let path: Vec<String> = pts
+                    .iter()
+                    .map(|(x, y)| format!("{:.1},{:.1}", px(*x), py(y.min(y_max))))
+                    .collect();
+                let _ = writeln!(
+                    s,
+                    "<polyline points=\"{}\" fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\" stroke-dasharray=\"5,3\"/>",
+                    path.join(" "),
+                    series.colour
+                );
             } else {
                 for (x, y) in &pts {
-                    let _ = writeln!(s, "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"4\" fill=\"{}\"/>", px(*x), py(*y), series.colour);
+                    let _ = writeln!(
+                        s,
+                        "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"4\" fill=\"{}\"/>",
+                        px(*x),
+                        py(*y),
+                        series.colour
+                    );
                 }
             }
             let ly = top + 14.0 + 16.0 * k as f64;
-            let _ = writeln!(s, "<rect x=\"{}\" y=\"{}\" width=\"12\" height=\"4\" fill=\"{}\"/><text x=\"{}\" y=\"{}\">{}</text>", w - right - 190.0, ly - 4.0, series.colour, w - right - 172.0, ly, escape(&series.label));
+            let _ = writeln!(
+                s,
+                "<rect x=\"{}\" y=\"{}\" width=\"12\" height=\"4\" fill=\"{}\"/><text x=\"{}\" y=\"{}\">{}</text>",
+                w - right - 190.0,
+                ly - 4.0,
+                series.colour,
+                w - right - 172.0,
+                ly,
+                escape(&series.label)
+            );
         }
         s.push_str("</svg>\n");
         s
@@ -136,7 +214,14 @@ impl Plot {
                 put(x0 + t * (x1 - x0), y0 + t * (y1 - y0), c, img);
             }
         };
-        line(left, py(0.0), w as f64 - right, py(0.0), [0, 0, 0], &mut img);
+        line(
+            left,
+            py(0.0),
+            w as f64 - right,
+            py(0.0),
+            [0, 0, 0],
+            &mut img,
+        );
         line(left, py(0.0), left, top, [0, 0, 0], &mut img);
         for k in 0..=5 {
             let (xv, yv) = (px(x_max * k as f64 / 5.0), py(y_max * k as f64 / 5.0));
@@ -149,7 +234,14 @@ impl Plot {
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
             if series.line {
                 for p in pts.windows(2) {
-                    line(px(p[0].0), py(p[0].1.min(y_max)), px(p[1].0), py(p[1].1.min(y_max)), c, &mut img);
+                    line(
+                        px(p[0].0),
+                        py(p[0].1.min(y_max)),
+                        px(p[1].0),
+                        py(p[1].1.min(y_max)),
+                        c,
+                        &mut img,
+                    );
                 }
             } else {
                 for (x, y) in pts {

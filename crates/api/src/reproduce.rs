@@ -62,12 +62,66 @@ fn figures(quick: bool) -> Vec<Figure> {
         }
     };
     vec![
-        Figure { id: "fig3", title: "Fig. 3: reflective, l = 0.60 m, h' = 0, hc = 0.04 m", kind: "reflective", slope_length: 0.6, crest_height: 0.04, cases: all_cases.clone(), toe_depths: vec![0.0], by_steepness: true },
-        Figure { id: "fig5", title: "Fig. 5: reflective, l = 0.20 m, h' = 0, hc = 0.04 m", kind: "reflective", slope_length: 0.2, crest_height: 0.04, cases: all_cases, toe_depths: vec![0.0], by_steepness: true },
-        Figure { id: "fig7", title: "Fig. 7: reflective, l = 0.60 m, hc = 0.04 m, case 8", kind: "reflective", slope_length: 0.6, crest_height: 0.04, cases: vec![8], toe_depths: toes(&[0.0, 0.1, 0.2]), by_steepness: false },
-        Figure { id: "fig9", title: "Fig. 9: reflective, l = 0.60 m, hc = 0.08 m, case 8", kind: "reflective", slope_length: 0.6, crest_height: 0.08, cases: vec![8], toe_depths: toes(&[0.0, 0.2]), by_steepness: false },
-        Figure { id: "fig10", title: "Fig. 10: transmissive, l = 0.60 m, hc = 0.04 m, case 8", kind: "transmissive", slope_length: 0.6, crest_height: 0.04, cases: vec![8], toe_depths: toes(&[0.0, 0.1, 0.15, 0.2]), by_steepness: false },
-        Figure { id: "fig12", title: "Fig. 12: transmissive, l = 0.60 m, hc = 0.08 m, case 8", kind: "transmissive", slope_length: 0.6, crest_height: 0.08, cases: vec![8], toe_depths: toes(&[0.0, 0.2]), by_steepness: false },
+        Figure {
+            id: "fig3",
+            title: "Fig. 3: reflective, l = 0.60 m, h' = 0, hc = 0.04 m",
+            kind: "reflective",
+            slope_length: 0.6,
+            crest_height: 0.04,
+            cases: all_cases.clone(),
+            toe_depths: vec![0.0],
+            by_steepness: true,
+        },
+        Figure {
+            id: "fig5",
+            title: "Fig. 5: reflective, l = 0.20 m, h' = 0, hc = 0.04 m",
+            kind: "reflective",
+            slope_length: 0.2,
+            crest_height: 0.04,
+            cases: all_cases,
+            toe_depths: vec![0.0],
+            by_steepness: true,
+        },
+        Figure {
+            id: "fig7",
+            title: "Fig. 7: reflective, l = 0.60 m, hc = 0.04 m, case 8",
+            kind: "reflective",
+            slope_length: 0.6,
+            crest_height: 0.04,
+            cases: vec![8],
+            toe_depths: toes(&[0.0, 0.1, 0.2]),
+            by_steepness: false,
+        },
+        Figure {
+            id: "fig9",
+            title: "Fig. 9: reflective, l = 0.60 m, hc = 0.08 m, case 8",
+            kind: "reflective",
+            slope_length: 0.6,
+            crest_height: 0.08,
+            cases: vec![8],
+            toe_depths: toes(&[0.0, 0.2]),
+            by_steepness: false,
+        },
+        Figure {
+            id: "fig10",
+            title: "Fig. 10: transmissive, l = 0.60 m, hc = 0.04 m, case 8",
+            kind: "transmissive",
+            slope_length: 0.6,
+            crest_height: 0.04,
+            cases: vec![8],
+            toe_depths: toes(&[0.0, 0.1, 0.15, 0.2]),
+            by_steepness: false,
+        },
+        Figure {
+            id: "fig12",
+            title: "Fig. 12: transmissive, l = 0.60 m, hc = 0.08 m, case 8",
+            kind: "transmissive",
+            slope_length: 0.6,
+            crest_height: 0.08,
+            cases: vec![8],
+            toe_depths: toes(&[0.0, 0.2]),
+            by_steepness: false,
+        },
     ]
 }
 
@@ -126,7 +180,9 @@ fn grid(f: &Figure) -> Value {
 }
 
 async fn request(client: &Client, method: &str, path: &str, body: Option<&Value>) -> Result<Value> {
-    let r = client.request(method, path, body, Some(Duration::from_secs(60))).await?;
+    let r = client
+        .request(method, path, body, Some(Duration::from_secs(60)))
+        .await?;
     if !(200..300).contains(&r.status) {
         bail!("{method} {path}: {} {}", r.status, r.error_message());
     }
@@ -136,7 +192,10 @@ async fn request(client: &Client, method: &str, path: &str, body: Option<&Value>
 /// Runs the reproduction and writes the output folder; returns the report's text.
 pub async fn run(o: ReproduceOptions) -> Result<String> {
     let o = if o.quick {
-        ReproduceOptions { spacing: if o.spacing == 0.02 { 0.04 } else { o.spacing }, ..o }
+        ReproduceOptions {
+            spacing: if o.spacing == 0.02 { 0.04 } else { o.spacing },
+            ..o
+        }
     } else {
         o
     };
@@ -149,14 +208,24 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
         None => {
             let mut config = crate::config::Config::default();
             config.server.bind = "127.0.0.1:0".into();
-            config.server.database = o.database.clone().unwrap_or_else(|| o.out.join("reproduce.db"));
+            config.server.database = o
+                .database
+                .clone()
+                .unwrap_or_else(|| o.out.join("reproduce.db"));
             config.server.local_slots = o.slots;
             config.validate()?;
             let (addr_tx, addr_rx) = tokio::sync::oneshot::channel();
-            embedded = Some(tokio::spawn(crate::serve::serve(config, stop_rx, move |a| {
-                let _ = addr_tx.send(a);
-            })));
-            format!("http://{}", addr_rx.await.context("the embedded server did not start")?)
+            embedded = Some(tokio::spawn(crate::serve::serve(
+                config,
+                stop_rx,
+                move |a| {
+                    let _ = addr_tx.send(a);
+                },
+            )));
+            format!(
+                "http://{}",
+                addr_rx.await.context("the embedded server did not start")?
+            )
         }
     };
     let client = Client::new(&base_url, o.token.clone())?;
@@ -190,11 +259,17 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
             reference_sweeps.push(v["sweep"]["id"].as_i64().context("sweep id")?);
         }
     }
-    let per_set: u64 = figs.iter().map(|f| (f.cases.len() * f.toe_depths.len()) as u64).sum();
+    let per_set: u64 = figs
+        .iter()
+        .map(|f| (f.cases.len() * f.toe_depths.len()) as u64)
+        .sum();
     let total = per_set * if reference.is_some() { 2 } else { 1 };
     let all_sweeps: Vec<i64> = sweeps.iter().chain(&reference_sweeps).copied().collect();
     if o.progress {
-        eprintln!("overtop reproduce: {total} runs in {} sweeps on {base_url} ({hits} from the cache)", sweeps.len());
+        eprintln!(
+            "overtop reproduce: {total} runs in {} sweeps on {base_url} ({hits} from the cache)",
+            sweeps.len()
+        );
     }
     let mut shown = u64::MAX;
     loop {
@@ -203,17 +278,27 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
         for id in &all_sweeps {
             let s = request(&client, "GET", &format!("/api/v1/sweeps/{id}"), None).await?;
             let c = &s["sweep"]["counts"];
-            done += c["succeeded"].as_u64().unwrap_or(0) + c["failed"].as_u64().unwrap_or(0) + c["cancelled"].as_u64().unwrap_or(0);
+            done += c["succeeded"].as_u64().unwrap_or(0)
+                + c["failed"].as_u64().unwrap_or(0)
+                + c["cancelled"].as_u64().unwrap_or(0);
             failed += c["failed"].as_u64().unwrap_or(0);
         }
         if o.progress && done != shown {
             shown = done;
             let elapsed = started.elapsed().as_secs_f64();
-            let eta = if done > hits { elapsed / (done - hits) as f64 * (total - done) as f64 } else { f64::NAN };
-            if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-                eprint!("\r  {done}/{total} runs finished ({failed} failed), {elapsed:.0} s, ETA {eta:.0} s   ");
+            let eta = if done > hits {
+                elapsed / (done - hits) as f64 * (total - done) as f64
             } else {
-                eprintln!("  {done}/{total} runs finished ({failed} failed), {elapsed:.0} s, ETA {eta:.0} s");
+                f64::NAN
+            };
+            if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+                eprint!(
+                    "\r  {done}/{total} runs finished ({failed} failed), {elapsed:.0} s, ETA {eta:.0} s   "
+                );
+            } else {
+                eprintln!(
+                    "  {done}/{total} runs finished ({failed} failed), {elapsed:.0} s, ETA {eta:.0} s"
+                );
             }
         }
         if done >= total {
@@ -226,14 +311,38 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
     }
     let mut data: Vec<(Figure, Vec<Point>)> = Vec::new();
     for (f, id) in figs.iter().zip(&sweeps) {
-        let v = request(&client, "GET", &format!("/api/v1/sweeps/{id}/results"), None).await?;
-        let points = v["results"].as_array().cloned().unwrap_or_default().iter().map(|r| point(f, r)).collect();
+        let v = request(
+            &client,
+            "GET",
+            &format!("/api/v1/sweeps/{id}/results"),
+            None,
+        )
+        .await?;
+        let points = v["results"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default()
+            .iter()
+            .map(|r| point(f, r))
+            .collect();
         data.push((f.clone(), points));
     }
     let mut reference_data: Vec<(Figure, Vec<Point>)> = Vec::new();
     for (f, id) in figs.iter().zip(&reference_sweeps) {
-        let v = request(&client, "GET", &format!("/api/v1/sweeps/{id}/results"), None).await?;
-        let points = v["results"].as_array().cloned().unwrap_or_default().iter().map(|r| point(f, r)).collect();
+        let v = request(
+            &client,
+            "GET",
+            &format!("/api/v1/sweeps/{id}/results"),
+            None,
+        )
+        .await?;
+        let points = v["results"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default()
+            .iter()
+            .map(|r| point(f, r))
+            .collect();
         reference_data.push((f.clone(), points));
     }
     let wall = started.elapsed().as_secs_f64();
@@ -254,8 +363,12 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
 fn point(f: &Figure, r: &Value) -> Point {
     let res = &r["result"];
     let num = |p: &str| res.pointer(p).and_then(Value::as_f64).unwrap_or(f64::NAN);
-    let case = r["parameters"]["wave.case"].as_u64().map_or(f.cases[0], |c| c as u8);
-    let toe = r["parameters"]["breakwater.toe_depth"].as_f64().unwrap_or(f.toe_depths[0]);
+    let case = r["parameters"]["wave.case"]
+        .as_u64()
+        .map_or(f.cases[0], |c| c as u8);
+    let toe = r["parameters"]["breakwater.toe_depth"]
+        .as_f64()
+        .unwrap_or(f.toe_depths[0]);
     let (h, l, t) = (num("/waves/H"), num("/waves/L"), num("/waves/T"));
     let tan_theta = (f.crest_height + toe) / f.slope_length;
     let eurotop = eurotop_q(h, t, f.crest_height, tan_theta, 9.81) * t / (h * l);
@@ -275,38 +388,92 @@ fn point(f: &Figure, r: &Value) -> Point {
         tan_theta,
         wall: num("/run/wall_seconds"),
         eurotop_q_hl: eurotop,
-        first_entry: res.pointer("/overtopping/B_series/0/0").and_then(Value::as_f64),
+        first_entry: res
+            .pointer("/overtopping/B_series/0/0")
+            .and_then(Value::as_f64),
     }
 }
 
 fn x_of(f: &Figure, p: &Point) -> f64 {
-    if f.by_steepness { p.steepness } else { p.tan_theta }
+    if f.by_steepness {
+        p.steepness
+    } else {
+        p.tan_theta
+    }
 }
 
 fn write_outputs(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)]) -> Result<()> {
     for (f, points) in data {
-        let mut csv = String::from("case,toe_depth_m,tan_theta,H_over_L,H_m,L_m,C_m_s,B,d,Q_m2_per_wave,Q_over_HL,quantum_Q_over_HL,EurOtop_Q_over_HL,wall_seconds,state\n");
+        let mut csv = String::from(
+            "case,toe_depth_m,tan_theta,H_over_L,H_m,L_m,C_m_s,B,d,Q_m2_per_wave,Q_over_HL,quantum_Q_over_HL,EurOtop_Q_over_HL,wall_seconds,state\n",
+        );
         for p in points {
-            let _ = writeln!(csv, "{},{},{:.4},{:.5},{:.5},{:.4},{:.4},{},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.2},{}",
-                p.case, p.toe_depth, p.tan_theta, p.steepness, p.h, p.l, p.c, p.b, p.d, p.q, p.q_hl, p.quantum, p.eurotop_q_hl, p.wall, p.state);
+            let _ = writeln!(
+                csv,
+                "{},{},{:.4},{:.5},{:.5},{:.4},{:.4},{},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.2},{}",
+                p.case,
+                p.toe_depth,
+                p.tan_theta,
+                p.steepness,
+                p.h,
+                p.l,
+                p.c,
+                p.b,
+                p.d,
+                p.q,
+                p.q_hl,
+                p.quantum,
+                p.eurotop_q_hl,
+                p.wall,
+                p.state
+            );
         }
         std::fs::write(o.out.join(format!("{}.csv", f.id)), csv)?;
-        let quantum = points.iter().map(|p| p.quantum).filter(|q| q.is_finite()).fold(0.0, f64::max);
-        let pts: Vec<(f64, f64)> = points.iter().filter(|p| p.q_hl.is_finite()).map(|p| (x_of(f, p), p.q_hl)).collect();
-        let eu: Vec<(f64, f64)> = points.iter().filter(|p| p.eurotop_q_hl.is_finite()).map(|p| (x_of(f, p), p.eurotop_q_hl)).collect();
+        let quantum = points
+            .iter()
+            .map(|p| p.quantum)
+            .filter(|q| q.is_finite())
+            .fold(0.0, f64::max);
+        let pts: Vec<(f64, f64)> = points
+            .iter()
+            .filter(|p| p.q_hl.is_finite())
+            .map(|p| (x_of(f, p), p.q_hl))
+            .collect();
+        let eu: Vec<(f64, f64)> = points
+            .iter()
+            .filter(|p| p.eurotop_q_hl.is_finite())
+            .map(|p| (x_of(f, p), p.eurotop_q_hl))
+            .collect();
         let plot = Plot {
             title: format!("{} (l0 = {} m, {} s)", f.title, o.spacing, o.end_time),
-            x_label: if f.by_steepness { "wave steepness H/L (-)".into() } else { "front slope tanθ (-)".into() },
+            x_label: if f.by_steepness {
+                "wave steepness H/L (-)".into()
+            } else {
+                "front slope tanθ (-)".into()
+            },
             y_label: "Q/(H·L) (-)".into(),
             series: vec![
-                Series { label: "MPS (overtop)".into(), points: pts, colour: "#1f5fbf", line: false },
-                Series { label: "EurOtop 2018, smooth slope".into(), points: eu, colour: "#d04020", line: true },
+                Series {
+                    label: "MPS (overtop)".into(),
+                    points: pts,
+                    colour: "#1f5fbf",
+                    line: false,
+                },
+                Series {
+                    label: "EurOtop 2018, smooth slope".into(),
+                    points: eu,
+                    colour: "#d04020",
+                    line: true,
+                },
             ],
             band: Some((quantum, format!("one particle: l0²/(HL) ≤ {quantum:.2e}"))),
         };
         std::fs::write(o.out.join(format!("{}.svg", f.id)), plot.svg())?;
         let (w, h, rgb) = plot.raster();
-        std::fs::write(o.out.join(format!("{}.png", f.id)), overtop_runner::artifacts::png(w, h, &rgb))?;
+        std::fs::write(
+            o.out.join(format!("{}.png", f.id)),
+            overtop_runner::artifacts::png(w, h, &rgb),
+        )?;
     }
     Ok(())
 }
@@ -317,22 +484,37 @@ async fn snapshots(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)]) -> Resul
     let dir = o.out.join("snapshots");
     std::fs::create_dir_all(&dir)?;
     for id in ["fig7", "fig10"] {
-        let Some((f, points)) = data.iter().find(|(f, _)| f.id == id) else { continue };
-        let Some(p) = points.iter().filter(|p| p.b > 0.0).max_by(|a, b| a.b.total_cmp(&b.b)) else { continue };
+        let Some((f, points)) = data.iter().find(|(f, _)| f.id == id) else {
+            continue;
+        };
+        let Some(p) = points
+            .iter()
+            .filter(|p| p.b > 0.0)
+            .max_by(|a, b| a.b.total_cmp(&b.b))
+        else {
+            continue;
+        };
         let t = (p.first_entry.unwrap_or(o.end_time) + 0.15).min(o.end_time);
         let mut spec = base_spec(f, o);
         spec["breakwater"]["toe_depth"] = json!(p.toe_depth);
         spec["outputs"] = json!({"snapshot_times": [t]});
         let spec = overtop_runner::RunSpec::from_value(spec)?;
-        let scratch = std::env::temp_dir().join(format!("overtop-reproduce-{}-{id}", std::process::id()));
+        let scratch =
+            std::env::temp_dir().join(format!("overtop-reproduce-{}-{id}", std::process::id()));
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
         let outcome = tokio::task::spawn_blocking(move || {
-            overtop_runner::execute(&spec, threads, Some(&scratch), &mut |_| true).map(|o| (o, scratch))
+            overtop_runner::execute(&spec, threads, Some(&scratch), &mut |_| true)
+                .map(|o| (o, scratch))
         })
         .await??;
         let (outcome, scratch) = outcome;
         for file in outcome.files.iter().filter(|f| f.starts_with("snapshots")) {
-            let name = format!("{}_{}_{}", f.kind, id, file.file_name().unwrap_or_default().to_string_lossy());
+            let name = format!(
+                "{}_{}_{}",
+                f.kind,
+                id,
+                file.file_name().unwrap_or_default().to_string_lossy()
+            );
             std::fs::copy(scratch.join(file), dir.join(name))?;
         }
         let _ = std::fs::remove_dir_all(&scratch);
@@ -341,19 +523,55 @@ async fn snapshots(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)]) -> Resul
 }
 
 /// The convergence table (Q/HL per point at l0 = 0.02 m and at the run's spacing) and its CSV.
-fn convergence(o: &ReproduceOptions, fine: &[(Figure, Vec<Point>)], coarse: &[(Figure, Vec<Point>)]) -> Result<String> {
+fn convergence(
+    o: &ReproduceOptions,
+    fine: &[(Figure, Vec<Point>)],
+    coarse: &[(Figure, Vec<Point>)],
+) -> Result<String> {
     let mut md = format!(
         "\n## Convergence: l0 = 0.02 m against l0 = {} m\n\n| figure | case | h' (m) | tanθ | Q/HL (0.02) | Q/HL ({}) | relative change | B (0.02 → {}) | d |\n|---|---|---|---|---|---|---|---|---|\n",
         o.spacing, o.spacing, o.spacing
     );
-    let mut csv = String::from("figure,case,toe_depth_m,tan_theta,Q_over_HL_coarse,Q_over_HL_fine,relative_change,B_coarse,B_fine,d_coarse,d_fine\n");
+    let mut csv = String::from(
+        "figure,case,toe_depth_m,tan_theta,Q_over_HL_coarse,Q_over_HL_fine,relative_change,B_coarse,B_fine,d_coarse,d_fine\n",
+    );
     for ((f, fp), (_, cp)) in fine.iter().zip(coarse) {
         for p in fp {
-            let Some(c) = cp.iter().find(|c| c.case == p.case && (c.toe_depth - p.toe_depth).abs() < 1e-12) else { continue };
-            let change = if c.q_hl > 0.0 { format!("{:+.0} %", 100.0 * (p.q_hl / c.q_hl - 1.0)) } else { "—".into() };
-            let _ = writeln!(md, "| {} | {} | {} | {:.3} | {:.4} | {:.4} | {} | {} → {} | {} → {} |", f.id, p.case, p.toe_depth, p.tan_theta, c.q_hl, p.q_hl, change, c.b, p.b, c.d, p.d);
-            let _ = writeln!(csv, "{},{},{},{:.4},{:.6e},{:.6e},{},{},{},{},{}", f.id, p.case, p.toe_depth, p.tan_theta, c.q_hl, p.q_hl,
-                if c.q_hl > 0.0 { format!("{:.4}", p.q_hl / c.q_hl - 1.0) } else { String::new() }, c.b, p.b, c.d, p.d);
+            let Some(c) = cp
+                .iter()
+                .find(|c| c.case == p.case && (c.toe_depth - p.toe_depth).abs() < 1e-12)
+            else {
+                continue;
+            };
+            let change = if c.q_hl > 0.0 {
+                format!("{:+.0} %", 100.0 * (p.q_hl / c.q_hl - 1.0))
+            } else {
+                "—".into()
+            };
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {:.3} | {:.4} | {:.4} | {} | {} → {} | {} → {} |",
+                f.id, p.case, p.toe_depth, p.tan_theta, c.q_hl, p.q_hl, change, c.b, p.b, c.d, p.d
+            );
+            let _ = writeln!(
+                csv,
+                "{},{},{},{:.4},{:.6e},{:.6e},{},{},{},{},{}",
+                f.id,
+                p.case,
+                p.toe_depth,
+                p.tan_theta,
+                c.q_hl,
+                p.q_hl,
+                if c.q_hl > 0.0 {
+                    format!("{:.4}", p.q_hl / c.q_hl - 1.0)
+                } else {
+                    String::new()
+                },
+                c.b,
+                p.b,
+                c.d,
+                p.d
+            );
         }
     }
     std::fs::write(o.out.join("convergence.csv"), csv)?;
@@ -367,75 +585,167 @@ struct Finding {
 }
 
 fn by(data: &[(Figure, Vec<Point>)], id: &str) -> Vec<Point> {
-    data.iter().find(|(f, _)| f.id == id).map(|(_, p)| p.clone()).unwrap_or_default()
+    data.iter()
+        .find(|(f, _)| f.id == id)
+        .map(|(_, p)| p.clone())
+        .unwrap_or_default()
 }
 
 fn list(points: &[Point], x: impl Fn(&Point) -> String) -> String {
-    points.iter().map(|p| format!("{} → {:.4}", x(p), p.q_hl)).collect::<Vec<_>>().join(", ")
+    points
+        .iter()
+        .map(|p| format!("{} → {:.4}", x(p), p.q_hl))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
-    let (f3, f5, f7, f9, f10, f12) = (by(data, "fig3"), by(data, "fig5"), by(data, "fig7"), by(data, "fig9"), by(data, "fig10"), by(data, "fig12"));
-    let over = |ps: &[Point]| ps.iter().filter(|p| p.q_hl > 0.0).cloned().collect::<Vec<_>>();
+    let (f3, f5, f7, f9, f10, f12) = (
+        by(data, "fig3"),
+        by(data, "fig5"),
+        by(data, "fig7"),
+        by(data, "fig9"),
+        by(data, "fig10"),
+        by(data, "fig12"),
+    );
+    let over = |ps: &[Point]| {
+        ps.iter()
+            .filter(|p| p.q_hl > 0.0)
+            .cloned()
+            .collect::<Vec<_>>()
+    };
     let case = |ps: &[Point], c: u8| ps.iter().find(|p| p.case == c).map_or(0.0, |p| p.q_hl);
-    let sum = |ps: &[Point]| ps.iter().map(|p| p.q_hl).filter(|v| v.is_finite()).fold(0.0, |a, b| a + b);
+    let sum = |ps: &[Point]| {
+        ps.iter()
+            .map(|p| p.q_hl)
+            .filter(|v| v.is_finite())
+            .fold(0.0, |a, b| a + b)
+    };
     let sorted = |ps: &[Point]| {
         let mut v = ps.to_vec();
         v.sort_by(|a, b| a.tan_theta.total_cmp(&b.tan_theta));
         v
     };
-    let quantum = |ps: &[Point]| ps.iter().map(|p| p.quantum).filter(|q| q.is_finite()).fold(0.0, f64::max);
+    let quantum = |ps: &[Point]| {
+        ps.iter()
+            .map(|p| p.quantum)
+            .filter(|q| q.is_finite())
+            .fold(0.0, f64::max)
+    };
     // 1. Only around H/L ≈ 0.02 with l = 0.6.
     let o3 = over(&f3);
     let f1 = Finding {
         text: "With l = 0.60 m (tanθ = 0.067) overtopping appears only around H/L ≈ 0.02 (case 8).",
         holds: Some(!o3.is_empty() && o3.iter().all(|p| (0.015..=0.03).contains(&p.steepness))),
-        evidence: format!("overtopping cases: {}", if o3.is_empty() { "none".into() } else { o3.iter().map(|p| format!("case {} (H/L = {:.4}, Q/HL = {:.4})", p.case, p.steepness, p.q_hl)).collect::<Vec<_>>().join(", ") }),
+        evidence: format!(
+            "overtopping cases: {}",
+            if o3.is_empty() {
+                "none".into()
+            } else {
+                o3.iter()
+                    .map(|p| {
+                        format!(
+                            "case {} (H/L = {:.4}, Q/HL = {:.4})",
+                            p.case, p.steepness, p.q_hl
+                        )
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            }
+        ),
     };
     // 2. l = 0.2: smaller steepness overtops too, and more.
     let o5 = over(&f5);
     let min_s = |ps: &[Point]| ps.iter().map(|p| p.steepness).fold(f64::INFINITY, f64::min);
-    let show = |v: f64| if v.is_finite() { format!("{v:.4}") } else { "—".into() };
+    let show = |v: f64| {
+        if v.is_finite() {
+            format!("{v:.4}")
+        } else {
+            "—".into()
+        }
+    };
     let f2 = Finding {
         text: "With l = 0.20 m (tanθ = 0.2) waves of smaller steepness overtop too, and Q/HL is larger than with 0.60 m.",
         holds: Some(o5.len() > o3.len() && min_s(&o5) < min_s(&o3) && case(&f5, 8) > case(&f3, 8)),
-        evidence: format!("{} of {} cases overtop with l = 0.20 (smallest H/L {}) against {} of {} with l = 0.60 (smallest {}); case 8: Q/HL {:.4} vs {:.4}",
-            o5.len(), f5.len(), show(min_s(&o5)), o3.len(), f3.len(), show(min_s(&o3)), case(&f5, 8), case(&f3, 8)),
+        evidence: format!(
+            "{} of {} cases overtop with l = 0.20 (smallest H/L {}) against {} of {} with l = 0.60 (smallest {}); case 8: Q/HL {:.4} vs {:.4}",
+            o5.len(),
+            f5.len(),
+            show(min_s(&o5)),
+            o3.len(),
+            f3.len(),
+            show(min_s(&o3)),
+            case(&f5, 8),
+            case(&f3, 8)
+        ),
     };
     // 3. Reflective grows with tanθ up to 0.4.
     let s7 = sorted(&f7);
     let q7 = quantum(&f7);
-    let grows = |ps: &[Point], q: f64| ps.len() >= 2 && ps.windows(2).all(|w| w[1].q_hl >= w[0].q_hl - q) && ps.last().unwrap().q_hl > ps[0].q_hl;
+    let grows = |ps: &[Point], q: f64| {
+        ps.len() >= 2
+            && ps.windows(2).all(|w| w[1].q_hl >= w[0].q_hl - q)
+            && ps.last().unwrap().q_hl > ps[0].q_hl
+    };
     let f3f = Finding {
         text: "For the reflective type Q/HL grows with tanθ up to about 0.4.",
         holds: Some(grows(&s7, q7)),
-        evidence: format!("fig. 7 (tanθ → Q/HL): {} (one particle ≈ {q7:.4})", list(&s7, |p| format!("{:.3}", p.tan_theta))),
+        evidence: format!(
+            "fig. 7 (tanθ → Q/HL): {} (one particle ≈ {q7:.4})",
+            list(&s7, |p| format!("{:.3}", p.tan_theta))
+        ),
     };
     // 4. Higher crest gives less, both types.
     let f4 = Finding {
         text: "A higher crest (hc = 0.08 m) gives less overtopping than hc = 0.04 m, for both types.",
         holds: Some(sum(&f9) < sum(&f7) && sum(&f12) < sum(&f10)),
-        evidence: format!("Σ Q/HL over h': reflective {:.4} (hc 0.04) vs {:.4} (0.08); transmissive {:.4} vs {:.4}", sum(&f7), sum(&f9), sum(&f10), sum(&f12)),
+        evidence: format!(
+            "Σ Q/HL over h': reflective {:.4} (hc 0.04) vs {:.4} (0.08); transmissive {:.4} vs {:.4}",
+            sum(&f7),
+            sum(&f9),
+            sum(&f10),
+            sum(&f12)
+        ),
     };
     // 5. Transmissive grows to 0.3, then levels off.
     let s10 = sorted(&f10);
     let q10 = quantum(&f10);
-    let (up, rest): (Vec<Point>, Vec<Point>) = s10.iter().cloned().partition(|p| p.tan_theta <= 0.32);
-    let level = up.last().map_or(false, |top| rest.iter().all(|p| (p.q_hl - top.q_hl).abs() <= q10.max(0.25 * top.q_hl)));
+    let (up, rest): (Vec<Point>, Vec<Point>) =
+        s10.iter().cloned().partition(|p| p.tan_theta <= 0.32);
+    let level = up.last().map_or(false, |top| {
+        rest.iter()
+            .all(|p| (p.q_hl - top.q_hl).abs() <= q10.max(0.25 * top.q_hl))
+    });
     let f5f = Finding {
         text: "For the transmissive type Q/HL grows up to tanθ ≈ 0.3 and then levels off.",
         holds: Some(grows(&up, q10) && !rest.is_empty() && level),
-        evidence: format!("fig. 10 (tanθ → Q/HL): {} (levelling = within max(one particle {q10:.4}, 25 %))", list(&s10, |p| format!("{:.3}", p.tan_theta))),
+        evidence: format!(
+            "fig. 10 (tanθ → Q/HL): {} (levelling = within max(one particle {q10:.4}, 25 %))",
+            list(&s10, |p| format!("{:.3}", p.tan_theta))
+        ),
     };
     // 6. Reflective > transmissive.
     let mean = |ps: &[Point]| sum(ps) / ps.len().max(1) as f64;
     let f6 = Finding {
         text: "The reflective type overtops more than the transmissive type.",
         holds: Some(mean(&f7) > mean(&f10) && mean(&f9) >= mean(&f12)),
-        evidence: format!("mean Q/HL over h': hc 0.04: reflective {:.4} vs transmissive {:.4}; hc 0.08: {:.4} vs {:.4}", mean(&f7), mean(&f10), mean(&f9), mean(&f12)),
+        evidence: format!(
+            "mean Q/HL over h': hc 0.04: reflective {:.4} vs transmissive {:.4}; hc 0.08: {:.4} vs {:.4}",
+            mean(&f7),
+            mean(&f10),
+            mean(&f9),
+            mean(&f12)
+        ),
     };
     let mut out = vec![f1, f2, f3f, f4, f5f, f6];
-    let needs: [&[&[Point]]; 6] = [&[&f3], &[&f3, &f5], &[&f7], &[&f7, &f9, &f10, &f12], &[&f10], &[&f7, &f9, &f10, &f12]];
+    let needs: [&[&[Point]]; 6] = [
+        &[&f3],
+        &[&f3, &f5],
+        &[&f7],
+        &[&f7, &f9, &f10, &f12],
+        &[&f10],
+        &[&f7, &f9, &f10, &f12],
+    ];
     for (f, need) in out.iter_mut().zip(needs) {
         if need.iter().any(|ps| ps.is_empty()) {
             f.holds = None;
@@ -445,32 +755,118 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
     out
 }
 
-fn report(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)], wall: f64, hits: u64, total: u64, url: &str) -> String {
+fn report(
+    o: &ReproduceOptions,
+    data: &[(Figure, Vec<Point>)],
+    wall: f64,
+    hits: u64,
+    total: u64,
+    url: &str,
+) -> String {
     let mut s = String::new();
-    let compute: f64 = data.iter().flat_map(|(_, p)| p.iter().map(|p| p.wall)).filter(|w| w.is_finite()).sum();
-    let _ = writeln!(s, "# Reproduction of the reference study{}\n", if o.quick { " (quick set)" } else { "" });
-    let _ = writeln!(s, "{} runs at l0 = {} m, {} s simulated each; solver `{}`.", total, o.spacing, o.end_time, overtop_mps::SOLVER_VERSION);
-    let _ = writeln!(s, "Wall time {:.0} s ({} runs from the cache); solver compute {:.0} s in all; through {}.\n", wall, hits, compute, if o.server.is_some() { url.to_string() } else { "an embedded server with local workers".into() });
-    let _ = writeln!(s, "## The six findings\n\n| # | finding | verdict | numbers |\n|---|---|---|---|");
+    let compute: f64 = data
+        .iter()
+        .flat_map(|(_, p)| p.iter().map(|p| p.wall))
+        .filter(|w| w.is_finite())
+        .sum();
+    let _ = writeln!(
+        s,
+        "# Reproduction of the reference study{}\n",
+        if o.quick { " (quick set)" } else { "" }
+    );
+    let _ = writeln!(
+        s,
+        "{} runs at l0 = {} m, {} s simulated each; solver `{}`.",
+        total,
+        o.spacing,
+        o.end_time,
+        overtop_mps::SOLVER_VERSION
+    );
+    let _ = writeln!(
+        s,
+        "Wall time {:.0} s ({} runs from the cache); solver compute {:.0} s in all; through {}.\n",
+        wall,
+        hits,
+        compute,
+        if o.server.is_some() {
+            url.to_string()
+        } else {
+            "an embedded server with local workers".into()
+        }
+    );
+    let _ = writeln!(
+        s,
+        "## The six findings\n\n| # | finding | verdict | numbers |\n|---|---|---|---|"
+    );
     for (k, f) in findings(data).iter().enumerate() {
-        let verdict = match f.holds { Some(true) => "holds", Some(false) => "does not hold", None => "not decided" };
-        let _ = writeln!(s, "| {} | {} | **{}** | {} |", k + 1, f.text, verdict, f.evidence);
+        let verdict = match f.holds {
+            Some(true) => "holds",
+            Some(false) => "does not hold",
+            None => "not decided",
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | **{}** | {} |",
+            k + 1,
+            f.text,
+            verdict,
+            f.evidence
+        );
     }
     let _ = writeln!(s, "\n## Figures\n");
     for (f, points) in data {
-        let _ = writeln!(s, "### {}\n\n![{}]({}.svg) — data: `{}.csv`\n", f.title, f.id, f.id, f.id);
-        let _ = writeln!(s, "| case | h' (m) | tanθ | H/L | H (m) | L (m) | B | d | Q/HL | one particle | EurOtop Q/HL |\n|---|---|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(
+            s,
+            "### {}\n\n![{}]({}.svg) — data: `{}.csv`\n",
+            f.title, f.id, f.id, f.id
+        );
+        let _ = writeln!(
+            s,
+            "| case | h' (m) | tanθ | H/L | H (m) | L (m) | B | d | Q/HL | one particle | EurOtop Q/HL |\n|---|---|---|---|---|---|---|---|---|---|---|"
+        );
         for p in points {
-            let _ = writeln!(s, "| {} | {} | {:.3} | {:.4} | {:.4} | {:.3} | {} | {} | {:.4} | {:.4} | {:.4} |", p.case, p.toe_depth, p.tan_theta, p.steepness, p.h, p.l, p.b, p.d, p.q_hl, p.quantum, p.eurotop_q_hl);
+            let _ = writeln!(
+                s,
+                "| {} | {} | {:.3} | {:.4} | {:.4} | {:.3} | {} | {} | {:.4} | {:.4} | {:.4} |",
+                p.case,
+                p.toe_depth,
+                p.tan_theta,
+                p.steepness,
+                p.h,
+                p.l,
+                p.b,
+                p.d,
+                p.q_hl,
+                p.quantum,
+                p.eurotop_q_hl
+            );
         }
         let _ = writeln!(s);
     }
     let _ = writeln!(s, "## How to read this\n");
-    let _ = writeln!(s, "* Q = (B/d)(V/n_w) per wave; d counts the crests at the toe gauge (x_t − 0.1 m) over the whole run, so in {} s a T = 3 s wave gives d = 1–2: each point rests on one or two waves. Values within one particle (the grey band, l0²/(HL)) of each other are not distinguishable.", o.end_time);
-    let _ = writeln!(s, "* H and L come from gauges at 1 m and 2 m, in the window before the structure's reflection returns (see `overtop_mps::flume`); with a one-period ramp and T = 3 s the measured wave is the first full crest after the ramp.");
-    let _ = writeln!(s, "* EurOtop 2018 (eqs. 5.10/5.11, smooth slope, all γ = 1) is converted with Q = q T. It is a formula for irregular waves on plane slopes, outside its range for tanθ < 1/8 and for the composite (vertical toe + slope) fronts with h' > 0; it is drawn as orientation, not as a target.");
-    let _ = writeln!(s, "* Snapshots of an overtopping moment for each type are in `snapshots/` (fluid coloured by pressure). The PNG copies of the plots carry the same marks, band and line without text; the SVGs carry the axes and labels.");
-    let _ = writeln!(s, "\nRegenerate: `overtop reproduce --out {}{}`.", o.out.display(), if o.quick { " --quick" } else { "" });
+    let _ = writeln!(
+        s,
+        "* Q = (B/d)(V/n_w) per wave; d counts the crests at the toe gauge (x_t − 0.1 m) over the whole run, so in {} s a T = 3 s wave gives d = 1–2: each point rests on one or two waves. Values within one particle (the grey band, l0²/(HL)) of each other are not distinguishable.",
+        o.end_time
+    );
+    let _ = writeln!(
+        s,
+        "* H and L come from gauges at 1 m and 2 m, in the window before the structure's reflection returns (see `overtop_mps::flume`); with a one-period ramp and T = 3 s the measured wave is the first full crest after the ramp."
+    );
+    let _ = writeln!(
+        s,
+        "* EurOtop 2018 (eqs. 5.10/5.11, smooth slope, all γ = 1) is converted with Q = q T. It is a formula for irregular waves on plane slopes, outside its range for tanθ < 1/8 and for the composite (vertical toe + slope) fronts with h' > 0; it is drawn as orientation, not as a target."
+    );
+    let _ = writeln!(
+        s,
+        "* Snapshots of an overtopping moment for each type are in `snapshots/` (fluid coloured by pressure). The PNG copies of the plots carry the same marks, band and line without text; the SVGs carry the axes and labels."
+    );
+    let _ = writeln!(
+        s,
+        "\nRegenerate: `overtop reproduce --out {}{}`.",
+        o.out.display(),
+        if o.quick { " --quick" } else { "" }
+    );
     s
 }
 
@@ -478,4 +874,3 @@ fn report(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)], wall: f64, hits: 
 pub fn default_out() -> PathBuf {
     Path::new("reproduction").to_path_buf()
 }
-

@@ -248,7 +248,8 @@ const DIST_BASE: [u32; 30] = [
     2049, 3073, 4097, 6145, 8193, 12289, 16385, 24577,
 ];
 const DIST_EXTRA: [u32; 30] = [
-    0, 0, 0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 8, 8, 9, 9, 10, 10, 11, 11, 12, 12, 13, 13,
+    0, 0, 0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 8, 8, 9, 9, 10, 10, 11, 11, 12, 12, 13,
+    13,
 ];
 
 /// Deflate (RFC 1951) in one fixed-Huffman block with greedy LZ77 matching over a 32 KiB window
@@ -277,7 +278,9 @@ pub fn deflate(data: &[u8]) -> Vec<u8> {
             head[h] = i;
             if candidate != usize::MAX && i - candidate <= WINDOW {
                 let max = (data.len() - i).min(258);
-                let len = (0..max).take_while(|&k| data[candidate + k] == data[i + k]).count();
+                let len = (0..max)
+                    .take_while(|&k| data[candidate + k] == data[i + k])
+                    .count();
                 if len >= 3 {
                     best = (len, i - candidate);
                 }
@@ -285,11 +288,17 @@ pub fn deflate(data: &[u8]) -> Vec<u8> {
         }
         if best.0 >= 3 {
             let (len, dist) = best;
-            let li = LENGTH_BASE.iter().rposition(|&b| b as usize <= len).unwrap_or(0);
+            let li = LENGTH_BASE
+                .iter()
+                .rposition(|&b| b as usize <= len)
+                .unwrap_or(0);
             let (code, bits) = fixed_code(257 + li as u32);
             w.code(code, bits);
             w.put(len as u32 - LENGTH_BASE[li], LENGTH_EXTRA[li]);
-            let di = DIST_BASE.iter().rposition(|&b| b as usize <= dist).unwrap_or(0);
+            let di = DIST_BASE
+                .iter()
+                .rposition(|&b| b as usize <= dist)
+                .unwrap_or(0);
             w.code(di as u32, 5);
             w.put(dist as u32 - DIST_BASE[di], DIST_EXTRA[di]);
             for k in i + 1..(i + len).min(data.len().saturating_sub(2)) {

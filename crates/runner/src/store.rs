@@ -711,7 +711,10 @@ impl Store {
     }
 
     /// The job holding `token`; a fenced refusal when no job does (any more).
-    async fn lease_row(tx: &mut sqlx::SqliteConnection, token: &str) -> Result<LeaseRow, StoreError> {
+    async fn lease_row(
+        tx: &mut sqlx::SqliteConnection,
+        token: &str,
+    ) -> Result<LeaseRow, StoreError> {
         let row = sqlx::query(
             "SELECT id, state, lease_owner, attempts, max_attempts, lease_expires_at FROM jobs WHERE lease_token = ?",
         )
@@ -891,7 +894,8 @@ impl Store {
         let (_writer, mut tx) = self.write().await?;
         let lease = Self::lease_row(&mut tx, token).await?;
         lease.check_live(now)?;
-        let (id, attempts, max, owner) = (lease.id, lease.attempts, lease.max_attempts, lease.owner);
+        let (id, attempts, max, owner) =
+            (lease.id, lease.attempts, lease.max_attempts, lease.owner);
         let (next, attempts, label) = match kind {
             FailureKind::Final => (JobState::Failed, attempts, "final"),
             FailureKind::Retryable if attempts < max => (JobState::Queued, attempts, "retryable"),
