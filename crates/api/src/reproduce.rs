@@ -712,7 +712,7 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
     let q10 = quantum(&f10);
     let (up, rest): (Vec<Point>, Vec<Point>) =
         s10.iter().cloned().partition(|p| p.tan_theta <= 0.32);
-    let level = up.last().map_or(false, |top| {
+    let level = up.last().is_some_and(|top| {
         rest.iter()
             .all(|p| (p.q_hl - top.q_hl).abs() <= q10.max(0.25 * top.q_hl))
     });

@@ -338,10 +338,10 @@ async fn run_lease_in_span(
             );
             for file in &outcome.files {
                 let name = file.to_string_lossy().replace('\\', "/");
-                if name.starts_with("snapshots/") {
-                    if let Ok(bytes) = std::fs::read(dir.join(file)) {
-                        artifacts.insert(name, base64_encode(&bytes));
-                    }
+                if name.starts_with("snapshots/")
+                    && let Ok(bytes) = std::fs::read(dir.join(file))
+                {
+                    artifacts.insert(name, base64_encode(&bytes));
                 }
             }
             let body = serde_json::to_value(CompleteRequest {
