@@ -40,16 +40,14 @@ fn quick_reproduction_writes_every_file_and_decides_every_finding() {
         "no snapshot of an overtopping moment"
     );
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
-    let rows: Vec<&str> = report
+    let findings = report
+        .split("## The six findings")
+        .nth(1)
+        .and_then(|rest| rest.split("## Figures").next())
+        .expect("a findings section");
+    let rows: Vec<&str> = findings
         .lines()
-        .filter(|l| {
-            l.starts_with("| 1 |")
-                || l.starts_with("| 2 |")
-                || l.starts_with("| 3 |")
-                || l.starts_with("| 4 |")
-                || l.starts_with("| 5 |")
-                || l.starts_with("| 6 |")
-        })
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| #") && !l.starts_with("|---"))
         .collect();
     assert_eq!(rows.len(), 6, "{report}");
     for row in rows {

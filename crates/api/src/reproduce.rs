@@ -638,20 +638,12 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
         text: "With l = 0.60 m (tanθ = 0.067) overtopping appears only around H/L ≈ 0.02 (case 8).",
         holds: Some(!o3.is_empty() && o3.iter().all(|p| (0.015..=0.03).contains(&p.steepness))),
         evidence: format!(
-            "overtopping cases: {}",
-            if o3.is_empty() {
-                "none".into()
-            } else {
-                o3.iter()
-                    .map(|p| {
-                        format!(
-                            "case {} (H/L = {:.4}, Q/HL = {:.4})",
-                            p.case, p.steepness, p.q_hl
-                        )
-                    })
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            }
+            "l = 0.60 m, Q/HL by case (H/L): {}; one particle ≈ {:.4}",
+            f3.iter()
+                .map(|p| format!("case {} ({:.4}) → {:.4}", p.case, p.steepness, p.q_hl))
+                .collect::<Vec<_>>()
+                .join(", "),
+            quantum(&f3)
         ),
     };
     // 2. l = 0.2: smaller steepness overtops too, and more.
