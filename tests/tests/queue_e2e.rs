@@ -324,3 +324,33 @@ fn sigterm_hands_the_running_job_back() {
         "{ev:?}"
     );
 }
+
+/// With `--drain`, SIGTERM lets the running job finish and report before the worker exits.
+#[cfg(unix)]
+#[test]
+fn sigterm_with_drain_finishes_the_running_job() {
+    let dir = scratch("drain");
+    let server = Server::start("127.0.0.1:0", &dir.join("q.db"), &["--slots", "0"]);
+    let id = submit(
+        &server.addr,
+        json!({"wave": {"case": 8}, "solver": {"end_time": 0.8}}),
+    );
+    let mut worker = Worker::start(&server.url, &["--slots", "1", "--drain", "60"]);
+    wait_for(MINUTE, "the job to run", || {
+        (job_state(&server.addr, id) == "running").then_some(())
+    });
+    let status = std::process::Command::new("kill")
+        .args(["-TERM", &worker.child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let exit = wait_for(MINUTE, "the worker to exit", || {
+        worker.child.try_wait().unwrap()
+    });
+    assert!(exit.success(), "worker exit {exit:?}");
+    assert_eq!(job_state(&server.addr, id), "succeeded");
+    assert_eq!(
+        get_json(&server.addr, &format!("/api/v1/jobs/{id}"))["job"]["attempts"],
+        1
+    );
+}

@@ -114,6 +114,10 @@ struct WorkerArgs {
     /// Long-poll of one claim in seconds.
     #[arg(long, default_value_t = 20.0)]
     wait: f64,
+    /// On SIGTERM/SIGINT, let running jobs finish for up to this many seconds before handing
+    /// them back (default 0: hand them back at once).
+    #[arg(long, default_value_t = 0.0)]
+    drain: f64,
 }
 
 #[derive(Debug, Subcommand)]
@@ -440,6 +444,11 @@ fn worker(args: WorkerArgs) -> Result<()> {
         "--wait must be in [0, 60] s"
     );
     wc.wait_seconds = args.wait;
+    anyhow::ensure!(
+        args.drain.is_finite() && (0.0..=86_400.0).contains(&args.drain),
+        "--drain must be in [0, 86400] s"
+    );
+    wc.drain = std::time::Duration::from_secs_f64(args.drain);
     if let Some(s) = args.max_idle {
         anyhow::ensure!(
             s.is_finite() && s >= 0.0,

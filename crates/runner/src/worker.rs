@@ -5,7 +5,8 @@
 //! and N slots; each slot runs one job at a time on its own rayon pool of `threads_per_slot`.
 //! Heartbeats go out at a third of the lease; a `cancel` or `lost` answer stops the run. On
 //! shutdown the worker stops claiming, stops its runs and hands them back (`shutdown` failures,
-//! which requeue the job without counting the attempt).
+//! which requeue the job without counting the attempt) — or, with a drain time, lets them finish
+//! for up to that long first.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -43,6 +44,9 @@ pub struct WorkerConfig {
     pub scratch: PathBuf,
     /// Give up re-sending a finished result after this long (the lease will have expired).
     pub upload_patience: Duration,
+    /// On shutdown, let running jobs finish for up to this long before handing them back
+    /// (zero: hand them back at once).
+    pub drain: Duration,
 }
 
 impl WorkerConfig {
@@ -58,6 +62,7 @@ impl WorkerConfig {
             wait_seconds: 20.0,
             scratch: std::env::temp_dir().join("overtop-worker"),
             upload_patience: Duration::from_secs(600),
+            drain: Duration::ZERO,
         }
     }
 }
@@ -294,7 +299,9 @@ async fn run_lease_in_span(
     let period = Duration::from_millis((lease.lease_ms / 3).max(100) as u64);
     let mut ticker = tokio::time::interval_at(tokio::time::Instant::now() + period, period);
     let mut reason = StopReason::None;
+    let mut drain_deadline: Option<tokio::time::Instant> = None;
     let joined = loop {
+        let deadline = drain_deadline;
         tokio::select! {
             joined = &mut handle => break joined,
             _ = ticker.tick() => {
@@ -320,12 +327,22 @@ async fn run_lease_in_span(
                     Err(e) => tracing::warn!(error = %e, "heartbeat failed; the lease runs on"),
                 }
             }
-            _ = shutdown.changed(), if reason == StopReason::None => {
+            _ = shutdown.changed(), if reason == StopReason::None && drain_deadline.is_none() => {
                 if *shutdown.borrow() {
-                    tracing::info!("shutting down: handing the job back");
-                    reason = StopReason::Shutdown;
-                    stop.store(true, Ordering::SeqCst);
+                    if config.drain.is_zero() {
+                        tracing::info!("shutting down: handing the job back");
+                        reason = StopReason::Shutdown;
+                        stop.store(true, Ordering::SeqCst);
+                    } else {
+                        tracing::info!(seconds = config.drain.as_secs_f64(), "shutting down: letting the job finish");
+                        drain_deadline = Some(tokio::time::Instant::now() + config.drain);
+                    }
                 }
+            }
+            _ = async { tokio::time::sleep_until(deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if deadline.is_some() && reason == StopReason::None => {
+                tracing::info!("drain time is up: handing the job back");
+                reason = StopReason::Shutdown;
+                stop.store(true, Ordering::SeqCst);
             }
         }
     };
