@@ -739,10 +739,12 @@ impl Store {
         self.reap().await?;
         let (now, token) = (now_ms(), random_token());
         let expires_at = now + lease_ms;
-        let (_writer, mut tx) = self.write().await?;
+        let _writer = self.writer.clone().lock_owned().await;
+        // One statement: atomic on its own; the transition is logged by `jobs_log_transition`.
         let row = sqlx::query(
-            "UPDATE jobs SET state = 'running', lease_owner = ?, lease_token = ?, lease_expires_at = ?, \
-             attempts = attempts + 1, started_at = COALESCE(started_at, ?), updated_at = ?, progress = NULL \
+            "UPDATE jobs SET state = 'running', lease_owner = ?1, lease_token = ?2, lease_expires_at = ?3, \
+             attempts = attempts + 1, started_at = COALESCE(started_at, ?4), updated_at = ?4, progress = NULL, \
+             log_reason = 'claimed (attempt ' || (attempts + 1) || ')', log_worker = ?1 \
              WHERE id = (SELECT id FROM jobs WHERE state = 'queued' ORDER BY priority DESC, id LIMIT 1) \
              RETURNING id, spec, attempts",
         )
@@ -750,30 +752,17 @@ impl Store {
         .bind(&token)
         .bind(expires_at)
         .bind(now)
-        .bind(now)
-        .fetch_optional(&mut *tx)
+        .fetch_optional(&self.pool)
         .await?;
         let Some(row) = row else {
-            tx.commit().await?;
             return Ok(None);
         };
-        let (job_id, attempt): (i64, i64) = (row.try_get("id")?, row.try_get("attempts")?);
         let spec: String = row.try_get("spec")?;
-        Self::event(
-            &mut tx,
-            job_id,
-            Some("queued"),
-            "running",
-            &format!("claimed (attempt {attempt})"),
-            Some(worker),
-        )
-        .await?;
-        tx.commit().await?;
         Ok(Some(Lease {
-            job_id,
+            job_id: row.try_get("id")?,
             token,
             spec: serde_json::from_str(&spec).unwrap_or(Value::Null),
-            attempt,
+            attempt: row.try_get("attempts")?,
             expires_at,
             lease_ms,
         }))
@@ -834,31 +823,32 @@ impl Store {
     ) -> Result<i64, StoreError> {
         let now = now_ms();
         let (_writer, mut tx) = self.write().await?;
-        let lease = Self::lease_row(&mut tx, token).await?;
-        if lease.state == "succeeded" {
-            // A retried upload of a completion that went through: accepted, nothing changes.
-            return Ok(lease.id);
-        }
-        lease.check_live(now)?;
-        let (id, owner) = (lease.id, lease.owner);
-        sqlx::query(
-            "UPDATE jobs SET state = 'succeeded', finished_at = ?, updated_at = ?, lease_expires_at = NULL, \
-             error_kind = NULL, error = NULL WHERE id = ?",
+        // One statement stores the result only for a live lease; `results_mark_succeeded` then
+        // marks the job succeeded and `jobs_log_transition` logs it.
+        let stored = sqlx::query(
+            "INSERT INTO results (job_id, result, worker_id, created_at) \
+             SELECT id, ?, COALESCE(lease_owner, '?'), ? FROM jobs \
+             WHERE lease_token = ? AND state = 'running' AND lease_expires_at >= ? RETURNING job_id",
         )
-        .bind(now)
-        .bind(now)
-        .bind(id)
-        .execute(&mut *tx)
-        .await?;
-        sqlx::query(
-            "INSERT INTO results (job_id, result, worker_id, created_at) VALUES (?, ?, ?, ?)",
-        )
-        .bind(id)
         .bind(result.to_string())
-        .bind(owner.as_deref().unwrap_or("?"))
         .bind(now)
-        .execute(&mut *tx)
+        .bind(token)
+        .bind(now)
+        .fetch_optional(&mut *tx)
         .await?;
+        let Some(stored) = stored else {
+            let lease = Self::lease_row(&mut tx, token).await?;
+            if lease.state == "succeeded" {
+                // A retried upload of a completion that went through: accepted, nothing changes.
+                return Ok(lease.id);
+            }
+            lease.check_live(now)?;
+            return Err(StoreError::Conflict(format!(
+                "job {} could not take its result",
+                lease.id
+            )));
+        };
+        let id: i64 = stored.try_get("job_id")?;
         for (name, content) in artifacts {
             sqlx::query(
                 "INSERT OR REPLACE INTO artifacts (job_id, name, content) VALUES (?, ?, ?)",
@@ -869,15 +859,6 @@ impl Store {
             .execute(&mut *tx)
             .await?;
         }
-        Self::event(
-            &mut tx,
-            id,
-            Some("running"),
-            "succeeded",
-            "result stored",
-            owner.as_deref(),
-        )
-        .await?;
         tx.commit().await?;
         Ok(id)
     }
