@@ -242,22 +242,12 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
         spacing: 0.02,
         ..o.clone()
     });
-    let mut sweeps = Vec::new();
-    let mut hits = 0;
-    for f in &figs {
-        let body = json!({"name": format!("{} l0={} T={}", f.id, o.spacing, o.end_time), "base": base_spec(f, &o), "grid": grid(f), "cache": true});
-        let v = request(&client, "POST", "/api/v1/sweeps", Some(&body)).await?;
-        hits += v["cache_hits"].as_u64().unwrap_or(0);
-        sweeps.push(v["sweep"]["id"].as_i64().context("sweep id")?);
-    }
+    let (sweeps, mut hits) = submit_sweeps(&client, &figs, &o).await?;
     let mut reference_sweeps = Vec::new();
     if let Some(r) = &reference {
-        for f in &figs {
-            let body = json!({"name": format!("{} l0={} T={}", f.id, r.spacing, r.end_time), "base": base_spec(f, r), "grid": grid(f), "cache": true});
-            let v = request(&client, "POST", "/api/v1/sweeps", Some(&body)).await?;
-            hits += v["cache_hits"].as_u64().unwrap_or(0);
-            reference_sweeps.push(v["sweep"]["id"].as_i64().context("sweep id")?);
-        }
+        let (ids, h) = submit_sweeps(&client, &figs, r).await?;
+        reference_sweeps = ids;
+        hits += h;
     }
     let per_set: u64 = figs
         .iter()
@@ -309,42 +299,8 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
     if o.progress {
         eprintln!();
     }
-    let mut data: Vec<(Figure, Vec<Point>)> = Vec::new();
-    for (f, id) in figs.iter().zip(&sweeps) {
-        let v = request(
-            &client,
-            "GET",
-            &format!("/api/v1/sweeps/{id}/results"),
-            None,
-        )
-        .await?;
-        let points = v["results"]
-            .as_array()
-            .cloned()
-            .unwrap_or_default()
-            .iter()
-            .map(|r| point(f, r))
-            .collect();
-        data.push((f.clone(), points));
-    }
-    let mut reference_data: Vec<(Figure, Vec<Point>)> = Vec::new();
-    for (f, id) in figs.iter().zip(&reference_sweeps) {
-        let v = request(
-            &client,
-            "GET",
-            &format!("/api/v1/sweeps/{id}/results"),
-            None,
-        )
-        .await?;
-        let points = v["results"]
-            .as_array()
-            .cloned()
-            .unwrap_or_default()
-            .iter()
-            .map(|r| point(f, r))
-            .collect();
-        reference_data.push((f.clone(), points));
-    }
+    let data = fetch_points(&client, &figs, &sweeps).await?;
+    let reference_data = fetch_points(&client, &figs, &reference_sweeps).await?;
     let wall = started.elapsed().as_secs_f64();
     write_outputs(&o, &data)?;
     snapshots(&o, &data).await?;
@@ -358,6 +314,38 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
         let _ = tokio::time::timeout(Duration::from_secs(15), h).await;
     }
     Ok(report)
+}
+
+/// Submits one sweep per figure (cache on); returns the sweep ids and the cache hits.
+async fn submit_sweeps(
+    client: &Client,
+    figs: &[Figure],
+    o: &ReproduceOptions,
+) -> Result<(Vec<i64>, u64)> {
+    let (mut ids, mut hits) = (Vec::new(), 0);
+    for f in figs {
+        let body = json!({"name": format!("{} l0={} T={}", f.id, o.spacing, o.end_time),
+            "base": base_spec(f, o), "grid": grid(f), "cache": true});
+        let v = request(client, "POST", "/api/v1/sweeps", Some(&body)).await?;
+        hits += v["cache_hits"].as_u64().unwrap_or(0);
+        ids.push(v["sweep"]["id"].as_i64().context("sweep id")?);
+    }
+    Ok((ids, hits))
+}
+
+/// The points of each figure's sweep.
+async fn fetch_points(
+    client: &Client,
+    figs: &[Figure],
+    sweeps: &[i64],
+) -> Result<Vec<(Figure, Vec<Point>)>> {
+    let mut data = Vec::new();
+    for (f, id) in figs.iter().zip(sweeps) {
+        let v = request(client, "GET", &format!("/api/v1/sweeps/{id}/results"), None).await?;
+        let rows = v["results"].as_array().cloned().unwrap_or_default();
+        data.push((f.clone(), rows.iter().map(|r| point(f, r)).collect()));
+    }
+    Ok(data)
 }
 
 fn point(f: &Figure, r: &Value) -> Point {
