@@ -48,11 +48,22 @@ impl Server {
     /// Starts `overtop serve` on `bind` (port 0 for a free one) with `database` and extra `args`,
     /// and waits for its "listening" line.
     pub fn start(bind: &str, database: &std::path::Path, args: &[&str]) -> Self {
+        Self::start_with_env(bind, database, args, &[])
+    }
+
+    /// [`Server::start`] with extra environment variables (e.g. `OVERTOP_TOKENS`).
+    pub fn start_with_env(
+        bind: &str,
+        database: &std::path::Path,
+        args: &[&str],
+        env: &[(&str, &str)],
+    ) -> Self {
         use std::io::BufRead;
         let mut child = overtop()
             .args(["serve", "--bind", bind, "--database"])
             .arg(database)
             .args(args)
+            .envs(env.iter().copied())
             .env("OVERTOP_LOG", "warn")
             .stdout(std::process::Stdio::piped())
             .spawn()
@@ -125,13 +136,25 @@ pub fn http(
     path: &str,
     body: Option<&str>,
 ) -> std::io::Result<(u16, String)> {
+    http_with_token(addr, method, path, body, None)
+}
+
+/// [`http`] with an optional bearer token.
+pub fn http_with_token(
+    addr: &str,
+    method: &str,
+    path: &str,
+    body: Option<&str>,
+    token: Option<&str>,
+) -> std::io::Result<(u16, String)> {
     use std::io::{Read, Write};
     let mut stream = std::net::TcpStream::connect(addr)?;
     stream.set_read_timeout(Some(std::time::Duration::from_secs(30)))?;
     let body = body.unwrap_or("");
+    let auth = token.map_or(String::new(), |t| format!("Authorization: Bearer {t}\r\n"));
     write!(
         stream,
-        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n{auth}Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
         body.len()
     )?;
     let mut raw = Vec::new();

@@ -354,3 +354,55 @@ fn sigterm_with_drain_finishes_the_running_job() {
         1
     );
 }
+
+/// With tokens configured the server enforces them: no token 401, a submit token submits, a worker
+/// with a wrong token exits with a clear error, one with the work token runs the job.
+#[test]
+fn tokens_are_enforced_end_to_end() {
+    use overtop_e2e::http_with_token;
+    let dir = scratch("tokens");
+    let server = Server::start_with_env(
+        "127.0.0.1:0",
+        &dir.join("q.db"),
+        &["--slots", "0"],
+        &[(
+            "OVERTOP_TOKENS",
+            "lab:submit:lab-secret,farm:work:farm-secret",
+        )],
+    );
+    let spec = json!({"wave": {"case": 8}, "solver": {"end_time": 0.02}}).to_string();
+    let (status, _) =
+        http_with_token(&server.addr, "POST", "/api/v1/jobs", Some(&spec), None).unwrap();
+    assert_eq!(status, 401);
+    let (status, _) = http_with_token(
+        &server.addr,
+        "POST",
+        "/api/v1/jobs",
+        Some(&spec),
+        Some("farm-secret"),
+    )
+    .unwrap();
+    assert_eq!(status, 403, "a work token cannot submit");
+    let (status, body) = http_with_token(
+        &server.addr,
+        "POST",
+        "/api/v1/jobs",
+        Some(&spec),
+        Some("lab-secret"),
+    )
+    .unwrap();
+    assert_eq!(status, 201, "{body}");
+    let id = serde_json::from_str::<Value>(&body).unwrap()["job"]["id"]
+        .as_i64()
+        .unwrap();
+    let mut intruder = Worker::start(&server.url, &["--slots", "1", "--token", "lab-secret"]);
+    let exit = wait_for(MINUTE, "the refused worker to exit", || {
+        intruder.child.try_wait().unwrap()
+    });
+    assert!(!exit.success(), "a worker with a submit token must not run");
+    assert_eq!(job_state(&server.addr, id), "queued");
+    let _worker = Worker::start(&server.url, &["--slots", "1", "--token", "farm-secret"]);
+    wait_for(MINUTE, "the job", || {
+        (job_state(&server.addr, id) == "succeeded").then_some(())
+    });
+}

@@ -14,6 +14,14 @@ pub enum HttpError {
     /// Bad URL.
     #[error("invalid server URL `{0}`: expected http://host:port")]
     Url(String),
+    /// The server refused the credentials (401/403): retrying cannot help.
+    #[error("the server refused this worker ({status}): {message}")]
+    Refused {
+        /// HTTP status.
+        status: u16,
+        /// The server's message.
+        message: String,
+    },
     /// Connecting, sending or receiving failed.
     #[error("cannot reach {url}: {message}")]
     Unreachable {

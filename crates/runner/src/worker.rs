@@ -114,6 +114,8 @@ pub struct WorkerSummary {
 #[derive(Debug, Default)]
 struct Counters {
     summary: Mutex<WorkerSummary>,
+    /// Set when the server refuses this worker's token: every slot stops.
+    refused: Mutex<Option<(u16, String)>>,
     last_activity: Mutex<Option<Instant>>,
     busy: std::sync::atomic::AtomicUsize,
 }
@@ -159,6 +161,9 @@ pub async fn run(
     for s in slots {
         let _ = s.await;
     }
+    if let Some((status, message)) = counters.refused.lock().expect("lock").clone() {
+        return Err(crate::http::HttpError::Refused { status, message });
+    }
     let summary = *counters.summary.lock().expect("lock");
     tracing::info!(worker = %me.id, ?summary, "worker stopped");
     Ok(summary)
@@ -199,6 +204,11 @@ async fn slot_loop(
             Ok(r) if r.status == 204 => {
                 backoff = Duration::from_millis(200);
                 continue;
+            }
+            Ok(r) if r.status == 401 || r.status == 403 => {
+                tracing::error!(slot, status = r.status, error = %r.error_message(), "the server refuses this worker's token");
+                *counters.refused.lock().expect("lock") = Some((r.status, r.error_message()));
+                return;
             }
             Ok(r) => {
                 tracing::error!(slot, status = r.status, error = %r.error_message(), "claim refused");
