@@ -32,7 +32,8 @@ fn a_sweep_runs_on_a_worker_process_and_reports_csv() {
     let dir = scratch("sweep");
     let server = Server::start("127.0.0.1:0", &dir.join("q.db"), &["--slots", "0"]);
     let _worker = Worker::start(&server.url, &["--slots", "2"]);
-    let body = json!({"name": "3x2", "base": {"wave": {"case": 8}, "solver": {"end_time": 0.05}},
+    let body = json!({"name": "3x2", "base": {"wave": {"case": 8}, "solver": {"end_time": 0.05},
+            "outputs": {"frame_interval": 0.025, "snapshot_times": [0.05]}},
         "grid": {"breakwater.toe_depth": [0.0, 0.05, 0.1], "breakwater.kind": ["reflective", "transmissive"]}});
     let (status, v) = post_json(&server.addr, "/api/v1/sweeps", &body);
     assert_eq!(status, 201, "{v}");

@@ -802,6 +802,8 @@ async fn artifact(
         "text/csv"
     } else if name.ends_with(".png") {
         "image/png"
+    } else if name.ends_with(".vtu") || name.ends_with(".pvd") {
+        "application/xml"
     } else {
         "application/octet-stream"
     };

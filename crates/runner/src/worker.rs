@@ -358,25 +358,23 @@ async fn run_lease_in_span(
     };
     let outcome = match joined {
         Ok(Ok(outcome)) => {
-            let mut artifacts = BTreeMap::new();
-            artifacts.insert(
-                "series.csv".to_string(),
-                base64_encode(outcome.series_csv.as_bytes()),
-            );
-            for file in &outcome.files {
-                let name = file.to_string_lossy().replace('\\', "/");
-                if name.starts_with("snapshots/")
-                    && let Ok(bytes) = std::fs::read(dir.join(file))
-                {
-                    artifacts.insert(name, base64_encode(&bytes));
-                }
-            }
+            let artifacts = collect_artifacts(&outcome, &dir);
+            let result = serde_json::to_value(&outcome.result).expect("serialisable");
             let body = serde_json::to_value(CompleteRequest {
-                result: serde_json::to_value(&outcome.result).expect("serialisable"),
+                result: result.clone(),
                 artifacts,
             })
             .expect("serialisable");
-            if upload(client, config, &token, &body).await {
+            // Too large for the server: the result and the series alone, which always fit.
+            let slim = serde_json::to_value(CompleteRequest {
+                result,
+                artifacts: BTreeMap::from([(
+                    "series.csv".to_string(),
+                    base64_encode(outcome.series_csv.as_bytes()),
+                )]),
+            })
+            .expect("serialisable");
+            if upload(client, config, &token, &body, &slim).await {
                 SlotOutcome::Succeeded
             } else {
                 SlotOutcome::Stopped
@@ -420,22 +418,78 @@ async fn run_lease_in_span(
     outcome
 }
 
+/// Raw bytes of artifacts one completion carries at most (base64 makes it a third larger; the
+/// server's default body limit is 4 MiB). Frames beyond it stay in the worker's scratch folder.
+pub const ARTIFACT_BUDGET: usize = 2 * 1024 * 1024;
+
+/// series.csv, then the snapshots, then the ParaView frames and their index while they fit in
+/// [`ARTIFACT_BUDGET`].
+fn collect_artifacts(
+    outcome: &crate::execute::RunOutcome,
+    dir: &std::path::Path,
+) -> BTreeMap<String, String> {
+    let mut artifacts = BTreeMap::new();
+    let mut used = outcome.series_csv.len();
+    artifacts.insert(
+        "series.csv".to_string(),
+        base64_encode(outcome.series_csv.as_bytes()),
+    );
+    let names: Vec<String> = outcome
+        .files
+        .iter()
+        .map(|f| f.to_string_lossy().replace('\\', "/"))
+        .collect();
+    let (mut kept, mut dropped) = (0usize, 0usize);
+    for prefix in ["snapshots/", "frames"] {
+        for name in names.iter().filter(|n| n.starts_with(prefix)) {
+            let Ok(bytes) = std::fs::read(dir.join(name)) else {
+                continue;
+            };
+            if used + bytes.len() > ARTIFACT_BUDGET {
+                dropped += 1;
+                continue;
+            }
+            used += bytes.len();
+            kept += 1;
+            artifacts.insert(name.clone(), base64_encode(&bytes));
+        }
+    }
+    if dropped > 0 {
+        tracing::warn!(
+            kept,
+            dropped,
+            budget = ARTIFACT_BUDGET,
+            "some frames or snapshots exceed the upload budget and stay on the worker"
+        );
+    }
+    artifacts
+}
+
 /// Sends the result until the server takes it (or refuses it for good); backs off while it is
 /// unreachable. Returns true when stored.
 async fn upload(
     client: &Client,
     config: &WorkerConfig,
     token: &str,
-    body: &serde_json::Value,
+    full: &serde_json::Value,
+    slim: &serde_json::Value,
 ) -> bool {
     let started = Instant::now();
     let mut backoff = Duration::from_millis(100);
     let path = format!("/api/v1/leases/{token}/result");
+    let mut body = full;
     loop {
         match client.request("PUT", &path, Some(body), None).await {
             Ok(r) if r.status == 200 => {
                 tracing::info!("result stored");
                 return true;
+            }
+            Ok(r) if r.status == 413 && !std::ptr::eq(body, slim) => {
+                tracing::warn!(
+                    "the artifacts exceed the server's body limit: sending the result and series.csv only"
+                );
+                body = slim;
+                continue;
             }
             Ok(r) if r.status == 409 || r.status == 422 || r.status == 404 => {
                 tracing::warn!(status = r.status, error = %r.error_message(), "result refused");
