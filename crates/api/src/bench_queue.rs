@@ -17,7 +17,8 @@ use overtop_runner::store::{Lease, NewJob, Store};
 /// One measurement.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct QueueBench {
-    /// `store` or `http`.
+    /// `store`, `store+series` (each completion with a 64 KiB series.csv, like a real run) or
+    /// `http` (with the series, base64 over HTTP).
     pub path: &'static str,
     /// Concurrent claimers.
     pub workers: usize,
@@ -57,17 +58,28 @@ async fn fresh_store(tag: &str, jobs: usize) -> Result<Store> {
 /// Runs the benchmark.
 pub async fn run(jobs: usize) -> Result<Vec<QueueBench>> {
     let result = json!({"overtopping": {"B": 1, "d": 1}, "run": {"wall_seconds": 0.0}});
+    let series: Vec<(String, Vec<u8>)> = vec![("series.csv".into(), vec![b'0'; 64 * 1024])];
     let mut out = Vec::new();
-    for workers in [1usize, 8] {
-        let store = fresh_store(&format!("store{workers}"), jobs).await?;
+    for (path, workers) in [
+        ("store", 1usize),
+        ("store", 8),
+        ("store+series", 1),
+        ("store+series", 8),
+    ] {
+        let artifacts = if path == "store" {
+            Vec::new()
+        } else {
+            series.clone()
+        };
+        let store = fresh_store(&format!("{path}{workers}"), jobs).await?;
         let started = Instant::now();
         let mut tasks = Vec::new();
         for w in 0..workers {
-            let (store, result) = (store.clone(), result.clone());
+            let (store, result, artifacts) = (store.clone(), result.clone(), artifacts.clone());
             tasks.push(tokio::spawn(async move {
                 let mut n = 0usize;
                 while let Some(l) = store.claim(&format!("bench-{w}"), 60_000).await? {
-                    store.complete(&l.token, &result, &[]).await?;
+                    store.complete(&l.token, &result, &artifacts).await?;
                     n += 1;
                 }
                 anyhow::Ok(n)
@@ -78,7 +90,7 @@ pub async fn run(jobs: usize) -> Result<Vec<QueueBench>> {
             done += t.await??;
         }
         out.push(measure(
-            "store",
+            path,
             workers,
             done,
             started.elapsed().as_secs_f64(),
@@ -91,10 +103,11 @@ pub async fn run(jobs: usize) -> Result<Vec<QueueBench>> {
         let addr = listener.local_addr()?;
         let server = tokio::spawn(async move { axum::serve(listener, app(state)).await });
         let client = Arc::new(Client::new(&format!("http://{addr}"), None)?);
+        let series64 = overtop_runner::protocol::base64_encode(&series[0].1);
         let started = Instant::now();
         let mut tasks = Vec::new();
         for w in 0..workers {
-            let (client, result) = (client.clone(), result.clone());
+            let (client, result, series64) = (client.clone(), result.clone(), series64.clone());
             tasks.push(tokio::spawn(async move {
                 let claim = json!({"worker": {"id": format!("bench-{w}"), "host": "bench", "pid": 0, "slots": 1, "metadata": {}}, "wait_seconds": 0});
                 let mut n = 0usize;
@@ -104,7 +117,7 @@ pub async fn run(jobs: usize) -> Result<Vec<QueueBench>> {
                         break;
                     }
                     let lease: Lease = r.json()?;
-                    let body = json!({"result": result});
+                    let body = json!({"result": result, "artifacts": {"series.csv": series64}});
                     let r = client
                         .request("PUT", &format!("/api/v1/leases/{}/result", lease.token), Some(&body), None)
                         .await?;

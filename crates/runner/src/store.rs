@@ -736,7 +736,18 @@ impl Store {
 
     /// Leases the best queued job to `worker` for `lease_ms`, or `None` when nothing is queued.
     pub async fn claim(&self, worker: &str, lease_ms: i64) -> Result<Option<Lease>, StoreError> {
-        self.reap().await?;
+        if let Some(lease) = self.try_claim(worker, lease_ms).await? {
+            return Ok(Some(lease));
+        }
+        // Nothing queued: leases that expired since the reaper last ran come back first. (While
+        // the queue is not empty the server's reaper task returns them within its interval.)
+        if self.reap().await? > 0 {
+            return self.try_claim(worker, lease_ms).await;
+        }
+        Ok(None)
+    }
+
+    async fn try_claim(&self, worker: &str, lease_ms: i64) -> Result<Option<Lease>, StoreError> {
         let (now, token) = (now_ms(), random_token());
         let expires_at = now + lease_ms;
         let _writer = self.writer.clone().lock_owned().await;
@@ -822,20 +833,38 @@ impl Store {
         artifacts: &[(String, Vec<u8>)],
     ) -> Result<i64, StoreError> {
         let now = now_ms();
-        let (_writer, mut tx) = self.write().await?;
         // One statement stores the result only for a live lease; `results_mark_succeeded` then
-        // marks the job succeeded and `jobs_log_transition` logs it.
-        let stored = sqlx::query(
-            "INSERT INTO results (job_id, result, worker_id, created_at) \
+        // marks the job succeeded and `jobs_log_transition` logs it. With artifacts, the same
+        // statement and their inserts share one transaction.
+        const STORE_RESULT: &str = "INSERT INTO results (job_id, result, worker_id, created_at) \
              SELECT id, ?, COALESCE(lease_owner, '?'), ? FROM jobs \
-             WHERE lease_token = ? AND state = 'running' AND lease_expires_at >= ? RETURNING job_id",
-        )
-        .bind(result.to_string())
-        .bind(now)
-        .bind(token)
-        .bind(now)
-        .fetch_optional(&mut *tx)
-        .await?;
+             WHERE lease_token = ? AND state = 'running' AND lease_expires_at >= ? RETURNING job_id";
+        let text = result.to_string();
+        if artifacts.is_empty() {
+            let _writer = self.writer.clone().lock_owned().await;
+            let stored = sqlx::query(STORE_RESULT)
+                .bind(&text)
+                .bind(now)
+                .bind(token)
+                .bind(now)
+                .fetch_optional(&self.pool)
+                .await?;
+            if let Some(row) = stored {
+                return Ok(row.try_get("job_id")?);
+            }
+        }
+        let (_writer, mut tx) = self.write().await?;
+        let stored = if artifacts.is_empty() {
+            None
+        } else {
+            sqlx::query(STORE_RESULT)
+                .bind(&text)
+                .bind(now)
+                .bind(token)
+                .bind(now)
+                .fetch_optional(&mut *tx)
+                .await?
+        };
         let Some(stored) = stored else {
             let lease = Self::lease_row(&mut tx, token).await?;
             if lease.state == "succeeded" {
