@@ -11,7 +11,11 @@ use overtop_mps::{PressureSolver, SolverParams, SourceTerm};
 
 /// overtop: numerical wave-flume experiments on overtopping breakwaters (2D MPS).
 #[derive(Debug, Parser)]
-#[command(name = "overtop", version, about)]
+#[command(
+    name = "overtop",
+    version,
+    about = "Numerical wave-flume experiments on overtopping breakwaters (2D MPS), as a shared job service"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -37,7 +41,7 @@ enum Command {
         /// The secret.
         secret: String,
     },
-    /// Benchmark the solver: the dam break with 4050 fluid particles at a fixed Δt.
+    /// Benchmark the solver (dam break, the study's case 8) and the job queue.
     Bench(BenchArgs),
 }
 
