@@ -3,7 +3,7 @@
 //! `REPORT.md` with the six findings decided by the numbers (DESIGN §3.3).
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -848,9 +848,4 @@ fn report(
         if o.quick { " --quick" } else { "" }
     );
     s
-}
-
-/// For the CLI: the default output folder.
-pub fn default_out() -> PathBuf {
-    Path::new("reproduction").to_path_buf()
 }

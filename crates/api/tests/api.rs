@@ -304,16 +304,6 @@ async fn sweeps_expand_validate_and_report_csv() {
     )
     .await;
     assert_eq!(v["sweep"]["counts"]["queued"], 6);
-    let (_, csv, _) = call(
-        &s,
-        "GET",
-        &format!("/api/v1/sweeps/{sweep}/results.csv"),
-        None,
-        None,
-        None,
-    )
-    .await;
-    assert!(csv.is_null());
     let (_, _, csv) = call(
         &s,
         "GET",

@@ -32,7 +32,7 @@ impl SourceTerm {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum PressureSolver {
-    /// Each step, the envelope Cholesky when its estimated work (Σ b_i² over the x-ordered unknowns)
+    /// Every [`AUTO_RECHECK_STEPS`] steps, the envelope Cholesky when its estimated work (Σ b_i² over the x-ordered unknowns)
     /// is below that of [`AUTO_CG_ITERATIONS`] conjugate-gradient iterations, else the conjugate
     /// gradient: the envelope wins in long, shallow flumes, the conjugate gradient in square tanks.
     #[default]
@@ -47,6 +47,9 @@ pub enum PressureSolver {
 
 /// Iterations of the conjugate gradient that [`PressureSolver::Auto`] assumes when it compares costs.
 pub const AUTO_CG_ITERATIONS: f64 = 100.0;
+
+/// Steps between two cost comparisons of [`PressureSolver::Auto`].
+pub const AUTO_RECHECK_STEPS: u64 = 50;
 
 /// Every setting of the solver. Lengths in m, times in s, SI throughout.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

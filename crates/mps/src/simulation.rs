@@ -11,7 +11,9 @@ use crate::neighbours::NeighbourList;
 use crate::operators::{
     DIM, Positions, gradient, laplacian_vector, neighbourhood_minimum, number_density,
 };
-use crate::params::{AUTO_CG_ITERATIONS, MAX_PARTICLES, PressureSolver, SolverParams, SourceTerm};
+use crate::params::{
+    AUTO_CG_ITERATIONS, AUTO_RECHECK_STEPS, MAX_PARTICLES, PressureSolver, SolverParams, SourceTerm,
+};
 use crate::particles::{ParticleKind, Particles, STATIC};
 use crate::scenario::{BoundaryMotion, Domain, Scenario};
 
@@ -92,6 +94,8 @@ struct Workspace {
     solution: Vec<f64>,
     cg: CgWorkspace,
     envelope: linear::EnvelopeWorkspace,
+    /// The choice of [`PressureSolver::Auto`] and the step it was made at.
+    auto_choice: Option<(PressureSolver, u64)>,
     key_x: Vec<f64>,
     key_y: Vec<f64>,
     /// Pressure clipped at 0, for the gradient.
@@ -217,13 +221,18 @@ impl Simulation {
         mut observe: impl FnMut(&Simulation) -> bool,
     ) -> Result<()> {
         while self.time < end_time - 1e-12 {
-            let dt = self.next_dt().min(end_time - self.time).max(1e-9);
-            self.step_with(dt)?;
+            self.step_toward(end_time)?;
             if !observe(self) {
                 return Err(MpsError::Cancelled { time: self.time });
             }
         }
         Ok(())
+    }
+
+    /// One step of [`Simulation::next_dt`], shortened so as not to pass `end_time` (s).
+    pub fn step_toward(&mut self, end_time: f64) -> Result<()> {
+        let dt = self.next_dt().min(end_time - self.time).max(1e-9);
+        self.step_with(dt)
     }
 
     /// One step with the Δt of [`Simulation::next_dt`].
@@ -548,8 +557,18 @@ impl Simulation {
         work.solution.clear();
         work.solution
             .extend(work.particle_of.iter().map(|&i| p.pressure[i as usize]));
-        let mut solver = self.params.pressure_solver;
-        if matches!(solver, PressureSolver::Auto | PressureSolver::Envelope) {
+        let step = self.stats.steps;
+        // `auto` weighs the two solvers every AUTO_RECHECK_STEPS steps (the flow changes slowly)
+        // and keeps its choice in between, so a conjugate-gradient step never pays for the
+        // envelope's ordering.
+        let solver = match (self.params.pressure_solver, work.auto_choice) {
+            (PressureSolver::Auto, Some((choice, since))) if step < since + AUTO_RECHECK_STEPS => {
+                choice
+            }
+            (PressureSolver::Auto, _) => PressureSolver::Auto,
+            (other, _) => other,
+        };
+        let solver = if matches!(solver, PressureSolver::Auto | PressureSolver::Envelope) {
             work.key_x.clear();
             work.key_x
                 .extend(work.particle_of.iter().map(|&i| p.x[i as usize]));
@@ -561,12 +580,18 @@ impl Simulation {
                 .analyse(&work.system, &work.key_x, &work.key_y);
             let cg_work =
                 AUTO_CG_ITERATIONS * (2.0 * work.system.columns.len() as f64 + 12.0 * m as f64);
-            if solver == PressureSolver::Envelope || envelope_work < cg_work {
-                solver = PressureSolver::Envelope;
+            let chosen = if solver == PressureSolver::Envelope || envelope_work < cg_work {
+                PressureSolver::Envelope
             } else {
-                solver = PressureSolver::ConjugateGradient;
+                PressureSolver::ConjugateGradient
+            };
+            if solver == PressureSolver::Auto {
+                work.auto_choice = Some((chosen, step));
             }
-        }
+            chosen
+        } else {
+            solver
+        };
         let outcome = match solver {
             PressureSolver::Envelope => work
                 .envelope

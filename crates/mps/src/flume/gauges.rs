@@ -6,24 +6,34 @@ use serde::{Deserialize, Serialize};
 use super::geometry::Region;
 use crate::particles::{ParticleKind, Particles};
 
-/// Surface elevation η (m, relative to still water) at `x` by the strip-volume gauge: the water area
-/// of the fluid particles in |x_i − x| < w/2 (each standing for `area_per_particle`) over w, minus the
-/// still-water depth.
-pub fn strip_elevation(
+/// Surface elevations η (m, relative to still water) at every `x` of `gauges` by the strip-volume
+/// gauge, in one pass over the particles: the water area of the fluid particles in |x_i − x| < w/2
+/// (each standing for `area_per_particle`) over w, minus the still-water depth. Written into `out`.
+pub fn strip_elevations(
     particles: &Particles,
-    x: f64,
+    gauges: &[f64],
     width: f64,
     area_per_particle: f64,
     depth: f64,
-) -> f64 {
+    out: &mut Vec<f64>,
+) {
     let half = 0.5 * width;
-    let count = particles
-        .x
-        .iter()
-        .zip(&particles.kind)
-        .filter(|&(&xi, &k)| k == ParticleKind::Fluid && (xi - x).abs() < half)
-        .count();
-    count as f64 * area_per_particle / width - depth
+    let mut counts = vec![0usize; gauges.len()];
+    for (&xi, &k) in particles.x.iter().zip(&particles.kind) {
+        if k == ParticleKind::Fluid {
+            for (count, &g) in counts.iter_mut().zip(gauges) {
+                if (xi - g).abs() < half {
+                    *count += 1;
+                }
+            }
+        }
+    }
+    out.clear();
+    out.extend(
+        counts
+            .iter()
+            .map(|&c| c as f64 * area_per_particle / width - depth),
+    );
 }
 
 /// Surface elevation η (m) at `x` by the top-particle gauge: the highest fluid particle centre in

@@ -44,7 +44,7 @@ use crate::error::Result;
 use crate::particles::ParticleKind;
 use crate::scenario::Scenario;
 use crate::simulation::Simulation;
-use gauges::{OvertoppingCounter, crests, smooth, strip_elevation, top_particle_elevation};
+use gauges::{OvertoppingCounter, crests, smooth, strip_elevations, top_particle_elevation};
 use result::{GaugeReport, Overtopping, ParticleReport, RunReport, Structure, Waves};
 
 /// Interval of the gauge series (s).
@@ -202,8 +202,7 @@ impl FlumeRun {
             if time >= end - 1e-12 {
                 break Ok(());
             }
-            let dt = self.simulation.next_dt().min(end - time).max(1e-9);
-            if let Err(e) = self.simulation.step_with(dt) {
+            if let Err(e) = self.simulation.step_toward(end) {
                 break Err(e);
             }
             let t = self.simulation.time();
@@ -231,9 +230,12 @@ impl FlumeRun {
         let width = 5.0 * l0;
         let area = self.geometry_info.area_per_particle;
         self.series.time.push(t);
-        for (g, gauge) in self.gauges.iter().enumerate() {
-            self.series.strip[g].push(strip_elevation(p, gauge.x, width, area, h));
-            self.series.top[g].push(top_particle_elevation(p, gauge.x, l0, h));
+        let xs: Vec<f64> = self.gauges.iter().map(|g| g.x).collect();
+        let mut strips = Vec::with_capacity(xs.len());
+        strip_elevations(p, &xs, width, area, h, &mut strips);
+        for (g, (&x, strip)) in xs.iter().zip(strips).enumerate() {
+            self.series.strip[g].push(strip);
+            self.series.top[g].push(top_particle_elevation(p, x, l0, h));
         }
         self.series.paddle.push(self.paddle.position(t));
         self.next_sample = ((t / SAMPLE_INTERVAL).floor() + 1.0) * SAMPLE_INTERVAL;

@@ -4,6 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use super::mean_std;
 use crate::error::{MpsError, Result};
+use crate::flume::gauges::strip_elevations;
 use crate::params::{SolverParams, check_range};
 use crate::particles::{ParticleKind, Particles};
 use crate::scenario::{Domain, LatticeSampler, Scenario, tank_solid_depth};
@@ -173,7 +174,7 @@ impl StillWaterCase {
         let gauges: Vec<f64> = (-reach..=reach)
             .map(|k| 0.5 * width + k as f64 * strip_width)
             .collect();
-        let mut strip_counts = vec![0usize; gauges.len()];
+        let mut elevations = Vec::with_capacity(gauges.len());
         sim.run_until(self.end_time, |sim| {
             let p = sim.particles();
             if sim.time() >= self.sample_after {
@@ -182,24 +183,18 @@ impl StillWaterCase {
                 point_series.push(p.pressure[centre]);
             }
             tops.fill(f64::MIN);
-            strip_counts.fill(0);
             for i in 0..p.len() {
                 if p.kind[i] == ParticleKind::Fluid {
                     let c = ((p.x[i] / l0).round().max(0.0) as usize).min(columns - 1);
                     tops[c] = tops[c].max(p.y[i]);
-                    for (count, &g) in strip_counts.iter_mut().zip(&gauges) {
-                        if (p.x[i] - g).abs() < 0.5 * strip_width {
-                            *count += 1;
-                        }
-                    }
                 }
             }
             for &top in tops.iter().filter(|&&t| t > f64::MIN) {
                 top_max_deviation = top_max_deviation.max((top - depth).abs());
             }
-            for &count in &strip_counts {
-                let elevation = count as f64 * l0 * l0 / strip_width;
-                surface_max_deviation = surface_max_deviation.max((elevation - depth).abs());
+            strip_elevations(p, &gauges, strip_width, l0 * l0, depth, &mut elevations);
+            for &eta in &elevations {
+                surface_max_deviation = surface_max_deviation.max(eta.abs());
             }
             progress(sim.time());
             true
