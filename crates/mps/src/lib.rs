@@ -28,7 +28,7 @@
 //! doubled the flume's cost for no measured gain (case 8: B = 8, 10, 12 at 1, 2, 4 ms, within the
 //! ± 2-particle scatter of the solver choice); 4 ms let fluid escape the dam-break tank.
 //!
-//! **Pressure solver.** [`PressureSolver::Auto`] (default) picks, each step, the cheaper of an
+//! **Pressure solver.** [`PressureSolver::Auto`] (default) picks, every 50 steps, the cheaper of an
 //! envelope (skyline) Cholesky over the unknowns ordered by x and the Jacobi-PCG, by estimated work.
 //! In the long, shallow flume the envelope is narrow and wins by an order of magnitude: case 8
 //! (3926 particles) 0.84 ms per solve against 11 ms for the Jacobi-PCG (≈ 103 iterations to 1e-8),
