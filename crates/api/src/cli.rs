@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use overtop_mps::linear::Preconditioner;
 use overtop_mps::validation::dam_break::DamBreakCase;
 use overtop_mps::validation::still_water::StillWaterCase;
 use overtop_mps::{PressureSolver, SolverParams, SourceTerm};
@@ -170,6 +171,26 @@ impl From<Solver> for PressureSolver {
     }
 }
 
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum Precond {
+    /// Diagonal (Jacobi).
+    Jacobi,
+    /// Block incomplete Cholesky.
+    BlockIc,
+    /// Aggregation multigrid V-cycle.
+    Multigrid,
+}
+
+impl From<Precond> for Preconditioner {
+    fn from(p: Precond) -> Self {
+        match p {
+            Precond::Jacobi => Preconditioner::Jacobi,
+            Precond::BlockIc => Preconditioner::BlockIncompleteCholesky,
+            Precond::Multigrid => Preconditioner::Multigrid,
+        }
+    }
+}
+
 /// Solver settings shared by the subcommands.
 #[derive(Debug, Args)]
 struct SolverArgs {
@@ -182,6 +203,9 @@ struct SolverArgs {
     /// PPE linear solver.
     #[arg(long, value_enum)]
     pressure_solver: Option<Solver>,
+    /// Preconditioner of the conjugate gradient.
+    #[arg(long, value_enum)]
+    preconditioner: Option<Precond>,
     /// rayon threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -204,6 +228,9 @@ impl SolverArgs {
         }
         if let Some(solver) = self.pressure_solver {
             params.pressure_solver = solver.into();
+        }
+        if let Some(p) = self.preconditioner {
+            params.pressure_preconditioner = p.into();
         }
         params
     }
@@ -271,6 +298,9 @@ struct BenchArgs {
     /// PPE linear solver.
     #[arg(long, value_enum)]
     pressure_solver: Option<Solver>,
+    /// Preconditioner of the conjugate gradient.
+    #[arg(long, value_enum)]
+    preconditioner: Option<Precond>,
     /// Print the reports as JSON.
     #[arg(long)]
     json: bool,
@@ -576,6 +606,9 @@ fn bench(args: BenchArgs) -> Result<()> {
     let mut params = SolverParams::default();
     if let Some(solver) = args.pressure_solver {
         params.pressure_solver = solver.into();
+    }
+    if let Some(p) = args.preconditioner {
+        params.pressure_preconditioner = p.into();
     }
     let mut reports = Vec::new();
     if matches!(args.case, BenchKind::Queue | BenchKind::All) {

@@ -32,9 +32,11 @@ impl SourceTerm {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum PressureSolver {
-    /// Every [`AUTO_RECHECK_STEPS`] steps, the envelope Cholesky when its estimated work (Σ b_i² over the x-ordered unknowns)
-    /// is below that of [`AUTO_CG_ITERATIONS`] conjugate-gradient iterations, else the conjugate
-    /// gradient: the envelope wins in long, shallow flumes, the conjugate gradient in square tanks.
+    /// Every [`AUTO_RECHECK_STEPS`] steps, the envelope Cholesky when its estimated cost
+    /// ([`crate::linear::envelope_cost`], from Σ b_i² over the x-ordered unknowns) is below that of
+    /// the conjugate gradient with the chosen preconditioner
+    /// ([`crate::linear::conjugate_gradient_cost`]), else the conjugate gradient: the envelope wins
+    /// in long, shallow flumes, the conjugate gradient in square tanks.
     #[default]
     Auto,
     /// Preconditioned conjugate gradient, warm-started from the last pressure.
@@ -44,9 +46,6 @@ pub enum PressureSolver {
     /// Sparse Cholesky factorisation (faer, AMD ordering), refactorised every step.
     Cholesky,
 }
-
-/// Iterations of the conjugate gradient that [`PressureSolver::Auto`] assumes when it compares costs.
-pub const AUTO_CG_ITERATIONS: f64 = 100.0;
 
 /// Steps between two cost comparisons of [`PressureSolver::Auto`].
 pub const AUTO_RECHECK_STEPS: u64 = 50;
@@ -92,7 +91,7 @@ pub struct SolverParams {
     pub dt_fixed: Option<f64>,
     /// Linear solver of the PPE. Default `auto` (envelope Cholesky or conjugate gradient by cost).
     pub pressure_solver: PressureSolver,
-    /// Preconditioner of the conjugate gradient. Default Jacobi.
+    /// Preconditioner of the conjugate gradient. Default `multigrid` (aggregation multigrid W-cycle).
     pub pressure_preconditioner: crate::linear::Preconditioner,
     /// Relative residual ‖b − Ax‖ / ‖b‖ at which the conjugate gradient stops. Default 1.0e-8.
     pub pressure_tolerance: f64,

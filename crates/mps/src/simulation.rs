@@ -11,9 +11,7 @@ use crate::neighbours::NeighbourList;
 use crate::operators::{
     DIM, Positions, gradient, laplacian_vector, neighbourhood_minimum, number_density,
 };
-use crate::params::{
-    AUTO_CG_ITERATIONS, AUTO_RECHECK_STEPS, MAX_PARTICLES, PressureSolver, SolverParams, SourceTerm,
-};
+use crate::params::{AUTO_RECHECK_STEPS, MAX_PARTICLES, PressureSolver, SolverParams, SourceTerm};
 use crate::particles::{ParticleKind, Particles, STATIC};
 use crate::scenario::{BoundaryMotion, Domain, Scenario};
 
@@ -190,6 +188,11 @@ impl Simulation {
     /// Reference number density n0 of the number-density radius.
     pub fn n0(&self) -> f64 {
         self.radii.number_density.n0
+    }
+
+    /// The pressure Poisson system of the last step, over its unknowns (solver tests and benchmarks).
+    pub fn pressure_system(&self) -> &SparseSystem {
+        &self.work.system
     }
 
     /// Neighbour lists of the last step (radius = the largest effective radius).
@@ -578,9 +581,10 @@ impl Simulation {
             let envelope_work = work
                 .envelope
                 .analyse(&work.system, &work.key_x, &work.key_y);
-            let cg_work =
-                AUTO_CG_ITERATIONS * (2.0 * work.system.columns.len() as f64 + 12.0 * m as f64);
-            let chosen = if solver == PressureSolver::Envelope || envelope_work < cg_work {
+            let envelope_cost = linear::envelope_cost(envelope_work, m);
+            let cg_cost =
+                linear::conjugate_gradient_cost(self.params.pressure_preconditioner, &work.system);
+            let chosen = if solver == PressureSolver::Envelope || envelope_cost < cg_cost {
                 PressureSolver::Envelope
             } else {
                 PressureSolver::ConjugateGradient

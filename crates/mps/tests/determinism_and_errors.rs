@@ -6,7 +6,7 @@ use overtop_mps::validation::dam_break::DamBreakCase;
 use overtop_mps::{MpsError, ParticleKind, Particles, PressureSolver, Simulation, SolverParams};
 
 fn dam_break_state(threads: usize, solver: PressureSolver) -> Particles {
-    dam_break_state_with(threads, solver, Preconditioner::Jacobi)
+    dam_break_state_with(threads, solver, Preconditioner::default())
 }
 
 fn dam_break_state_with(
@@ -63,19 +63,21 @@ fn envelope_and_auto_solvers_are_bit_identical_on_one_and_two_threads() {
 }
 
 #[test]
-fn block_preconditioner_is_bit_identical_on_one_and_two_threads() {
-    let one = dam_break_state_with(
-        1,
-        PressureSolver::ConjugateGradient,
+fn every_preconditioner_is_bit_identical_on_one_and_two_threads() {
+    for preconditioner in [
+        Preconditioner::Jacobi,
         Preconditioner::BlockIncompleteCholesky,
-    );
-    let two = dam_break_state_with(
-        2,
-        PressureSolver::ConjugateGradient,
-        Preconditioner::BlockIncompleteCholesky,
-    );
-    assert_eq!(bits(&one.x), bits(&two.x));
-    assert_eq!(bits(&one.pressure), bits(&two.pressure));
+        Preconditioner::Multigrid,
+    ] {
+        let one = dam_break_state_with(1, PressureSolver::ConjugateGradient, preconditioner);
+        let two = dam_break_state_with(2, PressureSolver::ConjugateGradient, preconditioner);
+        assert_eq!(bits(&one.x), bits(&two.x), "{preconditioner:?}");
+        assert_eq!(
+            bits(&one.pressure),
+            bits(&two.pressure),
+            "{preconditioner:?}"
+        );
+    }
 }
 
 #[test]

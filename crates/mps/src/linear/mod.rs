@@ -8,7 +8,9 @@ use faer::{MatMut, Side};
 use rayon::prelude::*;
 
 pub mod envelope;
+pub mod multigrid;
 pub use envelope::EnvelopeWorkspace;
+pub use multigrid::MultigridWorkspace;
 
 /// Rows per parallel task in vector kernels. Fixed, so that every partial sum — and so every result —
 /// is the same for any number of threads.
@@ -88,9 +90,7 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Preconditioner {
-    /// M = diag(A). The default: measured faster per solve on the dam-break benchmark (see the crate
-    /// docs) although it takes twice the iterations of the block incomplete Cholesky.
-    #[default]
+    /// M = diag(A): cheap per iteration, but about 180 iterations per dam-break step.
     Jacobi,
     /// Block-Jacobi over fixed blocks of [`BLOCK`] consecutive unknowns, each block preconditioned by
     /// its diagonal-modified incomplete Cholesky factor M_b = (D + L) D⁻¹ (D + Lᵀ), with L the strict
@@ -98,6 +98,10 @@ pub enum Preconditioner {
     /// equal to IC(0) on a five-point stencil). Blocks are independent, so it runs in parallel, and they
     /// never depend on the thread count, so neither does the result.
     BlockIncompleteCholesky,
+    /// One W-cycle of aggregation multigrid (see [`multigrid`]). The default: about 14 iterations
+    /// per dam-break step, and 2.7 times faster per solve than Jacobi there.
+    #[default]
+    Multigrid,
 }
 
 /// Unknowns per block of [`Preconditioner::BlockIncompleteCholesky`].
@@ -113,12 +117,18 @@ pub struct CgWorkspace {
     preconditioned: Vec<f64>,
     /// 1/d_i of the preconditioner (Jacobi: 1/a_ii).
     inverse_diagonal: Vec<f64>,
+    multigrid: MultigridWorkspace,
 }
 
 impl CgWorkspace {
     /// Builds the preconditioner's diagonal for `system`.
-    fn prepare(&mut self, system: &SparseSystem, preconditioner: Preconditioner) {
+    fn prepare(
+        &mut self,
+        system: &SparseSystem,
+        preconditioner: Preconditioner,
+    ) -> Result<(), String> {
         match preconditioner {
+            Preconditioner::Multigrid => return self.multigrid.setup(system),
             Preconditioner::Jacobi => {
                 self.inverse_diagonal
                     .par_iter_mut()
@@ -148,12 +158,17 @@ impl CgWorkspace {
                     });
             }
         }
+        Ok(())
     }
 
     /// z = M⁻¹ r.
     fn apply(&mut self, system: &SparseSystem, preconditioner: Preconditioner) {
         let (r, inv) = (&self.residual, &self.inverse_diagonal);
         match preconditioner {
+            Preconditioner::Multigrid => {
+                self.multigrid
+                    .apply(system, &self.residual, &mut self.preconditioned)
+            }
             Preconditioner::Jacobi => {
                 self.preconditioned
                     .par_iter_mut()
@@ -200,6 +215,29 @@ impl CgWorkspace {
     }
 }
 
+/// Estimated cost (ns on the reference machine, see below) of an envelope solve with factorisation
+/// work `sum_b2` = Σ b_i² over `unknowns` rows. Measured on this repository's 2-core machine, one
+/// thread: about 0.25 ns per multiply-add of the factorisation, plus 240 ns per unknown for the
+/// ordering and the two triangular solves (flume case 8: Σ b² ≈ 1.05e6, 2550 unknowns, 0.87 ms).
+pub fn envelope_cost(sum_b2: f64, unknowns: usize) -> f64 {
+    0.25 * sum_b2 + 240.0 * unknowns as f64
+}
+
+/// Estimated cost (ns, as [`envelope_cost`]) of a conjugate-gradient solve of `system` to 1e-8 with
+/// `preconditioner`, per stored entry (off-diagonal and diagonal). Measured on the dam-break
+/// benchmark (52 000 entries): the multigrid solve, setup included, about 70 ns per entry (14
+/// iterations, 3.6 ms; flume case 8: 76 ns); Jacobi about 180 ns (180 iterations at 0.8 ns per entry
+/// and iteration, 9.6 ms); the block incomplete Cholesky about 250 ns (103 iterations, 13 ms).
+pub fn conjugate_gradient_cost(preconditioner: Preconditioner, system: &SparseSystem) -> f64 {
+    let entries = (system.columns.len() + system.len()) as f64;
+    let per_entry = match preconditioner {
+        Preconditioner::Multigrid => 70.0,
+        Preconditioner::Jacobi => 180.0,
+        Preconditioner::BlockIncompleteCholesky => 250.0,
+    };
+    per_entry * entries
+}
+
 /// Outcome of an iterative solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolveStats {
@@ -239,7 +277,7 @@ pub fn conjugate_gradient(
         v.clear();
         v.resize(n, 0.0);
     }
-    work.prepare(system, preconditioner);
+    work.prepare(system, preconditioner)?;
     system.multiply(x, &mut work.product);
     work.residual
         .par_iter_mut()
@@ -526,6 +564,72 @@ mod tests {
         env.analyse(&s, &keys, &keys);
         let err = env.factor_and_solve(&s, &mut [0.0; 10]).unwrap_err();
         assert!(err.contains("not positive definite"), "{err}");
+    }
+
+    #[test]
+    fn multigrid_cycle_is_symmetric_and_preconditions_a_2d_laplacian() {
+        let (s, _, _) = laplacian_2d(90, 45);
+        let mut mg = MultigridWorkspace::default();
+        mg.setup(&s).unwrap();
+        let sizes = mg.level_sizes(&s);
+        println!("levels {sizes:?}");
+        assert_eq!(sizes[0], 90 * 45);
+        assert!(sizes.len() >= 3 && *sizes.last().unwrap() <= multigrid::COARSEST_UNKNOWNS);
+        assert!(
+            sizes.windows(2).all(|w| w[1] * 3 < w[0]),
+            "coarsening {sizes:?}"
+        );
+        // (B u, v) = (u, B v): the conjugate gradient needs a symmetric preconditioner.
+        let n = s.len();
+        let u: Vec<f64> = (0..n).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
+        let v: Vec<f64> = (0..n).map(|i| ((i * 104_729) % 37) as f64 - 18.0).collect();
+        let (mut bu, mut bv) = (vec![0.0; n], vec![0.0; n]);
+        mg.apply(&s, &u, &mut bu);
+        mg.apply(&s, &v, &mut bv);
+        let (left, right) = (dot(&bu, &v), dot(&u, &bv));
+        assert!(
+            (left - right).abs() <= 1e-12 * left.abs().max(right.abs()),
+            "{left} vs {right}"
+        );
+        assert!(dot(&bu, &u) > 0.0);
+        let mut iterations = Vec::new();
+        for preconditioner in [Preconditioner::Jacobi, Preconditioner::Multigrid] {
+            let mut x = vec![0.0; n];
+            let stats = conjugate_gradient(
+                &s,
+                &mut x,
+                1e-10,
+                10_000,
+                preconditioner,
+                &mut CgWorkspace::default(),
+            )
+            .unwrap();
+            assert!(residual(&s, &x) <= 1e-10 * dot(&s.rhs, &s.rhs).sqrt() * 1.01);
+            println!("{preconditioner:?}: {} iterations", stats.iterations);
+            iterations.push(stats.iterations);
+        }
+        assert!(
+            iterations[1] * 5 < iterations[0],
+            "multigrid {} vs Jacobi {} iterations",
+            iterations[1],
+            iterations[0]
+        );
+    }
+
+    #[test]
+    fn multigrid_on_a_tiny_system_is_an_exact_solve() {
+        let s = laplacian_1d(40);
+        let mut x = vec![0.0; s.len()];
+        let stats = conjugate_gradient(
+            &s,
+            &mut x,
+            1e-12,
+            100,
+            Preconditioner::Multigrid,
+            &mut CgWorkspace::default(),
+        )
+        .unwrap();
+        assert!(stats.iterations <= 2, "{} iterations", stats.iterations);
     }
 
     #[test]

@@ -1,0 +1,87 @@
+//! Times the pressure solvers on a real PPE system: the dam-break benchmark's matrix at a chosen time.
+//! `cargo run --release -p overtop-mps --example ppe_solvers -- [time (s), default 0.1] [threads, default 1]`
+//! Every time printed is the fastest of several repeats (the machine's noise only ever adds).
+
+use std::time::Instant;
+
+use overtop_mps::linear::{self, CgWorkspace, MultigridWorkspace, Preconditioner};
+use overtop_mps::validation::dam_break::DamBreakCase;
+use overtop_mps::{Simulation, SolverParams};
+
+/// Fastest wall time of `f` over `repeats` calls (s).
+fn fastest(repeats: usize, mut f: impl FnMut()) -> f64 {
+    (0..repeats)
+        .map(|_| {
+            let started = Instant::now();
+            f();
+            started.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let time: f64 = args.next().map_or(0.1, |t| t.parse().expect("time (s)"));
+    let threads: usize = args.next().map_or(1, |t| t.parse().expect("threads"));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool");
+    pool.install(|| measure(time));
+}
+
+fn measure(time: f64) {
+    let case = DamBreakCase {
+        tank_height: 0.876,
+        ..Default::default()
+    };
+    let params = SolverParams {
+        particle_spacing: case.column_width / 45.0,
+        dt_fixed: Some(2e-4),
+        ..Default::default()
+    };
+    let mut sim = Simulation::new(case.scenario(&params).expect("scenario"), params).expect("sim");
+    sim.run_until(time, |_| true).expect("run");
+    let system = sim.pressure_system().clone();
+    let n = system.len();
+    println!(
+        "t = {time} s: {n} unknowns, {} off-diagonal entries",
+        system.columns.len()
+    );
+    for preconditioner in [
+        Preconditioner::Jacobi,
+        Preconditioner::BlockIncompleteCholesky,
+        Preconditioner::Multigrid,
+    ] {
+        let mut work = CgWorkspace::default();
+        let mut iterations = 0;
+        let seconds = fastest(20, || {
+            let mut x = vec![0.0; n];
+            iterations =
+                linear::conjugate_gradient(&system, &mut x, 1e-8, 5000, preconditioner, &mut work)
+                    .expect("solve")
+                    .iterations;
+        });
+        println!(
+            "{preconditioner:?}: {iterations} iterations from zero to 1e-8, {:.3} ms",
+            1e3 * seconds
+        );
+    }
+    let x = vec![1.0; n];
+    let mut y = vec![0.0; n];
+    let matvec = fastest(200, || system.multiply(&x, &mut y));
+    println!("matvec {:.1} µs", 1e6 * matvec);
+    let mut mg = MultigridWorkspace::default();
+    let setup = fastest(50, || mg.setup(&system).expect("setup"));
+    println!(
+        "multigrid setup {:.1} µs, levels {:?}",
+        1e6 * setup,
+        mg.level_sizes(&system)
+    );
+    let cycle = fastest(200, || mg.apply(&system, &x, &mut y));
+    println!(
+        "multigrid V-cycle {:.1} µs = {:.1} matvecs",
+        1e6 * cycle,
+        cycle / matvec
+    );
+}
