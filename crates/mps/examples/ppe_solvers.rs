@@ -27,6 +27,7 @@ fn main() {
         .num_threads(threads)
         .build()
         .expect("thread pool");
+    pool.install(region_cost);
     pool.install(|| measure(time));
 }
 
@@ -84,4 +85,15 @@ fn measure(time: f64) {
         1e6 * cycle,
         cycle / matvec
     );
+}
+
+fn region_cost() {
+    use rayon::prelude::*;
+    let mut v = vec![1.0f64; 4096];
+    let t = fastest(5, || {
+        for _ in 0..10_000 {
+            v.par_chunks_mut(256).for_each(|c| c[0] += 1.0);
+        }
+    });
+    println!("empty parallel region: {:.2} µs", t / 10_000.0 * 1e6);
 }

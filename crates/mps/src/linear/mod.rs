@@ -45,11 +45,21 @@ impl SparseSystem {
     #[inline(always)]
     fn row_product(&self, row: usize, x: &[f64]) -> f64 {
         let range = self.row_offsets[row] as usize..self.row_offsets[row + 1] as usize;
-        let mut sum = self.diagonal[row] * x[row];
-        for (&c, &v) in self.columns[range.clone()].iter().zip(&self.values[range]) {
-            sum += v * x[c as usize];
+        let (columns, values) = (&self.columns[range.clone()], &self.values[range]);
+        // Four partial sums, so that consecutive multiply-adds do not wait on each other.
+        let mut sums = [0.0; 4];
+        let mut column_quads = columns.chunks_exact(4);
+        let mut value_quads = values.chunks_exact(4);
+        for (c, v) in (&mut column_quads).zip(&mut value_quads) {
+            for k in 0..4 {
+                sums[k] += v[k] * x[c[k] as usize];
+            }
         }
-        sum
+        let mut tail = self.diagonal[row] * x[row];
+        for (&c, &v) in column_quads.remainder().iter().zip(value_quads.remainder()) {
+            tail += v * x[c as usize];
+        }
+        (sums[0] + sums[1]) + (sums[2] + sums[3]) + tail
     }
 
     /// y = A x.

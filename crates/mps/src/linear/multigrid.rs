@@ -24,7 +24,7 @@ use rayon::prelude::*;
 use super::{CHUNK, SparseSystem};
 
 /// Coarsening stops once a level has at most this many unknowns; it is then solved densely.
-pub const COARSEST_UNKNOWNS: usize = 96;
+pub const COARSEST_UNKNOWNS: usize = 40;
 
 /// Strong-coupling threshold β of the pairing: j may pair with i only if −a_ij ≥ β max_k(−a_ik).
 const STRONG_COUPLING: f64 = 0.25;
@@ -42,8 +42,9 @@ const JACOBI_WEIGHT: f64 = 0.9;
 /// 14.7, 14.0, 13.7, 13.8, 14.8 iterations per step at α = 1.3, 1.5, 1.7, 2.0, 2.5.
 const COARSE_CORRECTION_SCALE: f64 = 1.7;
 
-/// Levels with fewer unknowns run their loops serially.
-const PARALLEL_UNKNOWNS: usize = 2048;
+/// Levels with fewer unknowns run their loops serially. Measured with two threads on the dam-break
+/// matrix: a cycle takes 101 µs with 512, 120 µs with 128 or 1024 (one thread: 133 µs).
+const PARALLEL_UNKNOWNS: usize = 512;
 
 const FREE: u32 = u32::MAX;
 
@@ -245,9 +246,10 @@ impl MultigridWorkspace {
     }
 }
 
-/// Runs `f(start, block)` over fixed blocks of [`CHUNK`] entries: in parallel on the larger levels,
-/// serially below [`PARALLEL_UNKNOWNS`], where a parallel region costs more than the work. Each entry
-/// is computed alike either way, so the result does not depend on it.
+/// Runs `f(start, block)` over blocks of [`CHUNK`] entries: in parallel on the larger levels,
+/// serially below [`PARALLEL_UNKNOWNS`], where a parallel region costs more than the work. No entry
+/// depends on how the blocks are formed or shared out (none of these kernels sums across rows), so
+/// neither does the result.
 fn for_each_block(values: &mut [f64], f: impl Fn(usize, &mut [f64]) + Sync) {
     if values.len() < PARALLEL_UNKNOWNS {
         f(0, values);
