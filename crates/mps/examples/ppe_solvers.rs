@@ -43,6 +43,17 @@ fn measure(time: f64) {
     };
     let mut sim = Simulation::new(case.scenario(&params).expect("scenario"), params).expect("sim");
     sim.run_until(time, |_| true).expect("run");
+    let p = sim.particles();
+    let active: Vec<bool> = p.kind.iter().map(|k| k.is_active()).collect();
+    let mut list = overtop_mps::neighbours::NeighbourList::default();
+    let radius = sim.params().re_max();
+    let search = fastest(50, || list.rebuild(&p.x, &p.y, &active, radius));
+    println!(
+        "neighbour search: {:.1} µs for {} particles, {} pairs",
+        1e6 * search,
+        p.len(),
+        list.indices.len()
+    );
     let system = sim.pressure_system().clone();
     let n = system.len();
     println!(

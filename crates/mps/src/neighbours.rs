@@ -59,13 +59,16 @@ impl NeighbourList {
                     let before = found.len();
                     if active[i] {
                         let (xi, yi) = (x[i], y[i]);
-                        grid.for_each_candidate(xi, yi, |j| {
-                            let dx = x[j] - xi;
-                            let dy = y[j] - yi;
-                            let d2 = dx * dx + dy * dy;
-                            if d2 < r2 && j != i {
-                                found.push(j as u32);
+                        grid.for_each_candidate_row(xi, yi, |js, xs, ys| {
+                            // Branch-free filter: write every candidate, keep those within reach.
+                            let mut kept = found.len();
+                            found.resize(kept + js.len(), 0);
+                            for ((&j, &xj), &yj) in js.iter().zip(xs).zip(ys) {
+                                let (dx, dy) = (xj - xi, yj - yi);
+                                found[kept] = j;
+                                kept += usize::from(dx * dx + dy * dy < r2 && j != i as u32);
                             }
+                            found.truncate(kept);
                         });
                     }
                     counts.push((found.len() - before) as u32);
@@ -99,6 +102,9 @@ struct CellGrid {
     /// `cell_start[c]..cell_start[c + 1]` indexes `sorted` for cell `c`.
     cell_start: Vec<u32>,
     sorted: Vec<u32>,
+    /// Positions in `sorted` order, so that a scan of a row of cells reads contiguous memory.
+    sorted_x: Vec<f64>,
+    sorted_y: Vec<f64>,
     cell_of: Vec<u32>,
 }
 
@@ -145,6 +151,12 @@ impl CellGrid {
                 *slot += 1;
             }
         }
+        self.sorted_x.clear();
+        self.sorted_x
+            .extend(self.sorted.iter().map(|&i| x[i as usize]));
+        self.sorted_y.clear();
+        self.sorted_y
+            .extend(self.sorted.iter().map(|&i| y[i as usize]));
     }
 
     #[inline(always)]
@@ -160,9 +172,10 @@ impl CellGrid {
         cy * self.columns + cx
     }
 
-    /// Calls `f` for every particle in the 3 × 3 cells around (x, y), cell rows bottom to top.
+    /// Calls `f(indices, xs, ys)` for each row of the 3 × 3 cells around (x, y), bottom to top, with
+    /// the particles of those three cells and their positions.
     #[inline(always)]
-    fn for_each_candidate(&self, x: f64, y: f64, mut f: impl FnMut(usize)) {
+    fn for_each_candidate_row(&self, x: f64, y: f64, mut f: impl FnMut(&[u32], &[f64], &[f64])) {
         let (cx, cy) = self.cell_coords(x, y);
         let x_lo = cx.saturating_sub(1);
         let x_hi = (cx + 1).min(self.columns - 1);
@@ -170,9 +183,11 @@ impl CellGrid {
             // Cells of one row are contiguous in `sorted`.
             let first = self.cell_start[row * self.columns + x_lo] as usize;
             let last = self.cell_start[row * self.columns + x_hi + 1] as usize;
-            for &j in &self.sorted[first..last] {
-                f(j as usize);
-            }
+            f(
+                &self.sorted[first..last],
+                &self.sorted_x[first..last],
+                &self.sorted_y[first..last],
+            );
         }
     }
 }
