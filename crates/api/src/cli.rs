@@ -583,6 +583,11 @@ fn dam_break(args: DamBreakArgs) -> Result<()> {
             report.time_shift
         );
         println!(
+            "  best-fitting shift {:.3}: deviation {:.2} % (how much a pure time offset explains)",
+            report.fitted_time_shift,
+            100.0 * report.deviation_at_fitted_shift
+        );
+        println!(
             "  particles lost {}, steps {}, wall {:.2} s",
             report.particles_lost, report.stats.steps, report.wall_seconds
         );

@@ -18,7 +18,7 @@
 //! | source | bottom p mean vs ρgh | gauge p std | one-particle p std | surface (strip) | dam-break deviation |
 //! |---|---|---|---|---|---|
 //! | `pnd` (γ = 0.2) | +5.51 % | 127.7 Pa | 143.6 Pa | 1.20 l0 | 5.83 % (at Δt ≤ 1 ms, CG) |
-//! | `mixed` (γ = 0.01) | +2.02 % | 299.0 Pa | 337.5 Pa | 0.80 l0 | 4.94 % |
+//! | `mixed` (γ = 0.01) | +2.02 % | 299.0 Pa | 337.5 Pa | 0.80 l0 | 4.94 % (5.03 % with the multigrid solver) |
 //!
 //! `mixed` has the right mean pressure and the flatter surface, so it is the default; `pnd` is
 //! quieter at a point but 5.5 % off hydrostatic. Both show the MPS "thermal" particle jitter at rest
@@ -29,14 +29,22 @@
 //! ± 2-particle scatter of the solver choice); 4 ms let fluid escape the dam-break tank.
 //!
 //! **Pressure solver.** [`PressureSolver::Auto`] (default) picks, every 50 steps, the cheaper of an
-//! envelope (skyline) Cholesky over the unknowns ordered by x and the Jacobi-PCG, by estimated work.
-//! In the long, shallow flume the envelope is narrow and wins by an order of magnitude: case 8
-//! (3926 particles) 0.84 ms per solve against 11 ms for the Jacobi-PCG (≈ 103 iterations to 1e-8),
-//! so the whole 8 s experiment runs in 11.7 s on one thread and 9.0 s on two. In the square dam-break
-//! tank (6219 particles, Δt = 2e-4 s) the envelope is wide and the Jacobi-PCG is chosen (≈ 180
-//! iterations, 8.9 ms); the block incomplete Cholesky halves the iterations but costs 15 ms per
-//! solve, and faer's sparse Cholesky (symbolic and numeric factorisation every step, as the pattern
-//! changes) about 9 ms.
+//! envelope (skyline) Cholesky over the unknowns ordered by x and the conjugate gradient, by
+//! estimated cost ([`linear::envelope_cost`], [`linear::conjugate_gradient_cost`]). The conjugate
+//! gradient is preconditioned by aggregation multigrid ([`linear::multigrid`]: double pairwise
+//! aggregation, W-cycle, Jacobi smoothing) — on the dam-break benchmark (6219 particles, ≈ 4030
+//! unknowns, Δt = 2e-4 s) 14 iterations per step against 180 with Jacobi, and 3.4 ms per solve
+//! against 9.6 ms; the block incomplete Cholesky halves Jacobi's iterations but costs 13 ms, faer's
+//! sparse Cholesky (symbolic and numeric factorisation every step, as the pattern changes) about
+//! 9 ms, and the envelope, wide in a square tank, 12 ms. In the long, shallow flume the envelope is
+//! narrow and wins: case 8 (3926 particles) 0.83 ms per solve against 2.4 ms for the multigrid
+//! conjugate gradient, so the whole 8 s experiment runs in 11 s on one thread and 9 s on two.
+//!
+//! **Dam break.** The front runs ahead of Martin & Moyce by a constant ≈ 0.11 in T after the
+//! conventional gate-lag shift of 0.175: mean relative deviation 4.4 / 5.0 / 4.9 / 5.2 % at a/32,
+//! a/45, a/64, a/90. Fitting the shift instead (0.280–0.287 at every spacing) leaves 1.69 / 1.31 /
+//! 1.24 / 1.08 %, shrinking with refinement: the front's speed converges to the experiment's, its
+//! origin in time is the experiment's unknown lag.
 
 pub mod bench;
 pub mod error;

@@ -13,13 +13,16 @@ fn run(divisions: f64, source: SourceTerm) -> DamBreakReport {
     let report = case.run(&params, |_| {}).expect("dam break runs");
     println!(
         "dam break l0 = a/{divisions}, source {source:?}: {} fluid, {} particles, {} steps, wall {:.2} s, \
-         mean relative deviation over 1 <= T <= 3 (T shifted by {}) = {:.2} %",
+         mean relative deviation over 1 <= T <= 3 (T shifted by {}) = {:.2} %; best-fitting shift {:.3} \
+         gives {:.2} %",
         report.fluid_initial,
         report.particles_total,
         report.stats.steps,
         report.wall_seconds,
         report.time_shift,
-        100.0 * report.mean_relative_deviation
+        100.0 * report.mean_relative_deviation,
+        report.fitted_time_shift,
+        100.0 * report.deviation_at_fitted_shift
     );
     for c in &report.comparison {
         println!(
@@ -36,23 +39,43 @@ fn run(divisions: f64, source: SourceTerm) -> DamBreakReport {
     report
 }
 
+/// The acceptance of DESIGN §2.4 at a/45, and what refinement does. The gate-release lag of the
+/// experiment is unknown: the comparison shifts T by the conventional 0.175, and the report also fits
+/// the shift. Measured (mixed source, multigrid PCG): fixed-shift deviation 4.36 / 5.03 / 4.89 / 5.22 %
+/// at a/32, a/45, a/64, a/90; with the fitted shift (0.286, 0.285, 0.280, 0.287) 1.69 / 1.31 / 1.24 /
+/// 1.08 %. The simulated front runs a constant ≈ 0.11 in T ahead of the experiment after the
+/// conventional shift; its shape converges towards the experiment with refinement.
 #[test]
-fn dam_break_front_follows_martin_moyce_at_a_over_45() {
-    let report = run(45.0, SourceTerm::default());
-    assert_eq!(report.fluid_initial, 45 * 90);
+fn dam_break_front_follows_martin_moyce_and_converges_with_spacing() {
+    let coarse = run(45.0, SourceTerm::default());
+    assert_eq!(coarse.fluid_initial, 45 * 90);
     assert!(
-        report.mean_relative_deviation <= 0.10,
+        coarse.mean_relative_deviation <= 0.10,
         "deviation {:.3}",
-        report.mean_relative_deviation
+        coarse.mean_relative_deviation
+    );
+    let fine = run(64.0, SourceTerm::default());
+    assert!(
+        fine.deviation_at_fitted_shift < coarse.deviation_at_fitted_shift,
+        "with the lag fitted: {:.4} at a/64 against {:.4} at a/45",
+        fine.deviation_at_fitted_shift,
+        coarse.deviation_at_fitted_shift
+    );
+    // The fitted lag is a property of the experiment, not of the spacing.
+    assert!(
+        (fine.fitted_time_shift - coarse.fitted_time_shift).abs() < 0.02,
+        "fitted shifts {} and {}",
+        coarse.fitted_time_shift,
+        fine.fitted_time_shift
     );
 }
 
 #[test]
-#[ignore = "does not hold: mean relative deviation 5.01 % at a/45, 5.25 % at a/64, 5.59 % at a/90 \
-            (mixed source, T shifted by 0.175): the front converges to a curve about 5 % ahead of the \
-            experiment, so refinement does not bring it closer"]
-fn dam_break_deviation_shrinks_at_a_finer_spacing() {
-    let coarse = run(45.0, SourceTerm::default());
-    let fine = run(64.0, SourceTerm::default());
+#[ignore = "does not hold: with the conventional shift of 0.175 the deviation is 4.89 % at a/64 and \
+            5.22 % at a/90 (5.03 % at a/45): the front converges to a curve a constant ≈ 0.11 in T \
+            ahead of the experiment, so refinement no longer brings it closer"]
+fn dam_break_fixed_shift_deviation_shrinks_from_a_over_64_to_a_over_90() {
+    let coarse = run(64.0, SourceTerm::default());
+    let fine = run(90.0, SourceTerm::default());
     assert!(fine.mean_relative_deviation < coarse.mean_relative_deviation);
 }

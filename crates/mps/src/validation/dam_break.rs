@@ -97,6 +97,13 @@ pub struct DamBreakReport {
     pub mean_relative_deviation: f64,
     /// The time shift used.
     pub time_shift: f64,
+    /// The shift of T in [0, 1] (steps of 0.001) that minimises the mean relative deviation: the
+    /// experiment's gate-release lag is not known, and this says how much of the deviation a pure
+    /// time offset explains. A measurement, not the comparison: `mean_relative_deviation` uses the
+    /// fixed `time_shift`.
+    pub fitted_time_shift: f64,
+    /// The mean relative deviation at `fitted_time_shift`.
+    pub deviation_at_fitted_shift: f64,
     /// Fluid particles at the start.
     pub fluid_initial: usize,
     /// Fluid particles in the domain at the end.
@@ -214,32 +221,28 @@ impl DamBreakCase {
         })?;
         let ts: Vec<f64> = front.iter().map(|s| s.t_star).collect();
         let zs: Vec<f64> = front.iter().map(|s| s.z).collect();
-        let comparison: Vec<FrontComparison> = martin_moyce_n2()
-            .iter()
-            .filter(|(t, _)| (1.0..=3.0).contains(t))
-            .filter_map(|&(t, z)| {
-                interpolate(&ts, &zs, t - self.time_shift).map(|z_sim| FrontComparison {
-                    t_star: t,
-                    z_experiment: z,
-                    z_simulation: z_sim,
-                })
+        let (comparison, mean_relative_deviation) = compare(&ts, &zs, self.time_shift);
+        let (fitted_time_shift, deviation_at_fitted_shift) = (0..=1000)
+            .map(|k| {
+                let shift = k as f64 * 1e-3;
+                (shift, compare(&ts, &zs, shift).1)
             })
-            .collect();
-        let mean_relative_deviation = if comparison.is_empty() {
-            f64::NAN
-        } else {
-            comparison
-                .iter()
-                .map(|c| (c.z_simulation - c.z_experiment).abs() / c.z_experiment)
-                .sum::<f64>()
-                / comparison.len() as f64
-        };
+            .filter(|(_, deviation)| deviation.is_finite())
+            .fold((f64::NAN, f64::INFINITY), |best, candidate| {
+                if candidate.1 < best.1 {
+                    candidate
+                } else {
+                    best
+                }
+            });
         let counts = sim.particles().counts();
         Ok(DamBreakReport {
             front,
             comparison,
             mean_relative_deviation,
             time_shift: self.time_shift,
+            fitted_time_shift,
+            deviation_at_fitted_shift,
             fluid_initial,
             fluid_final: counts.fluid,
             particles_lost: counts.outside,
@@ -250,8 +253,47 @@ impl DamBreakCase {
     }
 }
 
+/// The experimental points with 1 ≤ T ≤ 3 beside the simulated front (T, Z) = (`ts`, `zs`) read at
+/// T − `shift`, and the mean of |Z_sim − Z_exp| / Z_exp over them (NaN when the front series does not
+/// cover any).
+fn compare(ts: &[f64], zs: &[f64], shift: f64) -> (Vec<FrontComparison>, f64) {
+    let comparison: Vec<FrontComparison> = martin_moyce_n2()
+        .iter()
+        .filter(|(t, _)| (1.0..=3.0).contains(t))
+        .filter_map(|&(t, z)| {
+            interpolate(ts, zs, t - shift).map(|z_sim| FrontComparison {
+                t_star: t,
+                z_experiment: z,
+                z_simulation: z_sim,
+            })
+        })
+        .collect();
+    let deviation = if comparison.is_empty() {
+        f64::NAN
+    } else {
+        comparison
+            .iter()
+            .map(|c| (c.z_simulation - c.z_experiment).abs() / c.z_experiment)
+            .sum::<f64>()
+            / comparison.len() as f64
+    };
+    (comparison, deviation)
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_front_that_lags_by_a_constant_is_found_by_the_fitted_shift() {
+        // The experiment itself, delayed by 0.3 in T: deviation 0 at a shift of 0.3.
+        let points = super::martin_moyce_n2();
+        let ts: Vec<f64> = points.iter().map(|p| p.0 - 0.3).collect();
+        let zs: Vec<f64> = points.iter().map(|p| p.1).collect();
+        let (comparison, deviation) = super::compare(&ts, &zs, 0.3);
+        assert_eq!(comparison.len(), 11);
+        assert!(deviation < 1e-12, "{deviation}");
+        assert!(super::compare(&ts, &zs, 0.175).1 > 0.02);
+    }
+
     #[test]
     fn reference_table_has_all_fifteen_points() {
         let points = super::martin_moyce_n2();
