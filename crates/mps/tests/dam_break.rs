@@ -44,7 +44,11 @@ fn run(divisions: f64, source: SourceTerm) -> DamBreakReport {
 /// the shift. Measured (mixed source, multigrid PCG): fixed-shift deviation 4.36 / 5.03 / 4.89 / 5.22 %
 /// at a/32, a/45, a/64, a/90; with the fitted shift (0.286, 0.285, 0.280, 0.287) 1.69 / 1.31 / 1.24 /
 /// 1.08 %. The simulated front runs a constant ≈ 0.11 in T ahead of the experiment after the
-/// conventional shift; its shape converges towards the experiment with refinement.
+/// conventional shift; its shape converges towards the experiment with refinement. How firm the
+/// a/45 → a/64 step is: with the Jacobi and block-IC preconditioners (the same flow up to the solver
+/// tolerance) the fitted deviation is 1.32 → 0.98 % and 1.33 → 1.13 %, against 1.31 → 1.24 % here;
+/// the fixed-shift deviation moves by ±0.3 % between them (4.94 → 5.32 %, 5.00 → 4.93 %), which is
+/// why it is not the refinement criterion.
 #[test]
 fn dam_break_front_follows_martin_moyce_and_converges_with_spacing() {
     let coarse = run(45.0, SourceTerm::default());
