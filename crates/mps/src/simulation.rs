@@ -531,12 +531,7 @@ impl Simulation {
             })
             .collect();
         let system = &mut work.system;
-        system.row_offsets.clear();
-        system.row_offsets.push(0);
-        system.columns.clear();
-        system.values.clear();
-        system.diagonal.clear();
-        system.rhs.clear();
+        system.clear();
         let mut total = 0;
         let mut grounded = Vec::with_capacity(work.particle_of.len());
         for (counts, columns, values, diagonal, rhs, touches) in &rows {

@@ -42,6 +42,16 @@ impl SparseSystem {
         self.diagonal.is_empty()
     }
 
+    /// Empties the system, keeping its buffers: no unknown, `row_offsets` = [0].
+    pub fn clear(&mut self) {
+        self.row_offsets.clear();
+        self.row_offsets.push(0);
+        self.columns.clear();
+        self.values.clear();
+        self.diagonal.clear();
+        self.rhs.clear();
+    }
+
     #[inline(always)]
     fn row_product(&self, row: usize, x: &[f64]) -> f64 {
         let range = self.row_offsets[row] as usize..self.row_offsets[row + 1] as usize;

@@ -327,12 +327,7 @@ fn galerkin(fine: &SparseSystem, level: &mut Level, count: usize, slot: &mut Vec
         &mut level.members,
     );
     let coarse = &mut level.matrix;
-    coarse.row_offsets.clear();
-    coarse.row_offsets.push(0);
-    coarse.columns.clear();
-    coarse.values.clear();
-    coarse.diagonal.clear();
-    coarse.rhs.clear();
+    coarse.clear();
     slot.clear();
     slot.resize(count, FREE);
     for c in 0..count {
