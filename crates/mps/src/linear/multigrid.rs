@@ -18,6 +18,14 @@
 //! threads.
 //!
 //! Aggregation and the Galerkin products are serial and visit rows in index order.
+//!
+//! Measured on the dam-break matrix (4030 unknowns; levels 4030, 1016, 260, 72, 24): setup 0.56 ms;
+//! a cycle 130 µs on one thread, of which 52 µs below the finest level, and 105 µs on two, where the
+//! finest level speeds up 1.5× and the coarse part not at all (its loops are a few µs each, the size
+//! of a fork–join's cost). This, and the serial setup, is why the solve barely gains from a second
+//! thread. Tried and dropped, for no measured gain: reusing the aggregation over several steps
+//! (Galerkin products redone), freezing the whole hierarchy (17 instead of 14 iterations), a W-cycle
+//! on the top two levels only (15 iterations), a parallel Galerkin product.
 
 use rayon::prelude::*;
 
