@@ -42,7 +42,7 @@ impl SparseSystem {
         self.diagonal.is_empty()
     }
 
-    /// Empties the system, keeping its buffers: no unknown, `row_offsets` = [0].
+    /// Empties the system, keeping its buffers: no unknown, `row_offsets == [0]`.
     pub fn clear(&mut self) {
         self.row_offsets.clear();
         self.row_offsets.push(0);
