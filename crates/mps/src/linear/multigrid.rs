@@ -25,7 +25,9 @@
 //! of a fork–join's cost). This, and the serial setup, is why the solve barely gains from a second
 //! thread. Tried and dropped, for no measured gain: reusing the aggregation over several steps
 //! (Galerkin products redone), freezing the whole hierarchy (17 instead of 14 iterations), a W-cycle
-//! on the top two levels only (15 iterations), a parallel Galerkin product.
+//! on the top two levels only (15 iterations), a parallel Galerkin product, and a K-cycle (Notay &
+//! Vassilevski 2008: two flexible-CG steps per coarse level, with a flexible outer CG) — the same
+//! 15 iterations from zero as this W-cycle, at a dearer cycle (145 against 128 µs).
 
 use rayon::prelude::*;
 
