@@ -652,6 +652,27 @@ mod tests {
         assert!(stats.iterations <= 2, "{} iterations", stats.iterations);
     }
 
+    /// Regression guard: a large matrix that aggregation cannot coarsen (no off-diagonal entry) must
+    /// not get a dense n × n factor.
+    #[test]
+    fn multigrid_on_an_uncoupled_matrix_does_not_factor_it_densely() {
+        let n = 5000;
+        let s = SparseSystem {
+            row_offsets: vec![0; n + 1],
+            diagonal: (0..n).map(|i| 1.0 + (i % 7) as f64).collect(),
+            rhs: (0..n).map(|i| (i as f64 * 0.1).sin()).collect(),
+            ..Default::default()
+        };
+        let mut x = vec![0.0; n];
+        let mut work = CgWorkspace::default();
+        let stats =
+            conjugate_gradient(&s, &mut x, 1e-12, 100, Preconditioner::Multigrid, &mut work)
+                .unwrap();
+        assert!(stats.iterations <= 2, "{} iterations", stats.iterations);
+        assert!(work.multigrid.level_sizes(&s).last().unwrap() > &multigrid::MAX_DENSE_UNKNOWNS);
+        assert!(residual(&s, &x) <= 1e-12 * dot(&s.rhs, &s.rhs).sqrt() * 1.01);
+    }
+
     #[test]
     fn cg_reports_non_convergence() {
         let s = laplacian_1d(500);

@@ -36,6 +36,10 @@ use super::{CHUNK, SparseSystem};
 /// Coarsening stops once a level has at most this many unknowns; it is then solved densely.
 pub const COARSEST_UNKNOWNS: usize = 40;
 
+/// Largest coarsest level solved by a dense Cholesky factor; a larger one (when aggregation stalls
+/// on a nearly uncoupled matrix, such as a spray of droplets) is smoothed by one Jacobi step.
+pub const MAX_DENSE_UNKNOWNS: usize = 400;
+
 /// Strong-coupling threshold β of the pairing: j may pair with i only if −a_ij ≥ β max_k(−a_ik).
 const STRONG_COUPLING: f64 = 0.25;
 
@@ -169,6 +173,12 @@ impl MultigridWorkspace {
         } else {
             &self.levels[self.depth - 1].matrix
         };
+        if coarsest.len() > MAX_DENSE_UNKNOWNS {
+            // Aggregation stalled on a large, nearly uncoupled level: a dense factor would cost
+            // O(n²) memory and O(n³) time, so the coarsest level gets a Jacobi step instead.
+            self.coarsest_factor.clear();
+            return Ok(());
+        }
         dense_cholesky(coarsest, &mut self.coarsest_factor)
     }
 
@@ -191,7 +201,13 @@ impl MultigridWorkspace {
     fn cycle(&mut self, system: &SparseSystem, k: usize) {
         if k == self.depth {
             let v = &mut self.vectors[k];
-            dense_solve(&self.coarsest_factor, &v.rhs, &mut v.x);
+            if self.coarsest_factor.is_empty() {
+                for ((x, b), inverse) in v.x.iter_mut().zip(&v.rhs).zip(&v.inverse_diagonal) {
+                    *x = b * inverse;
+                }
+            } else {
+                dense_solve(&self.coarsest_factor, &v.rhs, &mut v.x);
+            }
             return;
         }
         let weight = JACOBI_WEIGHT;
