@@ -297,7 +297,17 @@ pub fn conjugate_gradient(
         v.clear();
         v.resize(n, 0.0);
     }
-    work.prepare(system, preconditioner)?;
+    // The multigrid setup fails only when its coarsest matrix is not positive definite in floating
+    // point; the diagonal then still preconditions (and the iteration below reports a matrix that
+    // is itself indefinite).
+    let preconditioner = match work.prepare(system, preconditioner) {
+        Ok(()) => preconditioner,
+        Err(_) if preconditioner == Preconditioner::Multigrid => {
+            work.prepare(system, Preconditioner::Jacobi)?;
+            Preconditioner::Jacobi
+        }
+        Err(message) => return Err(message),
+    };
     system.multiply(x, &mut work.product);
     work.residual
         .par_iter_mut()
@@ -671,6 +681,24 @@ mod tests {
         assert!(stats.iterations <= 2, "{} iterations", stats.iterations);
         assert!(work.multigrid.level_sizes(&s).last().unwrap() > &multigrid::MAX_DENSE_UNKNOWNS);
         assert!(residual(&s, &x) <= 1e-12 * dot(&s.rhs, &s.rhs).sqrt() * 1.01);
+    }
+
+    #[test]
+    fn multigrid_on_an_indefinite_matrix_falls_back_and_reports_it() {
+        let mut s = laplacian_1d(30);
+        s.diagonal[4] = -3.0;
+        let mut x = vec![0.0; s.len()];
+        let err = conjugate_gradient(
+            &s,
+            &mut x,
+            1e-10,
+            1000,
+            Preconditioner::Multigrid,
+            &mut CgWorkspace::default(),
+        )
+        .unwrap_err();
+        // The iteration's own check, not the multigrid setup's, reports it.
+        assert!(err.contains("pᵀAp"), "{err}");
     }
 
     #[test]
