@@ -150,9 +150,9 @@ enum BenchKind {
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum Solver {
-    /// Envelope Cholesky or conjugate gradient, by estimated cost each step.
+    /// Envelope Cholesky or conjugate gradient, by estimated cost (re-decided every 50 steps).
     Auto,
-    /// Jacobi-preconditioned conjugate gradient.
+    /// Preconditioned conjugate gradient (see --preconditioner; default multigrid).
     Cg,
     /// Envelope (skyline) Cholesky over the x-ordered unknowns.
     Envelope,
