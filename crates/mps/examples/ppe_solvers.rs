@@ -29,6 +29,56 @@ fn main() {
         .expect("thread pool");
     pool.install(region_cost);
     pool.install(|| measure(time));
+    pool.install(|| measure_flume(2.0));
+}
+
+/// The envelope solver on the flume's matrix (case 8, reflective breakwater) after `time` seconds.
+fn measure_flume(time: f64) {
+    use overtop_mps::flume::{
+        BreakwaterKind, BreakwaterSpec, FlumeCase, FlumeRun, SolverSpec, WaveSpec,
+    };
+    let case = FlumeCase {
+        wave: WaveSpec {
+            case: Some(8),
+            ..Default::default()
+        },
+        breakwater: BreakwaterSpec {
+            kind: BreakwaterKind::Reflective,
+            slope_length: 0.6,
+            toe_depth: 0.05,
+            crest_height: 0.04,
+            ..Default::default()
+        },
+        solver: SolverSpec {
+            end_time: time,
+            params: SolverParams::default(),
+        },
+        ..Default::default()
+    };
+    let mut run = FlumeRun::new(&case).expect("flume");
+    run.run(|_| true).expect("run");
+    let sim = run.simulation();
+    let system = sim.pressure_system().clone();
+    let p = sim.particles();
+    let unknowns: Vec<usize> = (0..p.len())
+        .filter(|&i| p.kind[i].has_pressure() && !sim.surface()[i])
+        .collect();
+    assert_eq!(unknowns.len(), system.len());
+    let key_x: Vec<f64> = unknowns.iter().map(|&i| p.x[i]).collect();
+    let key_y: Vec<f64> = unknowns.iter().map(|&i| p.y[i]).collect();
+    let mut envelope = linear::EnvelopeWorkspace::default();
+    let mut work = 0.0;
+    let analyse = fastest(50, || work = envelope.analyse(&system, &key_x, &key_y));
+    let mut x = vec![0.0; system.len()];
+    let factor = fastest(50, || {
+        envelope.factor_and_solve(&system, &mut x).expect("factor")
+    });
+    println!(
+        "flume at t = {time} s: {} unknowns, envelope Σb² = {work:.3e}: analyse {:.1} µs, factor and solve {:.1} µs",
+        system.len(),
+        1e6 * analyse,
+        1e6 * factor
+    );
 }
 
 fn measure(time: f64) {

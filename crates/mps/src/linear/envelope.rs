@@ -25,6 +25,8 @@ pub struct EnvelopeWorkspace {
     values: Vec<f64>,
     /// Right-hand side, then solution, in the new order.
     rhs: Vec<f64>,
+    /// Sort keys of the ordering.
+    keys: Vec<(u64, u64, u32)>,
 }
 
 impl EnvelopeWorkspace {
@@ -32,15 +34,19 @@ impl EnvelopeWorkspace {
     /// factorisation's work, so a caller can compare it with an iterative solve before factoring.
     pub fn analyse(&mut self, system: &SparseSystem, key_x: &[f64], key_y: &[f64]) -> f64 {
         let n = system.len();
+        // Sorting (x, y, index) as integers gives the order of `f64::total_cmp` on x, then y, then
+        // the index, without an indirection per comparison.
+        self.keys.clear();
+        self.keys.extend((0..n).map(|i| {
+            (
+                total_order_key(key_x[i]),
+                total_order_key(key_y[i]),
+                i as u32,
+            )
+        }));
+        self.keys.sort_unstable();
         self.order.clear();
-        self.order.extend(0..n as u32);
-        self.order.sort_unstable_by(|&a, &b| {
-            let (a, b) = (a as usize, b as usize);
-            key_x[a]
-                .total_cmp(&key_x[b])
-                .then(key_y[a].total_cmp(&key_y[b]))
-                .then(a.cmp(&b))
-        });
+        self.order.extend(self.keys.iter().map(|k| k.2));
         self.position.resize(n, 0);
         for (new, &old) in self.order.iter().enumerate() {
             self.position[old as usize] = new as u32;
@@ -139,6 +145,16 @@ impl EnvelopeWorkspace {
     }
 }
 
+/// An integer whose unsigned order is the order of [`f64::total_cmp`].
+#[inline(always)]
+fn total_order_key(value: f64) -> u64 {
+    let bits = value.to_bits() as i64;
+    // As `total_cmp`: flip the magnitude bits of negative values, then compare as signed; flipping
+    // the sign bit turns the signed comparison into an unsigned one.
+    let flipped = bits ^ ((((bits >> 63) as u64) >> 1) as i64);
+    (flipped as u64) ^ (1 << 63)
+}
+
 /// Dot product with four accumulators (fixed order, so deterministic).
 #[inline(always)]
 fn dot_unrolled(a: &[f64], b: &[f64]) -> f64 {
@@ -154,4 +170,35 @@ fn dot_unrolled(a: &[f64], b: &[f64]) -> f64 {
     }
     let tail: f64 = ta.iter().zip(tb).map(|(x, y)| x * y).sum();
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+#[cfg(test)]
+mod tests {
+    use super::total_order_key;
+
+    #[test]
+    fn integer_keys_order_as_total_cmp() {
+        let values = [
+            f64::NEG_INFINITY,
+            -1e300,
+            -2.5,
+            -1e-300,
+            -0.0,
+            0.0,
+            1e-300,
+            0.3,
+            0.30000000000000004,
+            7.0,
+            f64::INFINITY,
+        ];
+        for a in values {
+            for b in values {
+                assert_eq!(
+                    total_order_key(a).cmp(&total_order_key(b)),
+                    a.total_cmp(&b),
+                    "{a} vs {b}"
+                );
+            }
+        }
+    }
 }
