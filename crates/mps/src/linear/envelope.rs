@@ -97,28 +97,24 @@ impl EnvelopeWorkspace {
         // Row-oriented Cholesky: L_ij = (A_ij − Σ_k L_ik L_jk) / L_jj, L_ii = √(A_ii − Σ_k L_ik²).
         for i in 0..n {
             let (fi, row_i) = (self.first[i] as usize, self.start[i]);
-            for j in fi..=i {
+            // Rows before i are final; row i is being written.
+            let (done, rest) = self.values.split_at_mut(row_i);
+            let current = &mut rest[..i + 1 - fi];
+            for j in fi..i {
                 let fj = self.first[j] as usize;
                 let k0 = fi.max(fj);
                 let (row_j, pivot_j) = (self.start[j], self.start[j + 1] - 1);
-                let s = {
-                    let a = &self.values[row_i + k0 - fi..row_i + j - fi];
-                    let b = &self.values[row_j + k0 - fj..row_j + j - fj];
-                    dot_unrolled(a, b)
-                };
-                let entry = row_i + j - fi;
-                if j < i {
-                    self.values[entry] = (self.values[entry] - s) / self.values[pivot_j];
-                } else {
-                    let d = self.values[entry] - s;
-                    if d.is_nan() || d <= 0.0 || !d.is_finite() {
-                        return Err(format!(
-                            "envelope Cholesky: pivot {d:e} at row {i}: the matrix is not positive definite"
-                        ));
-                    }
-                    self.values[entry] = d.sqrt();
-                }
+                let s = dot_unrolled(&current[k0 - fi..j - fi], &done[row_j + k0 - fj..pivot_j]);
+                current[j - fi] = (current[j - fi] - s) / done[pivot_j];
             }
+            let diagonal = i - fi;
+            let d = current[diagonal] - dot_unrolled(&current[..diagonal], &current[..diagonal]);
+            if d.is_nan() || d <= 0.0 || !d.is_finite() {
+                return Err(format!(
+                    "envelope Cholesky: pivot {d:e} at row {i}: the matrix is not positive definite"
+                ));
+            }
+            current[diagonal] = d.sqrt();
         }
         // L y = b, then Lᵀ x = y.
         self.rhs.clear();
