@@ -95,26 +95,41 @@ impl EnvelopeWorkspace {
             }
         }
         // Row-oriented Cholesky: L_ij = (A_ij − Σ_k L_ik L_jk) / L_jj, L_ii = √(A_ii − Σ_k L_ik²).
-        for i in 0..n {
-            let (fi, row_i) = (self.first[i] as usize, self.start[i]);
-            // Rows before i are final; row i is being written.
-            let (done, rest) = self.values.split_at_mut(row_i);
-            let current = &mut rest[..i + 1 - fi];
-            for j in fi..i {
-                let fj = self.first[j] as usize;
-                let k0 = fi.max(fj);
-                let (row_j, pivot_j) = (self.start[j], self.start[j + 1] - 1);
-                let s = dot_unrolled(&current[k0 - fi..j - fi], &done[row_j + k0 - fj..pivot_j]);
-                current[j - fi] = (current[j - fi] - s) / done[pivot_j];
+        // Each entry waits on the one before it in its row, so two rows are interleaved: row i + 1
+        // needs row i only for its entry (i + 1, i), and the two chains overlap in the processor.
+        // Every entry is computed exactly as row by row.
+        let mut i = 0;
+        while i < n {
+            let (fa, row_a) = (self.first[i] as usize, self.start[i]);
+            let (done, rest) = self.values.split_at_mut(row_a);
+            let (current, rest) = rest.split_at_mut(i + 1 - fa);
+            let mut next = (i + 1 < n).then(|| {
+                let fb = self.first[i + 1] as usize;
+                (&mut rest[..i + 2 - fb], fb)
+            });
+            let low = next.as_ref().map_or(fa, |&(_, fb)| fa.min(fb));
+            for j in low..i {
+                let (fj, row_j) = (self.first[j] as usize, self.start[j]);
+                let row_j = &done[row_j..self.start[j + 1]];
+                if j >= fa {
+                    eliminate(current, fa, j, row_j, fj);
+                }
+                if let Some((row_b, fb)) = next.as_mut() {
+                    if j >= *fb {
+                        eliminate(row_b, *fb, j, row_j, fj);
+                    }
+                }
             }
-            let diagonal = i - fi;
-            let d = current[diagonal] - dot_unrolled(&current[..diagonal], &current[..diagonal]);
-            if d.is_nan() || d <= 0.0 || !d.is_finite() {
-                return Err(format!(
-                    "envelope Cholesky: pivot {d:e} at row {i}: the matrix is not positive definite"
-                ));
+            finish_pivot(current, fa, i)?;
+            if let Some((row_b, fb)) = next {
+                if i >= fb {
+                    eliminate(row_b, fb, i, current, fa);
+                }
+                finish_pivot(row_b, fb, i + 1)?;
+                i += 2;
+            } else {
+                i += 1;
             }
-            current[diagonal] = d.sqrt();
         }
         // L y = b, then Lᵀ x = y.
         self.rhs.clear();
@@ -139,6 +154,31 @@ impl EnvelopeWorkspace {
         }
         Ok(())
     }
+}
+
+/// L_ij of row i (columns `first`..=i in `row`) from the finished row j (columns `first_j`..=j).
+#[inline(always)]
+fn eliminate(row: &mut [f64], first: usize, j: usize, row_j: &[f64], first_j: usize) {
+    let k0 = first.max(first_j);
+    let s = dot_unrolled(
+        &row[k0 - first..j - first],
+        &row_j[k0 - first_j..j - first_j],
+    );
+    row[j - first] = (row[j - first] - s) / row_j[j - first_j];
+}
+
+/// L_ii of row i once its other entries are final. Errors when the pivot is not positive.
+#[inline(always)]
+fn finish_pivot(row: &mut [f64], first: usize, i: usize) -> Result<(), String> {
+    let diagonal = i - first;
+    let d = row[diagonal] - dot_unrolled(&row[..diagonal], &row[..diagonal]);
+    if d.is_nan() || d <= 0.0 || !d.is_finite() {
+        return Err(format!(
+            "envelope Cholesky: pivot {d:e} at row {i}: the matrix is not positive definite"
+        ));
+    }
+    row[diagonal] = d.sqrt();
+    Ok(())
 }
 
 /// An integer whose unsigned order is the order of [`f64::total_cmp`].
