@@ -114,10 +114,10 @@ impl EnvelopeWorkspace {
                 if j >= fa {
                     eliminate(current, fa, j, row_j, fj);
                 }
-                if let Some((row_b, fb)) = next.as_mut() {
-                    if j >= *fb {
-                        eliminate(row_b, *fb, j, row_j, fj);
-                    }
+                if let Some((row_b, fb)) = next.as_mut()
+                    && j >= *fb
+                {
+                    eliminate(row_b, *fb, j, row_j, fj);
                 }
             }
             finish_pivot(current, fa, i)?;
