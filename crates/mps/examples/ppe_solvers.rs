@@ -57,8 +57,12 @@ fn measure_flume(time: f64) {
     };
     let mut run = FlumeRun::new(&case).expect("flume");
     run.run(|_| true).expect("run");
-    let sim = run.simulation();
-    let system = sim.pressure_system().clone();
+    time_envelope(&format!("flume at t = {time} s"), run.simulation());
+}
+
+/// Times the envelope solver on the last PPE system of `sim`.
+fn time_envelope(label: &str, sim: &Simulation) {
+    let system = sim.pressure_system();
     let p = sim.particles();
     let unknowns: Vec<usize> = (0..p.len())
         .filter(|&i| p.kind[i].has_pressure() && !sim.surface()[i])
@@ -68,13 +72,13 @@ fn measure_flume(time: f64) {
     let key_y: Vec<f64> = unknowns.iter().map(|&i| p.y[i]).collect();
     let mut envelope = linear::EnvelopeWorkspace::default();
     let mut work = 0.0;
-    let analyse = fastest(50, || work = envelope.analyse(&system, &key_x, &key_y));
+    let analyse = fastest(20, || work = envelope.analyse(system, &key_x, &key_y));
     let mut x = vec![0.0; system.len()];
-    let factor = fastest(50, || {
-        envelope.factor_and_solve(&system, &mut x).expect("factor")
+    let factor = fastest(20, || {
+        envelope.factor_and_solve(system, &mut x).expect("factor")
     });
     println!(
-        "flume at t = {time} s: {} unknowns, envelope Σb² = {work:.3e}: analyse {:.1} µs, factor and solve {:.1} µs",
+        "{label}: envelope over {} unknowns, Σb² = {work:.3e}: analyse {:.1} µs, factor and solve {:.1} µs",
         system.len(),
         1e6 * analyse,
         1e6 * factor
@@ -104,6 +108,7 @@ fn measure(time: f64) {
         p.len(),
         list.indices.len()
     );
+    time_envelope(&format!("dam break at t = {time} s"), &sim);
     let system = sim.pressure_system().clone();
     let n = system.len();
     println!(

@@ -36,9 +36,9 @@
 //! unknowns, Δt = 2e-4 s) 14 iterations per step against 180 with Jacobi, and 3.4 ms per solve
 //! against 9.6 ms; the block incomplete Cholesky halves Jacobi's iterations but costs 13 ms, faer's
 //! sparse Cholesky (symbolic and numeric factorisation every step, as the pattern changes) about
-//! 9 ms, and the envelope, wide in a square tank, 12 ms. In the long, shallow flume the envelope is
-//! narrow and wins: case 8 (3926 particles) 0.83 ms per solve against 2.4 ms for the multigrid
-//! conjugate gradient, so the whole 8 s experiment runs in 11 s on one thread and 9 s on two.
+//! 9 ms, and the envelope, wide in a square tank, 9.5 ms. In the long, shallow flume the envelope is
+//! narrow and wins: case 8 (3926 particles) 0.66 ms per solve against 2.4 ms for the multigrid
+//! conjugate gradient, so the whole 8 s experiment runs in 9.2 s on one thread and 7.3 s on two.
 //!
 //! **Dam break.** The front runs ahead of Martin & Moyce by a constant ≈ 0.11 in T after the
 //! conventional gate-lag shift of 0.175: mean relative deviation 4.4 / 5.0 / 4.9 / 5.2 % at a/32,

@@ -237,10 +237,11 @@ impl CgWorkspace {
 
 /// Estimated cost (ns on the reference machine, see below) of an envelope solve with factorisation
 /// work `sum_b2` = Σ b_i² over `unknowns` rows. Measured on this repository's 2-core machine, one
-/// thread: about 0.25 ns per multiply-add of the factorisation, plus 240 ns per unknown for the
-/// ordering and the two triangular solves (flume case 8: Σ b² ≈ 1.05e6, 2550 unknowns, 0.87 ms).
+/// thread (`examples/ppe_solvers.rs`): about 0.21 ns per unit of Σ b² (dam-break matrices:
+/// Σ b² = 4.7e7 in 9.5 ms, 2.5e7 in 5.4 ms), plus 140 ns per unknown for the ordering, the scatter
+/// and the two triangular solves (flume case 8: Σ b² = 9.3e5, 2573 unknowns, 0.55 ms).
 pub fn envelope_cost(sum_b2: f64, unknowns: usize) -> f64 {
-    0.25 * sum_b2 + 240.0 * unknowns as f64
+    0.21 * sum_b2 + 140.0 * unknowns as f64
 }
 
 /// Estimated cost (ns, as [`envelope_cost`]) of a conjugate-gradient solve of `system` to 1e-8 with
