@@ -4,8 +4,8 @@
 
 use std::time::Instant;
 
+use overtop_mps::bench::BenchCase;
 use overtop_mps::linear::{self, CgWorkspace, MultigridWorkspace, Preconditioner};
-use overtop_mps::validation::dam_break::DamBreakCase;
 use overtop_mps::{Simulation, SolverParams};
 
 /// Fastest wall time of `f` over `repeats` calls (s).
@@ -34,28 +34,8 @@ fn main() {
 
 /// The envelope solver on the flume's matrix (case 8, reflective breakwater) after `time` seconds.
 fn measure_flume(time: f64) {
-    use overtop_mps::flume::{
-        BreakwaterKind, BreakwaterSpec, FlumeCase, FlumeRun, SolverSpec, WaveSpec,
-    };
-    let case = FlumeCase {
-        wave: WaveSpec {
-            case: Some(8),
-            ..Default::default()
-        },
-        breakwater: BreakwaterSpec {
-            kind: BreakwaterKind::Reflective,
-            slope_length: 0.6,
-            toe_depth: 0.05,
-            crest_height: 0.04,
-            ..Default::default()
-        },
-        solver: SolverSpec {
-            end_time: time,
-            params: SolverParams::default(),
-        },
-        ..Default::default()
-    };
-    let mut run = FlumeRun::new(&case).expect("flume");
+    let case = overtop_mps::bench::flume_case_8(time, &SolverParams::default());
+    let mut run = overtop_mps::flume::FlumeRun::new(&case).expect("flume");
     run.run(|_| true).expect("run");
     time_envelope(&format!("flume at t = {time} s"), run.simulation());
 }
@@ -64,12 +44,9 @@ fn measure_flume(time: f64) {
 fn time_envelope(label: &str, sim: &Simulation) {
     let system = sim.pressure_system();
     let p = sim.particles();
-    let unknowns: Vec<usize> = (0..p.len())
-        .filter(|&i| p.kind[i].has_pressure() && !sim.surface()[i])
-        .collect();
-    assert_eq!(unknowns.len(), system.len());
-    let key_x: Vec<f64> = unknowns.iter().map(|&i| p.x[i]).collect();
-    let key_y: Vec<f64> = unknowns.iter().map(|&i| p.y[i]).collect();
+    let unknowns = sim.pressure_unknowns();
+    let key_x: Vec<f64> = unknowns.iter().map(|&i| p.x[i as usize]).collect();
+    let key_y: Vec<f64> = unknowns.iter().map(|&i| p.y[i as usize]).collect();
     let mut envelope = linear::EnvelopeWorkspace::default();
     let mut work = 0.0;
     let analyse = fastest(20, || work = envelope.analyse(system, &key_x, &key_y));
@@ -86,15 +63,8 @@ fn time_envelope(label: &str, sim: &Simulation) {
 }
 
 fn measure(time: f64) {
-    let case = DamBreakCase {
-        tank_height: 0.876,
-        ..Default::default()
-    };
-    let params = SolverParams {
-        particle_spacing: case.column_width / 45.0,
-        dt_fixed: Some(2e-4),
-        ..Default::default()
-    };
+    let bench = BenchCase::default();
+    let (case, params) = bench.dam_break(&SolverParams::default());
     let mut sim = Simulation::new(case.scenario(&params).expect("scenario"), params).expect("sim");
     sim.run_until(time, |_| true).expect("run");
     let p = sim.particles();

@@ -30,6 +30,24 @@ impl Default for BenchCase {
     }
 }
 
+impl BenchCase {
+    /// The dam break this benchmark runs (walls 6a tall, so that nothing leaves), and `params` with
+    /// its spacing and fixed Δt.
+    pub fn dam_break(&self, params: &SolverParams) -> (DamBreakCase, SolverParams) {
+        let dam = DamBreakCase {
+            end_time: self.end_time,
+            tank_height: 0.876,
+            ..Default::default()
+        };
+        let params = SolverParams {
+            particle_spacing: dam.column_width / self.divisions,
+            dt_fixed: Some(self.dt),
+            ..params.clone()
+        };
+        (dam, params)
+    }
+}
+
 /// What one benchmark run measured.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BenchReport {
@@ -55,20 +73,8 @@ pub struct BenchReport {
 
 /// Runs the benchmark on a fresh rayon pool of `threads` threads.
 pub fn run(case: &BenchCase, params: &SolverParams, threads: usize) -> Result<BenchReport> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| MpsError::parameter("threads", e.to_string()))?;
-    let dam = DamBreakCase {
-        end_time: case.end_time,
-        tank_height: 0.876,
-        ..Default::default()
-    };
-    let params = SolverParams {
-        particle_spacing: dam.column_width / case.divisions,
-        dt_fixed: Some(case.dt),
-        ..params.clone()
-    };
+    let pool = pool(threads)?;
+    let (dam, params) = case.dam_break(params);
     let scenario = dam.scenario(&params)?;
     let particles = scenario.particles.len();
     let fluid = scenario.particles.count(ParticleKind::Fluid);
@@ -92,16 +98,19 @@ pub fn run(case: &BenchCase, params: &SolverParams, threads: usize) -> Result<Be
     })
 }
 
-/// The flume benchmark: the study's case 8 on the reflective breakwater (l = 0.6 m, h' = 0.05 m,
-/// hc = 0.04 m, l0 = 0.02 m), `end_time` seconds of it (8 s is the whole experiment), on a fresh
-/// pool of `threads` threads.
-pub fn run_flume(end_time: f64, params: &SolverParams, threads: usize) -> Result<BenchReport> {
-    use crate::flume::{BreakwaterKind, BreakwaterSpec, FlumeCase, FlumeRun, SolverSpec, WaveSpec};
-    let pool = rayon::ThreadPoolBuilder::new()
+/// A fresh rayon pool of `threads` threads.
+fn pool(threads: usize) -> Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .map_err(|e| MpsError::parameter("threads", e.to_string()))?;
-    let case = FlumeCase {
+        .map_err(|e| MpsError::parameter("threads", e.to_string()))
+}
+
+/// The flume of the benchmark: the study's case 8 on the reflective breakwater (l = 0.6 m,
+/// h' = 0.05 m, hc = 0.04 m), `end_time` seconds of it, with `params`.
+pub fn flume_case_8(end_time: f64, params: &SolverParams) -> crate::flume::FlumeCase {
+    use crate::flume::{BreakwaterKind, BreakwaterSpec, FlumeCase, SolverSpec, WaveSpec};
+    FlumeCase {
         wave: WaveSpec {
             case: Some(8),
             ..Default::default()
@@ -118,9 +127,17 @@ pub fn run_flume(end_time: f64, params: &SolverParams, threads: usize) -> Result
             params: params.clone(),
         },
         ..Default::default()
-    };
+    }
+}
+
+/// The flume benchmark: the study's case 8 on the reflective breakwater (l = 0.6 m, h' = 0.05 m,
+/// hc = 0.04 m, l0 = 0.02 m), `end_time` seconds of it (8 s is the whole experiment), on a fresh
+/// pool of `threads` threads.
+pub fn run_flume(end_time: f64, params: &SolverParams, threads: usize) -> Result<BenchReport> {
+    let pool = pool(threads)?;
+    let case = flume_case_8(end_time, params);
     pool.install(|| {
-        let mut run = FlumeRun::new(&case)?;
+        let mut run = crate::flume::FlumeRun::new(&case)?;
         run.run(|_| true)?;
         let r = run.result();
         let stats = run.simulation().stats();

@@ -195,6 +195,11 @@ impl Simulation {
         &self.work.system
     }
 
+    /// The particle of each unknown of [`Simulation::pressure_system`].
+    pub fn pressure_unknowns(&self) -> &[u32] {
+        &self.work.particle_of
+    }
+
     /// Neighbour lists of the last step (radius = the largest effective radius).
     pub fn neighbours(&self) -> &NeighbourList {
         &self.neighbours

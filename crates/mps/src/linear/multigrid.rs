@@ -151,28 +151,17 @@ impl MultigridWorkspace {
         }
         self.vectors.resize_with(self.depth + 1, Vectors::default);
         for k in 0..=self.depth {
-            let n = self.matrix(system, k).len();
+            let matrix = level_matrix(&self.levels, system, k);
             let v = &mut self.vectors[k];
             for buffer in [&mut v.rhs, &mut v.x, &mut v.residual, &mut v.saved] {
                 buffer.clear();
-                buffer.resize(n, 0.0);
+                buffer.resize(matrix.len(), 0.0);
             }
+            v.inverse_diagonal.clear();
+            v.inverse_diagonal
+                .extend(matrix.diagonal.iter().map(|d| 1.0 / d));
         }
-        for k in 0..=self.depth {
-            let matrix = if k == 0 {
-                system
-            } else {
-                &self.levels[k - 1].matrix
-            };
-            let inverse = &mut self.vectors[k].inverse_diagonal;
-            inverse.clear();
-            inverse.extend(matrix.diagonal.iter().map(|d| 1.0 / d));
-        }
-        let coarsest = if self.depth == 0 {
-            system
-        } else {
-            &self.levels[self.depth - 1].matrix
-        };
+        let coarsest = level_matrix(&self.levels, system, self.depth);
         if coarsest.len() > MAX_DENSE_UNKNOWNS {
             // Aggregation stalled on a large, nearly uncoupled level: a dense factor would cost
             // O(n²) memory and O(n³) time, so the coarsest level gets a Jacobi step instead.
@@ -180,14 +169,6 @@ impl MultigridWorkspace {
             return Ok(());
         }
         dense_cholesky(coarsest, &mut self.coarsest_factor)
-    }
-
-    fn matrix<'a>(&'a self, system: &'a SparseSystem, k: usize) -> &'a SparseSystem {
-        if k == 0 {
-            system
-        } else {
-            &self.levels[k - 1].matrix
-        }
     }
 
     /// z = B r, B the cycle built by the last [`MultigridWorkspace::setup`] for `system`.
@@ -211,11 +192,7 @@ impl MultigridWorkspace {
             return;
         }
         let weight = JACOBI_WEIGHT;
-        let matrix = if k == 0 {
-            system
-        } else {
-            &self.levels[k - 1].matrix
-        };
+        let matrix = level_matrix(&self.levels, system, k);
         let (this, rest) = self.vectors[k..].split_first_mut().expect("level vectors");
         // Pre-smoothing from zero, x = ω D⁻¹ b, then the residual, restricted.
         for_each_block(&mut this.x, |start, xs| {
@@ -249,11 +226,7 @@ impl MultigridWorkspace {
                 *x += s;
             }
         }
-        let matrix = if k == 0 {
-            system
-        } else {
-            &self.levels[k - 1].matrix
-        };
+        let matrix = level_matrix(&self.levels, system, k);
         let (this, rest) = self.vectors[k..].split_first_mut().expect("level vectors");
         let (coarse, aggregate) = (&rest[0].x, &self.levels[k].aggregate);
         for_each_block(&mut this.x, |start, xs| {
@@ -269,6 +242,15 @@ impl MultigridWorkspace {
                 *x += weight * inverse[i] * r[i];
             }
         });
+    }
+}
+
+/// The matrix of level k: the system itself for k = 0, else coarse level k's Galerkin matrix.
+fn level_matrix<'a>(levels: &'a [Level], system: &'a SparseSystem, k: usize) -> &'a SparseSystem {
+    if k == 0 {
+        system
+    } else {
+        &levels[k - 1].matrix
     }
 }
 

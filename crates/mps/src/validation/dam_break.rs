@@ -221,11 +221,12 @@ impl DamBreakCase {
         })?;
         let ts: Vec<f64> = front.iter().map(|s| s.t_star).collect();
         let zs: Vec<f64> = front.iter().map(|s| s.z).collect();
-        let (comparison, mean_relative_deviation) = compare(&ts, &zs, self.time_shift);
+        let experiment = martin_moyce_n2();
+        let (comparison, mean_relative_deviation) = compare(&experiment, &ts, &zs, self.time_shift);
         let (fitted_time_shift, deviation_at_fitted_shift) = (0..=1000)
             .map(|k| {
                 let shift = k as f64 * 1e-3;
-                (shift, compare(&ts, &zs, shift).1)
+                (shift, compare(&experiment, &ts, &zs, shift).1)
             })
             .filter(|(_, deviation)| deviation.is_finite())
             .fold((f64::NAN, f64::INFINITY), |best, candidate| {
@@ -253,11 +254,16 @@ impl DamBreakCase {
     }
 }
 
-/// The experimental points with 1 ≤ T ≤ 3 beside the simulated front (T, Z) = (`ts`, `zs`) read at
+/// The `experiment`'s points (T, Z) with 1 ≤ T ≤ 3 beside the simulated front (T, Z) = (`ts`, `zs`) read at
 /// T − `shift`, and the mean of |Z_sim − Z_exp| / Z_exp over them (NaN when the front series does not
 /// cover any).
-fn compare(ts: &[f64], zs: &[f64], shift: f64) -> (Vec<FrontComparison>, f64) {
-    let comparison: Vec<FrontComparison> = martin_moyce_n2()
+fn compare(
+    experiment: &[(f64, f64)],
+    ts: &[f64],
+    zs: &[f64],
+    shift: f64,
+) -> (Vec<FrontComparison>, f64) {
+    let comparison: Vec<FrontComparison> = experiment
         .iter()
         .filter(|(t, _)| (1.0..=3.0).contains(t))
         .filter_map(|&(t, z)| {
@@ -288,10 +294,10 @@ mod tests {
         let points = super::martin_moyce_n2();
         let ts: Vec<f64> = points.iter().map(|p| p.0 - 0.3).collect();
         let zs: Vec<f64> = points.iter().map(|p| p.1).collect();
-        let (comparison, deviation) = super::compare(&ts, &zs, 0.3);
+        let (comparison, deviation) = super::compare(&points, &ts, &zs, 0.3);
         assert_eq!(comparison.len(), 11);
         assert!(deviation < 1e-12, "{deviation}");
-        assert!(super::compare(&ts, &zs, 0.175).1 > 0.02);
+        assert!(super::compare(&points, &ts, &zs, 0.175).1 > 0.02);
     }
 
     #[test]
