@@ -9,8 +9,10 @@ use rayon::prelude::*;
 
 pub mod envelope;
 pub mod multigrid;
+pub mod team;
 pub use envelope::EnvelopeWorkspace;
 pub use multigrid::MultigridWorkspace;
+use team::{Entries, Member, SharedVector, block_rows};
 
 /// Rows per parallel task in vector kernels. Fixed, so that every partial sum — and so every result —
 /// is the same for any number of threads.
@@ -52,8 +54,9 @@ impl SparseSystem {
         self.rhs.clear();
     }
 
+    /// (A x)_row.
     #[inline(always)]
-    fn row_product(&self, row: usize, x: &[f64]) -> f64 {
+    fn row_product<V: Entries + ?Sized>(&self, row: usize, x: &V) -> f64 {
         let range = self.row_offsets[row] as usize..self.row_offsets[row + 1] as usize;
         let (columns, values) = (&self.columns[range.clone()], &self.values[range]);
         // Four partial sums, so that consecutive multiply-adds do not wait on each other.
@@ -62,12 +65,12 @@ impl SparseSystem {
         let mut value_quads = values.chunks_exact(4);
         for (c, v) in (&mut column_quads).zip(&mut value_quads) {
             for k in 0..4 {
-                sums[k] += v[k] * x[c[k] as usize];
+                sums[k] += v[k] * x.entry(c[k] as usize);
             }
         }
-        let mut tail = self.diagonal[row] * x[row];
+        let mut tail = self.diagonal[row] * x.entry(row);
         for (&c, &v) in column_quads.remainder().iter().zip(value_quads.remainder()) {
-            tail += v * x[c as usize];
+            tail += v * x.entry(c as usize);
         }
         (sums[0] + sums[1]) + (sums[2] + sums[3]) + tail
     }
@@ -130,11 +133,16 @@ pub const BLOCK: usize = 512;
 /// Scratch vectors of the conjugate gradient, kept between steps to avoid allocation.
 #[derive(Debug, Clone, Default)]
 pub struct CgWorkspace {
-    residual: Vec<f64>,
-    direction: Vec<f64>,
-    product: Vec<f64>,
+    solution: SharedVector,
+    residual: SharedVector,
+    direction: SharedVector,
+    product: SharedVector,
     /// Preconditioned residual z = M⁻¹ r.
-    preconditioned: Vec<f64>,
+    preconditioned: SharedVector,
+    /// Per-block partial sums of pᵀAp, rᵀr and rᵀz.
+    partial_pq: SharedVector,
+    partial_rr: SharedVector,
+    partial_rz: SharedVector,
     /// 1/d_i of the preconditioner (Jacobi: 1/a_ii).
     inverse_diagonal: Vec<f64>,
     multigrid: MultigridWorkspace,
@@ -181,55 +189,48 @@ impl CgWorkspace {
         Ok(())
     }
 
-    /// z = M⁻¹ r.
-    fn apply(&mut self, system: &SparseSystem, preconditioner: Preconditioner) {
-        let (r, inv) = (&self.residual, &self.inverse_diagonal);
+    /// z = M⁻¹ r by the members of a team; returns with z complete.
+    fn apply(&self, m: Member<'_>, system: &SparseSystem, preconditioner: Preconditioner) {
+        let (r, z, inv) = (&self.residual, &self.preconditioned, &self.inverse_diagonal);
+        let n = system.len();
         match preconditioner {
-            Preconditioner::Multigrid => {
-                self.multigrid
-                    .apply(system, &self.residual, &mut self.preconditioned)
-            }
+            Preconditioner::Multigrid => self.multigrid.apply_shared(m, system, r, z),
             Preconditioner::Jacobi => {
-                self.preconditioned
-                    .par_iter_mut()
-                    .enumerate()
-                    .with_min_len(CHUNK)
-                    .for_each(|(i, z)| *z = inv[i] * r[i]);
+                for i in m.rows(n) {
+                    z.set(i, inv[i] * r.get(i));
+                }
+                m.sync();
             }
             Preconditioner::BlockIncompleteCholesky => {
-                self.preconditioned
-                    .par_chunks_mut(BLOCK)
-                    .enumerate()
-                    .for_each(|(b, z)| {
-                        let start = b * BLOCK;
-                        let end = start + z.len();
-                        // (D + L) u = r, forward.
-                        for i in start..end {
-                            let mut sum = r[i];
-                            for k in
-                                system.row_offsets[i] as usize..system.row_offsets[i + 1] as usize
-                            {
-                                let j = system.columns[k] as usize;
-                                if j >= start && j < i {
-                                    sum -= system.values[k] * z[j - start];
-                                }
+                for b in m.share(n.div_ceil(BLOCK)) {
+                    let start = b * BLOCK;
+                    let end = (start + BLOCK).min(n);
+                    // (D + L) u = r, forward.
+                    for (i, &inverse) in (start..end).zip(&inv[start..end]) {
+                        let mut sum = r.get(i);
+                        for k in system.row_offsets[i] as usize..system.row_offsets[i + 1] as usize
+                        {
+                            let j = system.columns[k] as usize;
+                            if j >= start && j < i {
+                                sum -= system.values[k] * z.get(j);
                             }
-                            z[i - start] = sum * inv[i];
                         }
-                        // (D + Lᵀ) z = D u, backward (A is symmetric: row i holds column i's entries).
-                        for i in (start..end).rev() {
-                            let mut sum = 0.0;
-                            for k in
-                                system.row_offsets[i] as usize..system.row_offsets[i + 1] as usize
-                            {
-                                let j = system.columns[k] as usize;
-                                if j > i && j < end {
-                                    sum += system.values[k] * z[j - start];
-                                }
+                        z.set(i, sum * inverse);
+                    }
+                    // (D + Lᵀ) z = D u, backward (A is symmetric: row i holds column i's entries).
+                    for i in (start..end).rev() {
+                        let mut sum = 0.0;
+                        for k in system.row_offsets[i] as usize..system.row_offsets[i + 1] as usize
+                        {
+                            let j = system.columns[k] as usize;
+                            if j > i && j < end {
+                                sum += system.values[k] * z.get(j);
                             }
-                            z[i - start] -= sum * inv[i];
                         }
-                    });
+                        z.set(i, z.get(i) - sum * inv[i]);
+                    }
+                }
+                m.sync();
             }
         }
     }
@@ -268,8 +269,15 @@ pub struct SolveStats {
     pub relative_residual: f64,
 }
 
+/// Fewest unknowns per member of the team that runs a conjugate-gradient solve: below this a
+/// member's share of a multigrid level costs less than keeping the members in step.
+pub const UNKNOWNS_PER_MEMBER: usize = 1024;
+
 /// Preconditioned conjugate gradient; `x` holds the initial guess (warm start) on entry and the
 /// solution on return. Stops when ‖b − Ax‖ ≤ `tolerance` ‖b‖. Errors after `max_iterations`.
+///
+/// The iteration runs on a [`team`] of up to all of rayon's threads (one per
+/// [`UNKNOWNS_PER_MEMBER`] unknowns); its result does not depend on the team's size.
 pub fn conjugate_gradient(
     system: &SparseSystem,
     x: &mut [f64],
@@ -289,19 +297,28 @@ pub fn conjugate_gradient(
         });
     }
     for v in [
+        &mut work.solution,
         &mut work.residual,
         &mut work.direction,
         &mut work.product,
         &mut work.preconditioned,
-        &mut work.inverse_diagonal,
     ] {
-        v.clear();
-        v.resize(n, 0.0);
+        v.reset(n);
     }
+    for v in [
+        &mut work.partial_pq,
+        &mut work.partial_rr,
+        &mut work.partial_rz,
+    ] {
+        v.reset(n.div_ceil(CHUNK));
+    }
+    work.inverse_diagonal.clear();
+    work.inverse_diagonal.resize(n, 0.0);
     // The multigrid setup fails only when its coarsest matrix is not positive definite in floating
     // point; the diagonal then still preconditions (and the iteration below reports a matrix that
     // is itself indefinite).
-    let preconditioner = match work.prepare(system, preconditioner) {
+    let prepared = work.prepare(system, preconditioner);
+    let preconditioner = match prepared {
         Ok(()) => preconditioner,
         Err(_) if preconditioner == Preconditioner::Multigrid => {
             work.prepare(system, Preconditioner::Jacobi)?;
@@ -309,17 +326,76 @@ pub fn conjugate_gradient(
         }
         Err(message) => return Err(message),
     };
-    system.multiply(x, &mut work.product);
-    work.residual
-        .par_iter_mut()
-        .enumerate()
-        .with_min_len(CHUNK)
-        .for_each(|(i, r)| *r = b[i] - work.product[i]);
-    work.apply(system, preconditioner);
-    work.direction.copy_from_slice(&work.preconditioned);
-    let mut rz = dot(&work.residual, &work.preconditioned);
+    work.solution.copy_from(x);
+    let members = rayon::current_num_threads()
+        .min(n / UNKNOWNS_PER_MEMBER)
+        .max(1);
+    let work = &*work;
+    let outcome = team::run(members, |m| {
+        iterate(
+            m,
+            system,
+            (tolerance, norm_b),
+            max_iterations,
+            preconditioner,
+            work,
+        )
+    });
+    work.solution.copy_to(x);
+    outcome.map(|(iterations, residual_norm)| SolveStats {
+        iterations,
+        relative_residual: residual_norm / norm_b,
+    })
+}
+
+/// Sum of the per-block partial sums, in block order.
+fn total(partials: &SharedVector) -> f64 {
+    (0..partials.len()).map(|b| partials.get(b)).sum()
+}
+
+/// One member's part of the conjugate gradient (every member takes the same decisions, from the
+/// same sums) to ‖r‖ ≤ tolerance ‖b‖. Returns the iterations and the final ‖r‖.
+fn iterate(
+    m: Member<'_>,
+    system: &SparseSystem,
+    (tolerance, norm_b): (f64, f64),
+    max_iterations: usize,
+    preconditioner: Preconditioner,
+    work: &CgWorkspace,
+) -> Result<(usize, f64), String> {
+    let n = system.len();
+    let b = &system.rhs;
+    let (x, r, p, q, z) = (
+        &work.solution,
+        &work.residual,
+        &work.direction,
+        &work.product,
+        &work.preconditioned,
+    );
+    let (rows, blocks) = (m.rows(n), m.blocks(n));
+    for i in rows.clone() {
+        r.set(i, b[i] - system.row_product(i, x));
+    }
+    m.sync();
+    work.apply(m, system, preconditioner);
+    // p = z, with rᵀz and rᵀr.
+    for block in blocks.clone() {
+        let (mut rz, mut rr) = (0.0, 0.0);
+        for i in block_rows(block, n) {
+            let (ri, zi) = (r.get(i), z.get(i));
+            p.set(i, zi);
+            rz += ri * zi;
+            rr += ri * ri;
+        }
+        work.partial_rz.set(block, rz);
+        work.partial_rr.set(block, rr);
+    }
+    m.sync();
+    let mut rz = total(&work.partial_rz);
+    let mut residual_norm = total(&work.partial_rr).sqrt();
+    let jacobi = preconditioner == Preconditioner::Jacobi;
+    let inverse = &work.inverse_diagonal;
     let threshold = tolerance * norm_b;
-    let mut residual_norm = dot(&work.residual, &work.residual).sqrt();
     let mut iterations = 0;
     while residual_norm > threshold {
         if iterations == max_iterations {
@@ -331,79 +407,62 @@ pub fn conjugate_gradient(
         }
         iterations += 1;
         // q = A p and pᵀq in one pass.
-        let direction = &work.direction;
-        let pq_parts: Vec<f64> = work
-            .product
-            .par_chunks_mut(CHUNK)
-            .enumerate()
-            .map(|(c, out)| {
-                let start = c * CHUNK;
-                let mut pq = 0.0;
-                for (k, value) in out.iter_mut().enumerate() {
-                    *value = system.row_product(start + k, direction);
-                    pq += *value * direction[start + k];
-                }
-                pq
-            })
-            .collect();
-        let pq: f64 = pq_parts.iter().sum();
+        for block in blocks.clone() {
+            let mut pq = 0.0;
+            for i in block_rows(block, n) {
+                let value = system.row_product(i, p);
+                q.set(i, value);
+                pq += value * p.get(i);
+            }
+            work.partial_pq.set(block, pq);
+        }
+        m.sync();
+        let pq = total(&work.partial_pq);
         if pq <= 0.0 || !pq.is_finite() {
             return Err(format!("matrix is not positive definite (pᵀAp = {pq:e})"));
         }
         let alpha = rz / pq;
         // x += α p; r −= α q, with ‖r‖² in the same pass — and for Jacobi also z = M⁻¹ r and rᵀz.
-        let jacobi = preconditioner == Preconditioner::Jacobi;
-        let (direction, product, inv) = (&work.direction, &work.product, &work.inverse_diagonal);
-        let parts: Vec<(f64, f64)> = x
-            .par_chunks_mut(CHUNK)
-            .zip(work.residual.par_chunks_mut(CHUNK))
-            .zip(work.preconditioned.par_chunks_mut(CHUNK))
-            .enumerate()
-            .map(|(c, ((xs, r), z))| {
-                let start = c * CHUNK;
-                let (mut rr, mut rz) = (0.0, 0.0);
-                for k in 0..r.len() {
-                    xs[k] += alpha * direction[start + k];
-                    r[k] -= alpha * product[start + k];
-                    rr += r[k] * r[k];
-                    if jacobi {
-                        z[k] = inv[start + k] * r[k];
-                        rz += r[k] * z[k];
-                    }
+        for block in blocks.clone() {
+            let (mut rr, mut rz) = (0.0, 0.0);
+            for i in block_rows(block, n) {
+                x.set(i, x.get(i) + alpha * p.get(i));
+                let ri = r.get(i) - alpha * q.get(i);
+                r.set(i, ri);
+                rr += ri * ri;
+                if jacobi {
+                    let zi = inverse[i] * ri;
+                    z.set(i, zi);
+                    rz += ri * zi;
                 }
-                (rr, rz)
-            })
-            .collect();
-        let (rr, rz_jacobi) = parts
-            .iter()
-            .fold((0.0, 0.0), |(a, b), (c, d)| (a + c, b + d));
-        residual_norm = rr.sqrt();
+            }
+            work.partial_rr.set(block, rr);
+            if jacobi {
+                work.partial_rz.set(block, rz);
+            }
+        }
+        m.sync();
+        residual_norm = total(&work.partial_rr).sqrt();
         if residual_norm <= threshold {
             break;
         }
-        let rz_new = if jacobi {
-            rz_jacobi
-        } else {
-            work.apply(system, preconditioner);
-            dot(&work.residual, &work.preconditioned)
-        };
+        if !jacobi {
+            work.apply(m, system, preconditioner);
+            for block in blocks.clone() {
+                let rz: f64 = block_rows(block, n).map(|i| r.get(i) * z.get(i)).sum();
+                work.partial_rz.set(block, rz);
+            }
+            m.sync();
+        }
+        let rz_new = total(&work.partial_rz);
         let beta = rz_new / rz;
         rz = rz_new;
-        let z = &work.preconditioned;
-        work.direction
-            .par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, p)| {
-                let start = c * CHUNK;
-                for (k, pk) in p.iter_mut().enumerate() {
-                    *pk = z[start + k] + beta * *pk;
-                }
-            });
+        for i in rows.clone() {
+            p.set(i, z.get(i) + beta * p.get(i));
+        }
+        m.sync();
     }
-    Ok(SolveStats {
-        iterations,
-        relative_residual: residual_norm / norm_b,
-    })
+    Ok((iterations, residual_norm))
 }
 
 /// Direct solve by sparse Cholesky (faer: AMD ordering, supernodal or simplicial by its heuristics).

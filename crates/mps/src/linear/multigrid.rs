@@ -17,21 +17,23 @@
 //! operator, as the conjugate gradient needs, and every entry is computed alike on any number of
 //! threads.
 //!
-//! Aggregation and the Galerkin products are serial and visit rows in index order.
+//! Aggregation and the Galerkin products are serial and visit rows in index order. The cycle runs
+//! on the conjugate gradient's [`team`](super::team): the members share each level's rows and meet
+//! at a barrier between loops; levels below [`PARALLEL_UNKNOWNS`] (with all coarser ones) run on
+//! the first member alone.
 //!
 //! Measured on the dam-break matrix (4030 unknowns; levels 4030, 1016, 260, 72, 24): setup 0.56 ms;
-//! a cycle 130 µs on one thread, of which 52 µs below the finest level, and 105 µs on two, where the
-//! finest level speeds up 1.5× and the coarse part not at all (its loops are a few µs each, the size
-//! of a fork–join's cost). This, and the serial setup, is why the solve barely gains from a second
-//! thread. Tried and dropped, for no measured gain: reusing the aggregation over several steps
-//! (Galerkin products redone), freezing the whole hierarchy (17 instead of 14 iterations), a W-cycle
-//! on the top two levels only (15 iterations), a parallel Galerkin product, and a K-cycle (Notay &
-//! Vassilevski 2008: two flexible-CG steps per coarse level, with a flexible outer CG) — the same
+//! a cycle 130 µs on one thread, of which 52 µs below the finest level. With rayon's fork–join per
+//! loop a cycle took 105 µs on two threads (the coarse loops are a few µs each, the size of a
+//! fork–join's cost); on a team of two the whole 15-iteration solve from zero takes 1.6–1.7 ms
+//! against 3.0 ms on one thread, of which the serial setup is a third. Tried and dropped, for no
+//! measured gain: reusing the aggregation over several steps (Galerkin products redone), freezing
+//! the whole hierarchy (17 instead of 14 iterations), a W-cycle on the top two levels only (15
+//! iterations), a parallel Galerkin product (with rayon), and a K-cycle (Notay & Vassilevski 2008: two flexible-CG steps per coarse level, with a flexible outer CG) — the same
 //! 15 iterations from zero as this W-cycle, at a dearer cycle (145 against 128 µs).
 
-use rayon::prelude::*;
-
-use super::{CHUNK, SparseSystem};
+use super::SparseSystem;
+use super::team::{Member, SharedVector};
 
 /// Coarsening stops once a level has at most this many unknowns; it is then solved densely.
 pub const COARSEST_UNKNOWNS: usize = 40;
@@ -56,8 +58,9 @@ const JACOBI_WEIGHT: f64 = 0.9;
 /// 14.7, 14.0, 13.7, 13.8, 14.8 iterations per step at α = 1.3, 1.5, 1.7, 2.0, 2.5.
 const COARSE_CORRECTION_SCALE: f64 = 1.7;
 
-/// Levels with fewer unknowns run their loops serially. Measured with two threads on the dam-break
-/// matrix: a cycle takes 101 µs with 512, 120 µs with 128 or 1024 (one thread: 133 µs).
+/// Levels with fewer unknowns run on one member of the team. Measured with two threads on the
+/// dam-break matrix: the solve takes the same 1.6–1.7 ms with 512, 128 or 64 (a smaller level's
+/// share is too short to pay for the barriers).
 const PARALLEL_UNKNOWNS: usize = 512;
 
 const FREE: u32 = u32::MAX;
@@ -75,17 +78,19 @@ struct Level {
     matrix: SparseSystem,
 }
 
-/// The vectors of one level during a cycle.
+/// The vectors of one level during a cycle (on level 0 the right-hand side and the correction are the
+/// caller's; these two serve [`MultigridWorkspace::apply`]).
 #[derive(Debug, Clone, Default)]
 struct Vectors {
-    /// Right-hand side.
-    rhs: Vec<f64>,
-    /// Correction.
-    x: Vec<f64>,
-    /// Residual b − A x after the pre-smoothing.
-    residual: Vec<f64>,
-    /// The first correction of a W-cycle's coarse level.
-    saved: Vec<f64>,
+    /// Right-hand side: the restricted residual of the finer level.
+    rhs: SharedVector,
+    /// Correction (of a W-cycle: the first of the two).
+    x: SharedVector,
+    /// Residual b − A x after the pre-smoothing, and after the coarse correction.
+    residual: SharedVector,
+    /// A W-cycle's second visit: its right-hand side b − A x_first and its correction.
+    second_rhs: SharedVector,
+    second: SharedVector,
     /// 1/a_ii of the level's matrix.
     inverse_diagonal: Vec<f64>,
 }
@@ -153,9 +158,14 @@ impl MultigridWorkspace {
         for k in 0..=self.depth {
             let matrix = level_matrix(&self.levels, system, k);
             let v = &mut self.vectors[k];
-            for buffer in [&mut v.rhs, &mut v.x, &mut v.residual, &mut v.saved] {
-                buffer.clear();
-                buffer.resize(matrix.len(), 0.0);
+            for buffer in [
+                &mut v.rhs,
+                &mut v.x,
+                &mut v.residual,
+                &mut v.second_rhs,
+                &mut v.second,
+            ] {
+                buffer.reset(matrix.len());
             }
             v.inverse_diagonal.clear();
             v.inverse_diagonal
@@ -172,76 +182,98 @@ impl MultigridWorkspace {
     }
 
     /// z = B r, B the cycle built by the last [`MultigridWorkspace::setup`] for `system`.
-    pub fn apply(&mut self, system: &SparseSystem, r: &[f64], z: &mut [f64]) {
-        self.vectors[0].rhs.copy_from_slice(r);
-        self.cycle(system, 0);
-        z.copy_from_slice(&self.vectors[0].x);
+    pub fn apply(&self, system: &SparseSystem, r: &[f64], z: &mut [f64]) {
+        let v = &self.vectors[0];
+        v.rhs.copy_from(r);
+        self.cycle(Member::solo(), system, 0, &v.rhs, &v.x);
+        v.x.copy_to(z);
     }
 
-    /// x_k ≈ A_k⁻¹ b_k on level k, from x_k = 0.
-    fn cycle(&mut self, system: &SparseSystem, k: usize) {
-        if k == self.depth {
-            let v = &mut self.vectors[k];
-            if self.coarsest_factor.is_empty() {
-                for ((x, b), inverse) in v.x.iter_mut().zip(&v.rhs).zip(&v.inverse_diagonal) {
-                    *x = b * inverse;
-                }
-            } else {
-                dense_solve(&self.coarsest_factor, &v.rhs, &mut v.x);
+    /// z = B r by the members of a team (all of them call it); returns with z complete.
+    pub(crate) fn apply_shared(
+        &self,
+        m: Member<'_>,
+        system: &SparseSystem,
+        r: &SharedVector,
+        z: &SharedVector,
+    ) {
+        self.cycle(m, system, 0, r, z);
+    }
+
+    /// x ≈ A_k⁻¹ b on level k, from x = 0, by the members of a team; returns with x complete.
+    fn cycle(
+        &self,
+        m: Member<'_>,
+        system: &SparseSystem,
+        k: usize,
+        b: &SharedVector,
+        x: &SharedVector,
+    ) {
+        let matrix = level_matrix(&self.levels, system, k);
+        let n = matrix.len();
+        if m.size() > 1 && n < PARALLEL_UNKNOWNS {
+            // A level this small is cheaper on one member than shared out, with all its coarser ones.
+            if m.index() == 0 {
+                self.cycle(Member::solo(), system, k, b, x);
             }
+            m.sync();
             return;
         }
-        let weight = JACOBI_WEIGHT;
-        let matrix = level_matrix(&self.levels, system, k);
-        let (this, rest) = self.vectors[k..].split_first_mut().expect("level vectors");
-        // Pre-smoothing from zero, x = ω D⁻¹ b, then the residual, restricted.
-        for_each_block(&mut this.x, |start, xs| {
-            for (i, x) in (start..).zip(xs) {
-                *x = weight * this.inverse_diagonal[i] * this.rhs[i];
+        let v = &self.vectors[k];
+        let inverse = &v.inverse_diagonal;
+        let rows = m.share(n);
+        if k == self.depth {
+            if self.coarsest_factor.is_empty() {
+                for i in rows {
+                    x.set(i, b.get(i) * inverse[i]);
+                }
+            } else if m.index() == 0 {
+                dense_solve(&self.coarsest_factor, b, x);
             }
-        });
-        residual(matrix, &this.rhs, &this.x, &mut this.residual);
-        let level = &self.levels[k];
-        let fine_residual = &this.residual;
-        for_each_block(&mut rest[0].rhs, |start, out| {
-            for (c, value) in (start..).zip(out) {
-                let members = level.member_start[c] as usize..level.member_start[c + 1] as usize;
-                *value = level.members[members]
-                    .iter()
-                    .map(|&i| fine_residual[i as usize])
-                    .sum();
-            }
-        });
-        self.cycle(system, k + 1);
-        if k + 1 < self.depth {
-            // W-cycle: a second coarse correction, from the first one's residual.
-            let coarse_matrix = &self.levels[k].matrix;
-            let v = &mut self.vectors[k + 1];
-            std::mem::swap(&mut v.x, &mut v.saved);
-            residual(coarse_matrix, &v.rhs, &v.saved, &mut v.residual);
-            std::mem::swap(&mut v.rhs, &mut v.residual);
-            self.cycle(system, k + 1);
-            let v = &mut self.vectors[k + 1];
-            for (x, s) in v.x.iter_mut().zip(&v.saved) {
-                *x += s;
-            }
+            m.sync();
+            return;
         }
-        let matrix = level_matrix(&self.levels, system, k);
-        let (this, rest) = self.vectors[k..].split_first_mut().expect("level vectors");
-        let (coarse, aggregate) = (&rest[0].x, &self.levels[k].aggregate);
-        for_each_block(&mut this.x, |start, xs| {
-            for (i, x) in (start..).zip(xs) {
-                *x += COARSE_CORRECTION_SCALE * coarse[aggregate[i] as usize];
-            }
-        });
+        // Pre-smoothing from zero, x = ω D⁻¹ b, then the residual, restricted.
+        for i in rows.clone() {
+            x.set(i, JACOBI_WEIGHT * inverse[i] * b.get(i));
+        }
+        m.sync();
+        residual(m, matrix, b, x, &v.residual);
+        let level = &self.levels[k];
+        let coarse = &self.vectors[k + 1];
+        for c in m.share(level.matrix.len()) {
+            let members = level.member_start[c] as usize..level.member_start[c + 1] as usize;
+            let sum = level.members[members]
+                .iter()
+                .map(|&i| v.residual.get(i as usize))
+                .sum();
+            coarse.rhs.set(c, sum);
+        }
+        m.sync();
+        self.cycle(m, system, k + 1, &coarse.rhs, &coarse.x);
+        // W-cycle: a second coarse correction, from the first one's residual.
+        let w_cycle = k + 1 < self.depth;
+        if w_cycle {
+            residual(m, &level.matrix, &coarse.rhs, &coarse.x, &coarse.second_rhs);
+            self.cycle(m, system, k + 1, &coarse.second_rhs, &coarse.second);
+        }
+        let aggregate = &level.aggregate;
+        for i in rows.clone() {
+            let c = aggregate[i] as usize;
+            let correction = if w_cycle {
+                coarse.second.get(c) + coarse.x.get(c)
+            } else {
+                coarse.x.get(c)
+            };
+            x.set(i, x.get(i) + COARSE_CORRECTION_SCALE * correction);
+        }
+        m.sync();
         // Post-smoothing, x += ω D⁻¹ (b − A x).
-        residual(matrix, &this.rhs, &this.x, &mut this.residual);
-        let (inverse, r) = (&this.inverse_diagonal, &this.residual);
-        for_each_block(&mut this.x, |start, xs| {
-            for (i, x) in (start..).zip(xs) {
-                *x += weight * inverse[i] * r[i];
-            }
-        });
+        residual(m, matrix, b, x, &v.residual);
+        for i in rows {
+            x.set(i, x.get(i) + JACOBI_WEIGHT * inverse[i] * v.residual.get(i));
+        }
+        m.sync();
     }
 }
 
@@ -251,21 +283,6 @@ fn level_matrix<'a>(levels: &'a [Level], system: &'a SparseSystem, k: usize) -> 
         system
     } else {
         &levels[k - 1].matrix
-    }
-}
-
-/// Runs `f(start, block)` over blocks of [`CHUNK`] entries: in parallel on the larger levels,
-/// serially below [`PARALLEL_UNKNOWNS`], where a parallel region costs more than the work. No entry
-/// depends on how the blocks are formed or shared out (none of these kernels sums across rows), so
-/// neither does the result.
-fn for_each_block(values: &mut [f64], f: impl Fn(usize, &mut [f64]) + Sync) {
-    if values.len() < PARALLEL_UNKNOWNS {
-        f(0, values);
-    } else {
-        values
-            .par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, block)| f(c * CHUNK, block));
     }
 }
 
@@ -364,13 +381,18 @@ fn galerkin(fine: &SparseSystem, level: &mut Level, count: usize, slot: &mut Vec
     }
 }
 
-/// r = b − A x.
-fn residual(matrix: &SparseSystem, b: &[f64], x: &[f64], r: &mut [f64]) {
-    for_each_block(r, |start, out| {
-        for (i, value) in (start..).zip(out) {
-            *value = b[i] - matrix.row_product(i, x);
-        }
-    });
+/// r = b − A x on the member's rows; returns with r complete.
+fn residual(
+    m: Member<'_>,
+    matrix: &SparseSystem,
+    b: &SharedVector,
+    x: &SharedVector,
+    r: &SharedVector,
+) {
+    for i in m.share(matrix.len()) {
+        r.set(i, b.get(i) - matrix.row_product(i, x));
+    }
+    m.sync();
 }
 
 /// Dense lower Cholesky factor of a small system, row-major in `factor`.
@@ -404,18 +426,18 @@ fn dense_cholesky(matrix: &SparseSystem, factor: &mut Vec<f64>) -> Result<(), St
 }
 
 /// x = (L Lᵀ)⁻¹ b with the factor of [`dense_cholesky`].
-fn dense_solve(factor: &[f64], b: &[f64], x: &mut [f64]) {
+fn dense_solve(factor: &[f64], b: &SharedVector, x: &SharedVector) {
     let n = b.len();
     for i in 0..n {
         let row = &factor[i * n..i * n + i];
-        x[i] =
-            (b[i] - row.iter().zip(&x[..i]).map(|(a, b)| a * b).sum::<f64>()) / factor[i * n + i];
+        let sum: f64 = row.iter().enumerate().map(|(j, a)| a * x.get(j)).sum();
+        x.set(i, (b.get(i) - sum) / factor[i * n + i]);
     }
     for i in (0..n).rev() {
-        let mut s = x[i];
+        let mut s = x.get(i);
         for j in i + 1..n {
-            s -= factor[j * n + i] * x[j];
+            s -= factor[j * n + i] * x.get(j);
         }
-        x[i] = s / factor[i * n + i];
+        x.set(i, s / factor[i * n + i]);
     }
 }
