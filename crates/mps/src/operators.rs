@@ -31,6 +31,64 @@ impl Positions<'_> {
     }
 }
 
+/// Where an operator takes the weight w(r_ij) of each entry of particle i's neighbour list from:
+/// computed from the distance, or read from the weights that [`number_density_and_weights`] stored
+/// at the same positions for the same radius (bit-identical, without a square root and a division
+/// per pair).
+#[derive(Debug, Clone, Copy)]
+pub struct Weights<'a> {
+    re: f64,
+    cached: Option<&'a [f64]>,
+}
+
+impl<'a> Weights<'a> {
+    /// w(r) for effective radius `re` (m), computed for each pair.
+    pub fn computed(re: f64) -> Self {
+        Self { re, cached: None }
+    }
+
+    /// The weights for effective radius `re`: `cached` when they were stored for that radius (`cached`
+    /// holds one entry per neighbour of the list that the operator receives), else computed.
+    pub fn cached_or_computed(re: f64, cached_re: f64, cached: &'a [f64]) -> Self {
+        Self {
+            re,
+            cached: (re == cached_re).then_some(cached),
+        }
+    }
+
+    /// The weight of the k-th neighbour, at squared distance `r2`.
+    #[inline(always)]
+    pub fn at(&self, k: usize, r2: f64) -> f64 {
+        match self.cached {
+            Some(w) => w[k],
+            None => weight(r2.sqrt(), self.re),
+        }
+    }
+}
+
+/// n_i and the number of neighbours with w > 0, storing w(r_ij) of each neighbour in `weights`
+/// (one entry per neighbour, 0 beyond re) for later operators at the same positions.
+#[inline]
+pub fn number_density_and_weights(
+    at: Positions<'_>,
+    i: usize,
+    neighbours: &[u32],
+    c: &LatticeConstants,
+    weights: &mut [f64],
+) -> (f64, usize) {
+    let (mut sum, mut count) = (0.0, 0);
+    for (&j, stored) in neighbours.iter().zip(weights) {
+        let (_, _, r2) = at.offset(i, j as usize);
+        let w = weight(r2.sqrt(), c.re);
+        *stored = w;
+        if w > 0.0 {
+            sum += w;
+            count += 1;
+        }
+    }
+    (sum, count)
+}
+
 /// n_i and the number of neighbours with w > 0.
 #[inline]
 pub fn number_density(
@@ -67,12 +125,29 @@ pub fn gradient(
     reference: f64,
     include: impl Fn(usize) -> bool,
 ) -> [f64; 2] {
+    let weights = Weights::computed(c.re);
+    gradient_with(at, i, neighbours, weights, c, phi, reference, include)
+}
+
+/// [`gradient`] with the weights taken from `weights`.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub fn gradient_with(
+    at: Positions<'_>,
+    i: usize,
+    neighbours: &[u32],
+    weights: Weights<'_>,
+    c: &LatticeConstants,
+    phi: &[f64],
+    reference: f64,
+    include: impl Fn(usize) -> bool,
+) -> [f64; 2] {
     let (mut gx, mut gy) = (0.0, 0.0);
-    for &j in neighbours {
+    for (k, &j) in neighbours.iter().enumerate() {
         let j = j as usize;
         if include(j) {
             let (dx, dy, r2) = at.offset(i, j);
-            let w = weight(r2.sqrt(), c.re);
+            let w = weights.at(k, r2);
             let s = (phi[j] - reference) / r2 * w;
             gx += s * dx;
             gy += s * dy;

@@ -5,11 +5,12 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::error::{MpsError, Result};
-use crate::kernel::{LatticeConstants, weight};
+use crate::kernel::LatticeConstants;
 use crate::linear::{self, CgWorkspace, SparseSystem};
 use crate::neighbours::NeighbourList;
 use crate::operators::{
-    DIM, Positions, gradient, laplacian_vector, neighbourhood_minimum, number_density,
+    DIM, Positions, Weights, gradient_with, laplacian_vector, neighbourhood_minimum,
+    number_density_and_weights,
 };
 use crate::params::{AUTO_RECHECK_STEPS, MAX_PARTICLES, PressureSolver, SolverParams, SourceTerm};
 use crate::particles::{ParticleKind, Particles, STATIC};
@@ -98,6 +99,9 @@ struct Workspace {
     key_y: Vec<f64>,
     /// Pressure clipped at 0, for the gradient.
     clipped: Vec<f64>,
+    /// w(r_ij) for the number-density radius of each entry of the neighbour list, at the positions
+    /// of the pressure stages (number density, PPE, correction), which reuse them.
+    pair_weight: Vec<f64>,
 }
 
 impl Simulation {
@@ -434,23 +438,43 @@ impl Simulation {
             .map(|r| r * self.radii.number_density.neighbours as f64);
         let p = &mut self.particles;
         let list = &self.neighbours;
+        let n = p.len();
         let surface = &mut self.work.surface;
-        surface.resize(p.len(), false);
+        surface.resize(n, false);
+        let weights = &mut self.work.pair_weight;
+        weights.clear();
+        weights.resize(list.indices.len(), 0.0);
+        // The weights of each task's particles are one contiguous piece of the list.
+        let mut pieces = Vec::with_capacity(n.div_ceil(MIN_TASK));
+        let mut rest = weights.as_mut_slice();
+        for start in (0..n).step_by(MIN_TASK) {
+            let end = (start + MIN_TASK).min(n);
+            let len = (list.offsets[end] - list.offsets[start]) as usize;
+            let (piece, tail) = std::mem::take(&mut rest).split_at_mut(len);
+            pieces.push(piece);
+            rest = tail;
+        }
         let (x, y, kind) = (&p.x, &p.y, &p.kind);
         p.number_density
-            .par_iter_mut()
-            .zip(surface.par_iter_mut())
+            .par_chunks_mut(MIN_TASK)
+            .zip(surface.par_chunks_mut(MIN_TASK))
+            .zip(pieces)
             .enumerate()
-            .with_min_len(MIN_TASK)
-            .for_each(|(i, (n, s))| {
-                let (sum, count) = if kind[i].is_active() {
-                    number_density(Positions { x, y }, i, list.of(i), &nd, |_| true)
-                } else {
-                    (0.0, 0)
-                };
-                *n = sum;
-                *s = kind[i].has_pressure()
-                    && (sum < beta_n0 || min_neighbours.is_some_and(|m| (count as f64) < m));
+            .for_each(|(task, ((densities, flags), piece))| {
+                let first = task * MIN_TASK;
+                let base = list.offsets[first] as usize;
+                for (i, (n, s)) in (first..).zip(densities.iter_mut().zip(flags)) {
+                    let own = list.offsets[i] as usize - base..list.offsets[i + 1] as usize - base;
+                    let (sum, count) = if kind[i].is_active() {
+                        let at = Positions { x, y };
+                        number_density_and_weights(at, i, list.of(i), &nd, &mut piece[own])
+                    } else {
+                        (0.0, 0)
+                    };
+                    *n = sum;
+                    *s = kind[i].has_pressure()
+                        && (sum < beta_n0 || min_neighbours.is_some_and(|m| (count as f64) < m));
+                }
             });
     }
 
@@ -478,6 +502,7 @@ impl Simulation {
         let source = self.params.source;
         let list = &self.neighbours;
         let unknown = &work.unknown;
+        let cached = &work.pair_weight;
         type Rows = (Vec<u32>, Vec<u32>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<bool>);
         let rows: Vec<Rows> = work
             .particle_of
@@ -496,13 +521,15 @@ impl Simulation {
                     let mut diag = shift;
                     let before = columns.len();
                     let mut divergence = 0.0;
-                    for &j in list.of(i) {
+                    let own = &cached[list.offsets[i] as usize..list.offsets[i + 1] as usize];
+                    let lap_weights = Weights::cached_or_computed(lap.re, nd.re, own);
+                    let grad_weights = Weights::cached_or_computed(grad.re, nd.re, own);
+                    for (k, &j) in list.of(i).iter().enumerate() {
                         let j = j as usize;
                         let (dx, dy) = (p.x[j] - xi, p.y[j] - yi);
                         let r2 = dx * dx + dy * dy;
-                        let r = r2.sqrt();
                         if p.kind[j].has_pressure() {
-                            let w = weight(r, lap.re);
+                            let w = lap_weights.at(k, r2);
                             if w > 0.0 {
                                 let a = coefficient * w;
                                 diag += a;
@@ -515,7 +542,7 @@ impl Simulation {
                             }
                         }
                         if source == SourceTerm::Mixed {
-                            let w = weight(r, grad.re);
+                            let w = grad_weights.at(k, r2);
                             divergence +=
                                 ((p.vx[j] - p.vx[i]) * dx + (p.vy[j] - p.vy[i]) * dy) / r2 * w;
                         }
@@ -630,6 +657,8 @@ impl Simulation {
     /// pressure clipped at 0; r = r* + Δt (u − u*).
     fn correct(&mut self, dt: f64) {
         let grad = self.radii.gradient;
+        let nd_re = self.radii.number_density.re;
+        let cached = &self.work.pair_weight;
         let factor = dt / self.params.density;
         let p = &self.particles;
         let clipped = &mut self.work.clipped;
@@ -651,8 +680,18 @@ impl Simulation {
                 let carries_pressure = |j: usize| p.kind[j].has_pressure();
                 let minimum =
                     neighbourhood_minimum(at, i, list.of(i), &grad, clipped, carries_pressure);
-                let [gx, gy] =
-                    gradient(at, i, list.of(i), &grad, clipped, minimum, carries_pressure);
+                let own = &cached[list.offsets[i] as usize..list.offsets[i + 1] as usize];
+                let weights = Weights::cached_or_computed(grad.re, nd_re, own);
+                let [gx, gy] = gradient_with(
+                    at,
+                    i,
+                    list.of(i),
+                    weights,
+                    &grad,
+                    clipped,
+                    minimum,
+                    carries_pressure,
+                );
                 *ux = -factor * gx;
                 *uy = -factor * gy;
             });

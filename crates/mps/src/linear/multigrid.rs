@@ -29,8 +29,11 @@
 //! against 3.0 ms on one thread, of which the serial setup is a third. Tried and dropped, for no
 //! measured gain: reusing the aggregation over several steps (Galerkin products redone), freezing
 //! the whole hierarchy (17 instead of 14 iterations), a W-cycle on the top two levels only (15
-//! iterations), a parallel Galerkin product (with rayon), and a K-cycle (Notay & Vassilevski 2008: two flexible-CG steps per coarse level, with a flexible outer CG) — the same
-//! 15 iterations from zero as this W-cycle, at a dearer cycle (145 against 128 µs).
+//! iterations), a parallel Galerkin product (with rayon), a setup in parallel blocks of 1024 rows
+//! that pair only within their block (16 iterations instead of 15; setup 0.47 ms on two threads,
+//! 0.66 ms on one), and a K-cycle (Notay & Vassilevski 2008: two flexible-CG steps per coarse
+//! level, with a flexible outer CG) — the same 15 iterations from zero as this W-cycle, at a
+//! dearer cycle (145 against 128 µs).
 
 use super::SparseSystem;
 use super::team::{Member, SharedVector};
