@@ -55,24 +55,28 @@ impl NeighbourList {
                 let end = (start + CHUNK).min(n);
                 let mut counts = Vec::with_capacity(end - start);
                 let mut found = Vec::with_capacity((end - start) * 24);
+                let mut kept = 0;
                 for i in start..end {
-                    let before = found.len();
+                    let before = kept;
                     if active[i] {
                         let (xi, yi) = (x[i], y[i]);
+                        // Room for every candidate, so that the filter can write each one and
+                        // keep those within reach without a branch.
+                        let candidates = grid.candidates(xi, yi);
+                        if found.len() < kept + candidates {
+                            found.resize((kept + candidates).max(2 * found.len()), 0);
+                        }
                         grid.for_each_candidate_row(xi, yi, |js, xs, ys| {
-                            // Branch-free filter: write every candidate, keep those within reach.
-                            let mut kept = found.len();
-                            found.resize(kept + js.len(), 0);
                             for ((&j, &xj), &yj) in js.iter().zip(xs).zip(ys) {
                                 let (dx, dy) = (xj - xi, yj - yi);
                                 found[kept] = j;
                                 kept += usize::from(dx * dx + dy * dy < r2 && j != i as u32);
                             }
-                            found.truncate(kept);
                         });
                     }
-                    counts.push((found.len() - before) as u32);
+                    counts.push((kept - before) as u32);
                 }
+                found.truncate(kept);
                 (counts, found)
             })
             .collect();
@@ -170,6 +174,14 @@ impl CellGrid {
     fn cell_index(&self, x: f64, y: f64) -> usize {
         let (cx, cy) = self.cell_coords(x, y);
         cy * self.columns + cx
+    }
+
+    /// Number of particles in the 3 × 3 cells around (x, y).
+    #[inline(always)]
+    fn candidates(&self, x: f64, y: f64) -> usize {
+        let mut total = 0;
+        self.for_each_candidate_row(x, y, |js, _, _| total += js.len());
+        total
     }
 
     /// Calls `f(indices, xs, ys)` for each row of the 3 × 3 cells around (x, y), bottom to top, with
