@@ -73,6 +73,16 @@ impl EnvelopeWorkspace {
     /// Factors the system analysed last and solves it into `x` (unknown order). Errors when a pivot
     /// is not positive (the matrix is not positive definite).
     pub fn factor_and_solve(&mut self, system: &SparseSystem, x: &mut [f64]) -> Result<(), String> {
+        self.factor(system)?;
+        let mut rhs = std::mem::take(&mut self.rhs);
+        self.solve_with(|i| system.rhs[i], |i, value| x[i] = value, &mut rhs);
+        self.rhs = rhs;
+        Ok(())
+    }
+
+    /// Factors the system analysed last. Errors when a pivot is not positive (the matrix is not
+    /// positive definite).
+    pub fn factor(&mut self, system: &SparseSystem) -> Result<(), String> {
         let n = system.len();
         let total = self.start[n];
         self.values.clear();
@@ -131,28 +141,43 @@ impl EnvelopeWorkspace {
                 i += 1;
             }
         }
+        Ok(())
+    }
+
+    /// Stored entries of the factor (Σ b_i + n).
+    pub fn factor_entries(&self) -> usize {
+        self.values.len()
+    }
+
+    /// x = A⁻¹ b with the last [`EnvelopeWorkspace::factor`]: `b(i)` gives b_i and `x(i, value)`
+    /// receives x_i, both in unknown order; `scratch` holds the vector in the factor's order.
+    pub fn solve_with(
+        &self,
+        b: impl Fn(usize) -> f64,
+        mut x: impl FnMut(usize, f64),
+        scratch: &mut Vec<f64>,
+    ) {
+        let n = self.order.len();
+        scratch.clear();
+        scratch.extend(self.order.iter().map(|&old| b(old as usize)));
         // L y = b, then Lᵀ x = y.
-        self.rhs.clear();
-        self.rhs
-            .extend(self.order.iter().map(|&old| system.rhs[old as usize]));
         for i in 0..n {
             let (fi, row) = (self.first[i] as usize, self.start[i]);
-            let s = dot_unrolled(&self.values[row..row + i - fi], &self.rhs[fi..i]);
-            self.rhs[i] = (self.rhs[i] - s) / self.values[row + i - fi];
+            let s = dot_unrolled(&self.values[row..row + i - fi], &scratch[fi..i]);
+            scratch[i] = (scratch[i] - s) / self.values[row + i - fi];
         }
         for i in (0..n).rev() {
             let (fi, row) = (self.first[i] as usize, self.start[i]);
-            let xi = self.rhs[i] / self.values[row + i - fi];
-            self.rhs[i] = xi;
-            let (lower, _) = self.rhs.split_at_mut(i);
+            let xi = scratch[i] / self.values[row + i - fi];
+            scratch[i] = xi;
+            let (lower, _) = scratch.split_at_mut(i);
             for (r, &l) in lower[fi..].iter_mut().zip(&self.values[row..row + i - fi]) {
                 *r -= l * xi;
             }
         }
         for (new, &old) in self.order.iter().enumerate() {
-            x[old as usize] = self.rhs[new];
+            x(old as usize, scratch[new]);
         }
-        Ok(())
     }
 }
 

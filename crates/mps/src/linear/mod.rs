@@ -723,7 +723,7 @@ mod tests {
     }
 
     /// Regression guard: a large matrix that aggregation cannot coarsen (no off-diagonal entry) must
-    /// not get a dense n × n factor.
+    /// not get a dense n × n factor (it once had one: 200 MB).
     #[test]
     fn multigrid_on_an_uncoupled_matrix_does_not_factor_it_densely() {
         let n = 5000;
@@ -739,8 +739,46 @@ mod tests {
             conjugate_gradient(&s, &mut x, 1e-12, 100, Preconditioner::Multigrid, &mut work)
                 .unwrap();
         assert!(stats.iterations <= 2, "{} iterations", stats.iterations);
-        assert!(work.multigrid.level_sizes(&s).last().unwrap() > &multigrid::MAX_DENSE_UNKNOWNS);
+        assert!(work.multigrid.level_sizes(&s).last().unwrap() > &multigrid::COARSEST_UNKNOWNS);
+        let entries = work.multigrid.coarsest_factor_entries();
+        assert!(entries > 0 && entries <= 2 * n, "{entries} factor entries");
         assert!(residual(&s, &x) <= 1e-12 * dot(&s.rhs, &s.rhs).sqrt() * 1.01);
+    }
+
+    /// A star (one unknown coupled to all others) stalls the aggregation on a coupled level whose
+    /// envelope is full: it must be smoothed, not factored.
+    #[test]
+    fn multigrid_does_not_factor_a_wide_stalled_level() {
+        let leaves = 2000;
+        let mut s = SparseSystem {
+            row_offsets: vec![0],
+            ..Default::default()
+        };
+        s.columns.extend(1..=leaves as u32);
+        s.values.extend(std::iter::repeat_n(-1.0, leaves));
+        s.row_offsets.push(leaves as u32);
+        s.diagonal.push(leaves as f64 + 1.0);
+        s.rhs.push(1.0);
+        for i in 1..=leaves {
+            s.columns.push(0);
+            s.values.push(-1.0);
+            s.row_offsets.push(s.columns.len() as u32);
+            s.diagonal.push(2.0);
+            s.rhs.push((i as f64 * 0.3).cos());
+        }
+        let mut x = vec![0.0; s.len()];
+        let mut work = CgWorkspace::default();
+        let stats =
+            conjugate_gradient(&s, &mut x, 1e-10, 200, Preconditioner::Multigrid, &mut work)
+                .unwrap();
+        println!(
+            "levels {:?}, {} iterations",
+            work.multigrid.level_sizes(&s),
+            stats.iterations
+        );
+        assert!(work.multigrid.level_sizes(&s).last().unwrap() > &multigrid::COARSEST_UNKNOWNS);
+        assert_eq!(work.multigrid.coarsest_factor_entries(), 0);
+        assert!(residual(&s, &x) <= 1e-10 * dot(&s.rhs, &s.rhs).sqrt() * 1.01);
     }
 
     #[test]

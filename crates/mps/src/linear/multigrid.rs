@@ -6,7 +6,10 @@
 //! — so an aggregate holds about four unknowns. The prolongation P is piecewise constant, hence the
 //! Galerkin matrix A_c = Pᵀ A P just sums the entries between aggregates, stays sparse (about as many
 //! entries per row as A) and keeps A's M-matrix sign pattern. Coarsening stops at
-//! [`COARSEST_UNKNOWNS`], which a dense Cholesky factor solves exactly.
+//! [`COARSEST_UNKNOWNS`], which an envelope Cholesky factor (in the level's own order, which follows
+//! the finest level's) solves exactly. Stopping at 300 rather than at 40 with a dense factor (levels
+//! 4030, 1016, 260 against 4030, 1016, 260, 72, 24 on the dam-break matrix) takes the same 15
+//! iterations from zero, and a cycle costs 114 instead of 129 µs (one thread; setup +25 µs).
 //!
 //! One application is a W(1,1)-cycle: one damped-Jacobi step from zero, restriction of the residual,
 //! two coarse corrections (the second from the first one's residual; a V-cycle took 22 iterations
@@ -35,15 +38,30 @@
 //! level, with a flexible outer CG) — the same 15 iterations from zero as this W-cycle, at a
 //! dearer cycle (145 against 128 µs).
 
-use super::SparseSystem;
 use super::team::{Member, SharedVector};
+use super::{EnvelopeWorkspace, SparseSystem};
 
-/// Coarsening stops once a level has at most this many unknowns; it is then solved densely.
-pub const COARSEST_UNKNOWNS: usize = 40;
+/// Coarsening stops once a level has at most this many unknowns; it is then solved directly.
+pub const COARSEST_UNKNOWNS: usize = 300;
 
-/// Largest coarsest level solved by a dense Cholesky factor; a larger one (when aggregation stalls
-/// on a nearly uncoupled matrix, such as a spray of droplets) is smoothed by one Jacobi step.
-pub const MAX_DENSE_UNKNOWNS: usize = 400;
+/// Largest factorisation work Σ b_i² of the coarsest level's envelope Cholesky factor. A coarsest
+/// level with more (when aggregation stalls on a large, coupled matrix) is smoothed by one Jacobi
+/// step instead. (A stalled, nearly uncoupled level, such as a spray of droplets, has a narrow
+/// envelope and is still factored.)
+pub const MAX_COARSEST_WORK: f64 = 2.0e6;
+
+/// A scratch vector behind a lock, so that the one member that solves the coarsest level can
+/// write it while the team shares the workspace.
+#[derive(Debug, Default)]
+struct Scratch(std::sync::Mutex<Vec<f64>>);
+
+impl Clone for Scratch {
+    fn clone(&self) -> Self {
+        Self(std::sync::Mutex::new(
+            self.0.lock().unwrap_or_else(|e| e.into_inner()).clone(),
+        ))
+    }
+}
 
 /// Strong-coupling threshold β of the pairing: j may pair with i only if −a_ij ≥ β max_k(−a_ik).
 const STRONG_COUPLING: f64 = 0.25;
@@ -106,8 +124,12 @@ pub struct MultigridWorkspace {
     levels: Vec<Level>,
     /// `vectors[k]` for level k; level 0 is the system itself.
     vectors: Vec<Vectors>,
-    /// Dense lower Cholesky factor of the coarsest matrix, row-major.
-    coarsest_factor: Vec<f64>,
+    /// Envelope Cholesky factor of the coarsest matrix, in its own order.
+    coarsest: EnvelopeWorkspace,
+    /// False where the coarsest level is smoothed instead (see [`MAX_COARSEST_WORK`]).
+    coarsest_factored: bool,
+    /// The coarsest solve's vector, in the factor's order.
+    coarsest_scratch: Scratch,
     /// Intermediate level between the two pairing passes.
     half: Level,
     /// Scratch of the Galerkin product: the output slot of each coarse column in the current row.
@@ -174,14 +196,30 @@ impl MultigridWorkspace {
             v.inverse_diagonal
                 .extend(matrix.diagonal.iter().map(|d| 1.0 / d));
         }
+        // The coarsest level in its own order, which follows the finest level's (aggregates are
+        // numbered by their first member), so its envelope stays narrow.
         let coarsest = level_matrix(&self.levels, system, self.depth);
-        if coarsest.len() > MAX_DENSE_UNKNOWNS {
-            // Aggregation stalled on a large, nearly uncoupled level: a dense factor would cost
-            // O(n²) memory and O(n³) time, so the coarsest level gets a Jacobi step instead.
-            self.coarsest_factor.clear();
+        let n = coarsest.len();
+        let (key_x, key_y): (Vec<f64>, Vec<f64>) = (0..n).map(|i| (i as f64, 0.0)).unzip();
+        let work = self.coarsest.analyse(coarsest, &key_x, &key_y);
+        self.coarsest_factored = work <= MAX_COARSEST_WORK;
+        if !self.coarsest_factored {
+            // Aggregation stalled on a large, coupled level: its factor would cost more than the
+            // solve it serves, so the coarsest level gets a Jacobi step instead.
             return Ok(());
         }
-        dense_cholesky(coarsest, &mut self.coarsest_factor)
+        self.coarsest
+            .factor(coarsest)
+            .map_err(|e| format!("coarsest multigrid level: {e}"))
+    }
+
+    /// Stored entries of the coarsest level's factor (0 where it is smoothed instead).
+    pub fn coarsest_factor_entries(&self) -> usize {
+        if self.coarsest_factored {
+            self.coarsest.factor_entries()
+        } else {
+            0
+        }
     }
 
     /// z = B r, B the cycle built by the last [`MultigridWorkspace::setup`] for `system`.
@@ -226,12 +264,18 @@ impl MultigridWorkspace {
         let inverse = &v.inverse_diagonal;
         let rows = m.share(n);
         if k == self.depth {
-            if self.coarsest_factor.is_empty() {
+            if !self.coarsest_factored {
                 for i in rows {
                     x.set(i, b.get(i) * inverse[i]);
                 }
             } else if m.index() == 0 {
-                dense_solve(&self.coarsest_factor, b, x);
+                let mut scratch = self
+                    .coarsest_scratch
+                    .0
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner());
+                self.coarsest
+                    .solve_with(|i| b.get(i), |i, value| x.set(i, value), &mut scratch);
             }
             m.sync();
             return;
@@ -396,51 +440,4 @@ fn residual(
         r.set(i, b.get(i) - matrix.row_product(i, x));
     }
     m.sync();
-}
-
-/// Dense lower Cholesky factor of a small system, row-major in `factor`.
-fn dense_cholesky(matrix: &SparseSystem, factor: &mut Vec<f64>) -> Result<(), String> {
-    let n = matrix.len();
-    factor.clear();
-    factor.resize(n * n, 0.0);
-    for i in 0..n {
-        factor[i * n + i] = matrix.diagonal[i];
-        for k in matrix.row_offsets[i] as usize..matrix.row_offsets[i + 1] as usize {
-            factor[i * n + matrix.columns[k] as usize] += matrix.values[k];
-        }
-    }
-    for i in 0..n {
-        for j in 0..=i {
-            let (row_i, row_j) = (&factor[i * n..i * n + j], &factor[j * n..j * n + j]);
-            let s = factor[i * n + j] - row_i.iter().zip(row_j).map(|(a, b)| a * b).sum::<f64>();
-            if i == j {
-                if s <= 0.0 || !s.is_finite() {
-                    return Err(format!(
-                        "coarsest multigrid matrix is not positive definite (pivot {s:e} at {i})"
-                    ));
-                }
-                factor[i * n + i] = s.sqrt();
-            } else {
-                factor[i * n + j] = s / factor[j * n + j];
-            }
-        }
-    }
-    Ok(())
-}
-
-/// x = (L Lᵀ)⁻¹ b with the factor of [`dense_cholesky`].
-fn dense_solve(factor: &[f64], b: &SharedVector, x: &SharedVector) {
-    let n = b.len();
-    for i in 0..n {
-        let row = &factor[i * n..i * n + i];
-        let sum: f64 = row.iter().enumerate().map(|(j, a)| a * x.get(j)).sum();
-        x.set(i, (b.get(i) - sum) / factor[i * n + i]);
-    }
-    for i in (0..n).rev() {
-        let mut s = x.get(i);
-        for j in i + 1..n {
-            s -= factor[j * n + i] * x.get(j);
-        }
-        x.set(i, s / factor[i * n + i]);
-    }
 }
