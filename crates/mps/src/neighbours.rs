@@ -20,6 +20,8 @@ pub struct NeighbourList {
     /// Neighbour indices.
     pub indices: Vec<u32>,
     grid: CellGrid,
+    /// Each task's neighbour counts and lists, kept so that their buffers are reused.
+    blocks: Vec<(Vec<u32>, Vec<u32>)>,
 }
 
 impl NeighbourList {
@@ -48,13 +50,18 @@ impl NeighbourList {
         let grid = &self.grid;
         let r2 = radius * radius;
         let n = x.len();
-        let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
-            .into_par_iter()
-            .map(|c| {
+        let tasks = n.div_ceil(CHUNK);
+        if self.blocks.len() < tasks {
+            self.blocks.resize_with(tasks, Default::default);
+        }
+        self.blocks[..tasks]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(c, (counts, found))| {
                 let start = c * CHUNK;
                 let end = (start + CHUNK).min(n);
-                let mut counts = Vec::with_capacity(end - start);
-                let mut found = Vec::with_capacity((end - start) * 24);
+                counts.clear();
+                found.clear();
                 let mut kept = 0;
                 for i in start..end {
                     let before = kept;
@@ -77,15 +84,13 @@ impl NeighbourList {
                     counts.push((kept - before) as u32);
                 }
                 found.truncate(kept);
-                (counts, found)
-            })
-            .collect();
+            });
         self.offsets.clear();
         self.offsets.reserve(n + 1);
         self.offsets.push(0);
         self.indices.clear();
         let mut total = 0u32;
-        for (counts, found) in &chunks {
+        for (counts, found) in &self.blocks[..tasks] {
             for &c in counts {
                 total += c;
                 self.offsets.push(total);

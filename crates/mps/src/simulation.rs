@@ -99,9 +99,39 @@ struct Workspace {
     key_y: Vec<f64>,
     /// Pressure clipped at 0, for the gradient.
     clipped: Vec<f64>,
+    /// Each assembly task's rows, kept so that their buffers are reused from step to step.
+    row_blocks: Vec<RowBlock>,
+    /// Rows with a free-surface neighbour, and the flood's stack (see
+    /// [`regularise_floating_clusters`]).
+    grounded: Vec<bool>,
+    flood: Vec<u32>,
     /// w(r_ij) for the number-density radius of each entry of the neighbour list, at the positions
     /// of the pressure stages (number density, PPE, correction), which reuse them.
     pair_weight: Vec<f64>,
+}
+
+/// The rows of the pressure system that one assembly task builds.
+#[derive(Debug, Clone, Default)]
+struct RowBlock {
+    /// Off-diagonal entries of each row.
+    counts: Vec<u32>,
+    columns: Vec<u32>,
+    values: Vec<f64>,
+    diagonal: Vec<f64>,
+    rhs: Vec<f64>,
+    /// The row has a free-surface neighbour.
+    grounded: Vec<bool>,
+}
+
+impl RowBlock {
+    fn clear(&mut self) {
+        self.counts.clear();
+        self.columns.clear();
+        self.values.clear();
+        self.diagonal.clear();
+        self.rhs.clear();
+        self.grounded.clear();
+    }
 }
 
 impl Simulation {
@@ -503,17 +533,23 @@ impl Simulation {
         let list = &self.neighbours;
         let unknown = &work.unknown;
         let cached = &work.pair_weight;
-        type Rows = (Vec<u32>, Vec<u32>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<bool>);
-        let rows: Vec<Rows> = work
-            .particle_of
-            .par_chunks(MIN_TASK)
-            .map(|chunk| {
-                let mut counts = Vec::with_capacity(chunk.len());
-                let mut columns = Vec::with_capacity(chunk.len() * 16);
-                let mut values = Vec::with_capacity(chunk.len() * 16);
-                let mut diagonal = Vec::with_capacity(chunk.len());
-                let mut rhs = Vec::with_capacity(chunk.len());
-                let mut grounded = Vec::with_capacity(chunk.len());
+        let tasks = work.particle_of.len().div_ceil(MIN_TASK);
+        if work.row_blocks.len() < tasks {
+            work.row_blocks.resize_with(tasks, RowBlock::default);
+        }
+        work.row_blocks[..tasks]
+            .par_iter_mut()
+            .zip(work.particle_of.par_chunks(MIN_TASK))
+            .for_each(|(block, chunk)| {
+                block.clear();
+                let RowBlock {
+                    counts,
+                    columns,
+                    values,
+                    diagonal,
+                    rhs,
+                    grounded,
+                } = block;
                 for &i in chunk {
                     let mut touches_surface = false;
                     let i = i as usize;
@@ -559,25 +595,24 @@ impl Simulation {
                         }
                     });
                 }
-                (counts, columns, values, diagonal, rhs, grounded)
-            })
-            .collect();
+            });
         let system = &mut work.system;
         system.clear();
         let mut total = 0;
-        let mut grounded = Vec::with_capacity(work.particle_of.len());
-        for (counts, columns, values, diagonal, rhs, touches) in &rows {
-            grounded.extend_from_slice(touches);
-            for &c in counts {
+        let grounded = &mut work.grounded;
+        grounded.clear();
+        for block in &work.row_blocks[..tasks] {
+            grounded.extend_from_slice(&block.grounded);
+            for &c in &block.counts {
                 total += c;
                 system.row_offsets.push(total);
             }
-            system.columns.extend_from_slice(columns);
-            system.values.extend_from_slice(values);
-            system.diagonal.extend_from_slice(diagonal);
-            system.rhs.extend_from_slice(rhs);
+            system.columns.extend_from_slice(&block.columns);
+            system.values.extend_from_slice(&block.values);
+            system.diagonal.extend_from_slice(&block.diagonal);
+            system.rhs.extend_from_slice(&block.rhs);
         }
-        regularise_floating_clusters(system, grounded);
+        regularise_floating_clusters(system, grounded, &mut work.flood);
     }
 
     fn solve_pressure(&mut self) -> Result<()> {
@@ -737,10 +772,15 @@ impl Simulation {
 /// matrix singular when α = 0 and nearly so otherwise; as in the Koshizuka textbook code, such a
 /// cluster's diagonal is doubled, which makes it strictly diagonally dominant. `grounded[k]`: row `k`
 /// has a free-surface neighbour.
-fn regularise_floating_clusters(system: &mut SparseSystem, mut reached: Vec<bool>) {
+fn regularise_floating_clusters(
+    system: &mut SparseSystem,
+    reached: &mut [bool],
+    stack: &mut Vec<u32>,
+) {
     let m = system.len();
     // Flood from grounded rows along the matrix graph.
-    let mut stack: Vec<u32> = (0..m as u32).filter(|&k| reached[k as usize]).collect();
+    stack.clear();
+    stack.extend((0..m as u32).filter(|&k| reached[k as usize]));
     while let Some(k) = stack.pop() {
         let k = k as usize;
         for e in system.row_offsets[k] as usize..system.row_offsets[k + 1] as usize {
@@ -751,7 +791,7 @@ fn regularise_floating_clusters(system: &mut SparseSystem, mut reached: Vec<bool
             }
         }
     }
-    for (diagonal, reached) in system.diagonal.iter_mut().zip(reached) {
+    for (diagonal, &reached) in system.diagonal.iter_mut().zip(reached.iter()) {
         if !reached {
             *diagonal *= 2.0;
         }
