@@ -146,6 +146,8 @@ pub struct CgWorkspace {
     /// 1/d_i of the preconditioner (Jacobi: 1/a_ii).
     inverse_diagonal: Vec<f64>,
     multigrid: MultigridWorkspace,
+    /// The preconditioner the last setup built (None where it failed).
+    chosen: Option<Preconditioner>,
 }
 
 impl CgWorkspace {
@@ -314,38 +316,58 @@ pub fn conjugate_gradient(
     }
     work.inverse_diagonal.clear();
     work.inverse_diagonal.resize(n, 0.0);
-    // The multigrid setup fails only when its coarsest matrix is not positive definite in floating
-    // point; the diagonal then still preconditions (and the iteration below reports a matrix that
-    // is itself indefinite).
-    let prepared = work.prepare(system, preconditioner);
-    let preconditioner = match prepared {
-        Ok(()) => preconditioner,
-        Err(_) if preconditioner == Preconditioner::Multigrid => {
-            work.prepare(system, Preconditioner::Jacobi)?;
-            Preconditioner::Jacobi
-        }
-        Err(message) => return Err(message),
-    };
     work.solution.copy_from(x);
     let members = rayon::current_num_threads()
         .min(n / UNKNOWNS_PER_MEMBER)
         .max(1);
-    let work = &*work;
+    // The team forms before the preconditioner's setup, which its first member does while the
+    // others wait at the barrier: they stay awake for the iteration instead of going to sleep.
+    let shared = std::sync::RwLock::new(work);
     let outcome = team::run(members, |m| {
+        let mut chosen = Ok(preconditioner);
+        if m.index() == 0 {
+            let mut work = shared.write().unwrap_or_else(|e| e.into_inner());
+            chosen = prepare_or_fall_back(&mut work, system, preconditioner);
+            work.chosen = chosen.as_ref().ok().copied();
+        }
+        m.sync();
+        let work = shared.read().unwrap_or_else(|e| e.into_inner());
+        let Some(preconditioner) = work.chosen else {
+            return chosen.map(|_| (0, 0.0));
+        };
         iterate(
             m,
             system,
             (tolerance, norm_b),
             max_iterations,
             preconditioner,
-            work,
+            &work,
         )
     });
+    let work = shared.into_inner().unwrap_or_else(|e| e.into_inner());
     work.solution.copy_to(x);
     outcome.map(|(iterations, residual_norm)| SolveStats {
         iterations,
         relative_residual: residual_norm / norm_b,
     })
+}
+
+/// Builds `preconditioner` for `system`, or the diagonal one where the multigrid setup fails (only
+/// when its coarsest matrix is not positive definite in floating point; the iteration then reports
+/// a matrix that is itself indefinite). Returns the preconditioner built.
+fn prepare_or_fall_back(
+    work: &mut CgWorkspace,
+    system: &SparseSystem,
+    preconditioner: Preconditioner,
+) -> Result<Preconditioner, String> {
+    match work.prepare(system, preconditioner) {
+        Ok(()) => Ok(preconditioner),
+        Err(_) if preconditioner == Preconditioner::Multigrid => {
+            work.prepare(system, Preconditioner::Jacobi)?;
+            Ok(Preconditioner::Jacobi)
+        }
+        Err(message) => Err(message),
+    }
 }
 
 /// Sum of the per-block partial sums, in block order.
