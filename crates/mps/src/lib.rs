@@ -32,19 +32,23 @@
 //! envelope (skyline) Cholesky over the unknowns ordered by x and the conjugate gradient, by
 //! estimated cost ([`linear::envelope_cost`], [`linear::conjugate_gradient_cost`]). The conjugate
 //! gradient is preconditioned by aggregation multigrid ([`linear::multigrid`]: double pairwise
-//! aggregation, W-cycle, Jacobi smoothing) — on the dam-break benchmark (6219 particles, ≈ 4030
-//! unknowns, Δt = 2e-4 s) 14 iterations per step against 180 with Jacobi, and 3.4 ms per solve
-//! against 9.6 ms; the block incomplete Cholesky halves Jacobi's iterations but costs 13 ms, faer's
-//! sparse Cholesky (symbolic and numeric factorisation every step, as the pattern changes) about
-//! 9 ms, and the envelope, wide in a square tank, 9.5 ms. In the long, shallow flume the envelope is
-//! narrow and wins: case 8 (3926 particles) 0.66 ms per solve against 2.4 ms for the multigrid
-//! conjugate gradient, so the whole 8 s experiment runs in 9.2 s on one thread and 7.3 s on two.
+//! aggregation, W-cycle, Jacobi smoothing, the coarsest level of ≤ 300 unknowns factored) — on the
+//! dam-break benchmark (6219 particles, ≈ 4030 unknowns, Δt = 2e-4 s) 14 iterations per step
+//! against 180 with Jacobi, and about 3.3 ms per solve on one thread against 9.6 ms; the block
+//! incomplete Cholesky halves Jacobi's iterations but costs 13 ms, faer's sparse Cholesky (symbolic
+//! and numeric factorisation every step, as the pattern changes) about 9 ms, and the envelope, wide
+//! in a square tank, 9.5 ms. The conjugate gradient runs on a [`linear::team`] of threads (one fork
+//! per solve, spin barriers between its loops): 2.5–2.9 ms per solve on two threads. In the long,
+//! shallow flume the envelope is narrow and wins: case 8 (3926 particles) 0.66 ms per solve against
+//! 2.4 ms for the multigrid conjugate gradient, so the whole 8 s experiment runs in 9–11 s on one
+//! thread and 7–9 s on two (this machine's speed varies that much from hour to hour).
 //!
 //! **Dam break.** The front runs ahead of Martin & Moyce by a constant ≈ 0.11 in T after the
-//! conventional gate-lag shift of 0.175: mean relative deviation 4.4 / 5.0 / 4.9 / 5.2 % at a/32,
-//! a/45, a/64, a/90. Fitting the shift instead (0.280–0.287 at every spacing) leaves 1.69 / 1.31 /
-//! 1.24 / 1.08 %, shrinking with refinement: the front's speed converges to the experiment's, its
-//! origin in time is the experiment's unknown lag.
+//! conventional gate-lag shift of 0.175: mean relative deviation 4.36 / 4.94 / 5.20 / 5.25 % at
+//! a/32, a/45, a/64, a/90. Fitting the shift instead (0.276–0.289 at every spacing) leaves 1.69 /
+//! 1.32 / 1.04 / 1.08 %: the front's speed converges to the experiment's (from a/64 on, to within
+//! what the solver's tolerance moves it: ± 0.3 % between preconditioners), its origin in time is
+//! the experiment's unknown lag.
 
 pub mod bench;
 pub mod error;

@@ -75,8 +75,8 @@ fn dam_break_front_follows_martin_moyce_and_converges_with_spacing() {
 }
 
 #[test]
-#[ignore = "does not hold: with the conventional shift of 0.175 the deviation is 4.89 % at a/64 and \
-            5.22 % at a/90 (5.03 % at a/45): the front converges to a curve a constant ≈ 0.11 in T \
+#[ignore = "does not hold: with the conventional shift of 0.175 the deviation is 5.20 % at a/64 and \
+            5.25 % at a/90 (4.94 % at a/45): the front converges to a curve a constant ≈ 0.11 in T \
             ahead of the experiment, so refinement no longer brings it closer"]
 fn dam_break_fixed_shift_deviation_shrinks_from_a_over_64_to_a_over_90() {
     let coarse = run(64.0, SourceTerm::default());

@@ -22,19 +22,19 @@
 //!
 //! Aggregation and the Galerkin products are serial and visit rows in index order. The cycle runs
 //! on the conjugate gradient's [`team`](super::team): the members share each level's rows and meet
-//! at a barrier between loops; levels below [`PARALLEL_UNKNOWNS`] (with all coarser ones) run on
+//! at a barrier between loops; levels below `PARALLEL_UNKNOWNS` (512; with all coarser ones) run on
 //! the first member alone.
 //!
-//! Measured on the dam-break matrix (4030 unknowns; levels 4030, 1016, 260, 72, 24): setup 0.56 ms;
-//! a cycle 130 µs on one thread, of which 52 µs below the finest level. With rayon's fork–join per
-//! loop a cycle took 105 µs on two threads (the coarse loops are a few µs each, the size of a
-//! fork–join's cost); on a team of two the whole 15-iteration solve from zero takes 1.6–1.7 ms
-//! against 3.0 ms on one thread, of which the serial setup is a third. Tried and dropped, for no
-//! measured gain: reusing the aggregation over several steps (Galerkin products redone), freezing
-//! the whole hierarchy (17 instead of 14 iterations), a W-cycle on the top two levels only (15
-//! iterations), a parallel Galerkin product (with rayon), a setup in parallel blocks of 1024 rows
-//! that pair only within their block (16 iterations instead of 15; setup 0.47 ms on two threads,
-//! 0.66 ms on one), and a K-cycle (Notay & Vassilevski 2008: two flexible-CG steps per coarse
+//! Measured on the dam-break matrix (4030 unknowns; levels 4030, 1016, 260): setup 0.57 ms; a
+//! cycle 114 µs on one thread. With rayon's fork–join per loop a cycle took 105 µs on two threads
+//! (of 130 on one, with the coarse loops a few µs each, the size of a fork–join's cost); on a team
+//! of two the whole 15-iteration solve from zero takes 1.6–2.0 ms against 3.0 ms on one thread, of
+//! which the serial setup is a third. Tried and dropped, for no measured gain: reusing the
+//! aggregation over several steps (Galerkin products redone), freezing the whole hierarchy (17
+//! instead of 14 iterations), a W-cycle on the top two levels only (15 iterations), a parallel
+//! Galerkin product (with rayon), a setup in parallel blocks of 1024 rows that pair only within
+//! their block (16 iterations instead of 15; setup 0.47 ms on two threads, 0.66 ms on one), a
+//! Galerkin product without a branch on new columns (slower: 0.61 against 0.58 ms), and a K-cycle (Notay & Vassilevski 2008: two flexible-CG steps per coarse
 //! level, with a flexible outer CG) — the same 15 iterations from zero as this W-cycle, at a
 //! dearer cycle (145 against 128 µs).
 

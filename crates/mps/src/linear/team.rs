@@ -7,7 +7,7 @@
 //! at a barrier (tens of nanoseconds) wherever a loop reads what another member wrote.
 //!
 //! Results never depend on the team's size: every loop writes each entry the same way whoever owns
-//! its row, and every sum is taken over fixed blocks of [`CHUNK`] rows whose partial sums are added
+//! its row, and every sum is taken over fixed blocks of `CHUNK` (256) rows whose partial sums are added
 //! in block order — by every member alike, so that all of them take the same decisions (step
 //! lengths, convergence) without a broadcast.
 //!
@@ -188,13 +188,13 @@ impl Member<'_> {
         count * self.index / self.size..count * (self.index + 1) / self.size
     }
 
-    /// This member's blocks of [`CHUNK`] rows among the blocks of `n` rows.
+    /// This member's blocks of `CHUNK` (256) rows among the blocks of `n` rows.
     #[inline]
     pub fn blocks(&self, n: usize) -> Range<usize> {
         self.share(n.div_ceil(CHUNK))
     }
 
-    /// This member's rows of `n`: whole blocks of [`CHUNK`].
+    /// This member's rows of `n`: whole blocks of `CHUNK` (256).
     #[inline]
     pub fn rows(&self, n: usize) -> Range<usize> {
         let blocks = self.blocks(n);
