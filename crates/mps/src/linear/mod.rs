@@ -728,6 +728,46 @@ mod tests {
         );
     }
 
+    /// The team's result does not depend on its size: the same bits from teams of one, two and
+    /// three threads, for every preconditioner.
+    #[test]
+    fn conjugate_gradient_gives_the_same_bits_on_any_team() {
+        let (s, _, _) = laplacian_2d(90, 40);
+        assert!(s.len() >= 3 * UNKNOWNS_PER_MEMBER);
+        for preconditioner in [
+            Preconditioner::Jacobi,
+            Preconditioner::BlockIncompleteCholesky,
+            Preconditioner::Multigrid,
+        ] {
+            let solutions: Vec<(Vec<f64>, usize)> = (1..=3)
+                .map(|threads| {
+                    let pool = rayon::ThreadPoolBuilder::new()
+                        .num_threads(threads)
+                        .build()
+                        .unwrap();
+                    let mut x: Vec<f64> = (0..s.len()).map(|i| (i % 5) as f64 * 0.1).collect();
+                    let mut work = CgWorkspace::default();
+                    let stats = pool
+                        .install(|| {
+                            conjugate_gradient(&s, &mut x, 1e-10, 5000, preconditioner, &mut work)
+                        })
+                        .unwrap();
+                    (x, stats.iterations)
+                })
+                .collect();
+            println!("{preconditioner:?}: {} iterations", solutions[0].1);
+            for (x, iterations) in &solutions[1..] {
+                assert_eq!(*iterations, solutions[0].1);
+                assert!(
+                    x.iter()
+                        .zip(&solutions[0].0)
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "{preconditioner:?}: a team changed the solution"
+                );
+            }
+        }
+    }
+
     #[test]
     fn multigrid_on_a_tiny_system_is_an_exact_solve() {
         let s = laplacian_1d(40);
