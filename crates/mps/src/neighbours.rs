@@ -57,7 +57,10 @@ impl NeighbourList {
         self.blocks[..tasks]
             .par_iter_mut()
             .enumerate()
-            .for_each(|(c, (counts, found))| {
+            .for_each(|(c, block)| {
+                // Filled as locals and put back: the lengths that every push updates then live on
+                // this thread's stack, not in a cache line shared with the neighbouring blocks.
+                let (mut counts, mut found) = std::mem::take(block);
                 let start = c * CHUNK;
                 let end = (start + CHUNK).min(n);
                 counts.clear();
@@ -84,6 +87,7 @@ impl NeighbourList {
                     counts.push((kept - before) as u32);
                 }
                 found.truncate(kept);
+                *block = (counts, found);
             });
         self.offsets.clear();
         self.offsets.reserve(n + 1);

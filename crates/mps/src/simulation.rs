@@ -540,7 +540,10 @@ impl Simulation {
         work.row_blocks[..tasks]
             .par_iter_mut()
             .zip(work.particle_of.par_chunks(MIN_TASK))
-            .for_each(|(block, chunk)| {
+            .for_each(|(shared, chunk)| {
+                // Filled as a local and put back: the lengths that every push updates then live on
+                // this thread's stack, not in a cache line shared with the neighbouring blocks.
+                let mut block = std::mem::take(shared);
                 block.clear();
                 let RowBlock {
                     counts,
@@ -549,7 +552,7 @@ impl Simulation {
                     diagonal,
                     rhs,
                     grounded,
-                } = block;
+                } = &mut block;
                 for &i in chunk {
                     let mut touches_surface = false;
                     let i = i as usize;
@@ -595,6 +598,7 @@ impl Simulation {
                         }
                     });
                 }
+                *shared = block;
             });
         let system = &mut work.system;
         system.clear();
