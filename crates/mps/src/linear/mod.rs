@@ -305,14 +305,16 @@ pub fn conjugate_gradient(
         &mut work.product,
         &mut work.preconditioned,
     ] {
-        v.reset(n);
+        // Each is written in full before it is read (`solution` from `x`, the others by the
+        // iteration), so no zeroing.
+        v.resize(n);
     }
     for v in [
         &mut work.partial_pq,
         &mut work.partial_rr,
         &mut work.partial_rz,
     ] {
-        v.reset(n.div_ceil(CHUNK));
+        v.resize(n.div_ceil(CHUNK));
     }
     work.inverse_diagonal.clear();
     work.inverse_diagonal.resize(n, 0.0);

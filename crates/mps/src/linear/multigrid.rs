@@ -190,7 +190,8 @@ impl MultigridWorkspace {
                 &mut v.second_rhs,
                 &mut v.second,
             ] {
-                buffer.reset(matrix.len());
+                // Every entry is written before it is read in a cycle.
+                buffer.resize(matrix.len());
             }
             v.inverse_diagonal.clear();
             v.inverse_diagonal

@@ -88,6 +88,13 @@ impl SharedVector {
         self.bits.resize_with(n, || AtomicU64::new(0));
     }
 
+    /// Resizes to `n` entries, keeping what the first ones held (new ones are zero): for scratch
+    /// vectors whose every entry is written before it is read.
+    pub fn resize(&mut self, n: usize) {
+        self.bits.truncate(n);
+        self.bits.resize_with(n, || AtomicU64::new(0));
+    }
+
     /// Entry i.
     #[inline(always)]
     pub fn get(&self, i: usize) -> f64 {
