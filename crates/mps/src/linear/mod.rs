@@ -148,6 +148,8 @@ pub struct CgWorkspace {
     multigrid: MultigridWorkspace,
     /// The preconditioner the last setup built (None where it failed).
     chosen: Option<Preconditioner>,
+    /// A multigrid Galerkin product is pending in the setup on a team.
+    setup_pending: bool,
 }
 
 impl CgWorkspace {
@@ -323,13 +325,27 @@ pub fn conjugate_gradient(
         .min(n / UNKNOWNS_PER_MEMBER)
         .max(1);
     // The team forms before the preconditioner's setup, which its first member does while the
-    // others wait at the barrier: they stay awake for the iteration instead of going to sleep.
+    // others wait at the barrier (they stay awake for the iteration), all of them computing the
+    // multigrid's Galerkin products.
     let shared = std::sync::RwLock::new(work);
     let outcome = team::run(members, |m| {
+        let setup = (preconditioner == Preconditioner::Multigrid)
+            .then(|| multigrid_setup_on_team(m, &shared, system));
         let mut chosen = Ok(preconditioner);
         if m.index() == 0 {
             let mut work = shared.write().unwrap_or_else(|e| e.into_inner());
-            chosen = prepare_or_fall_back(&mut work, system, preconditioner);
+            // The multigrid setup fails only when its coarsest matrix is not positive definite in
+            // floating point; the diagonal then still preconditions (and the iteration reports a
+            // matrix that is itself indefinite).
+            chosen = match setup {
+                Some(Ok(())) => Ok(Preconditioner::Multigrid),
+                Some(Err(_)) => work
+                    .prepare(system, Preconditioner::Jacobi)
+                    .map(|()| Preconditioner::Jacobi),
+                None => work
+                    .prepare(system, preconditioner)
+                    .map(|()| preconditioner),
+            };
             work.chosen = chosen.as_ref().ok().copied();
         }
         m.sync();
@@ -354,22 +370,39 @@ pub fn conjugate_gradient(
     })
 }
 
-/// Builds `preconditioner` for `system`, or the diagonal one where the multigrid setup fails (only
-/// when its coarsest matrix is not positive definite in floating point; the iteration then reports
-/// a matrix that is itself indefinite). Returns the preconditioner built.
-fn prepare_or_fall_back(
-    work: &mut CgWorkspace,
+/// The multigrid setup by the members of a team: the first member does its serial parts, every
+/// member a share of each Galerkin product. The first member's return is the setup's outcome.
+fn multigrid_setup_on_team(
+    m: Member<'_>,
+    shared: &std::sync::RwLock<&mut CgWorkspace>,
     system: &SparseSystem,
-    preconditioner: Preconditioner,
-) -> Result<Preconditioner, String> {
-    match work.prepare(system, preconditioner) {
-        Ok(()) => Ok(preconditioner),
-        Err(_) if preconditioner == Preconditioner::Multigrid => {
-            work.prepare(system, Preconditioner::Jacobi)?;
-            Ok(Preconditioner::Jacobi)
-        }
-        Err(message) => Err(message),
+) -> Result<(), String> {
+    let mut outcome = Ok(());
+    if m.index() == 0 {
+        let mut work = shared.write().unwrap_or_else(|e| e.into_inner());
+        work.multigrid.begin(m.size());
     }
+    loop {
+        if m.index() == 0 {
+            let mut work = shared.write().unwrap_or_else(|e| e.into_inner());
+            let step = work.multigrid.advance(system);
+            work.setup_pending = matches!(step, Ok(true));
+            if let Err(message) = step {
+                outcome = Err(message);
+            }
+        }
+        m.sync();
+        let work = shared.read().unwrap_or_else(|e| e.into_inner());
+        if !work.setup_pending {
+            break;
+        }
+        work.multigrid.galerkin_share(m, system);
+        drop(work);
+        m.sync();
+    }
+    // Every member has let go of its read access before the first one writes again.
+    m.sync();
+    outcome
 }
 
 /// Sum of the per-block partial sums, in block order.

@@ -20,9 +20,10 @@
 //! operator, as the conjugate gradient needs, and every entry is computed alike on any number of
 //! threads.
 //!
-//! Aggregation and the Galerkin products are serial and visit rows in index order. The cycle runs
-//! on the conjugate gradient's [`team`](super::team): the members share each level's rows and meet
-//! at a barrier between loops; levels below `PARALLEL_UNKNOWNS` (512; with all coarser ones) run on
+//! Aggregation is serial and visits rows in index order; on the conjugate gradient's
+//! [`team`](super::team) the members share the rows of each Galerkin product (every row comes out
+//! the same whoever computes it). The cycle runs on the team too: the members share each level's
+//! rows and meet at a barrier between loops; levels below `PARALLEL_UNKNOWNS` (512; with all coarser ones) run on
 //! the first member alone.
 //!
 //! Measured on the dam-break matrix (4030 unknowns; levels 4030, 1016, 260): setup 0.57 ms; a
@@ -50,16 +51,20 @@ pub const COARSEST_UNKNOWNS: usize = 300;
 /// envelope and is still factored.)
 pub const MAX_COARSEST_WORK: f64 = 2.0e6;
 
-/// A scratch vector behind a lock, so that the one member that solves the coarsest level can
-/// write it while the team shares the workspace.
+/// A value behind a lock, so that one member of a team can write it while the team shares the
+/// workspace (the lock is never contended: the team's barriers order the accesses).
 #[derive(Debug, Default)]
-struct Scratch(std::sync::Mutex<Vec<f64>>);
+struct Locked<T>(std::sync::Mutex<T>);
 
-impl Clone for Scratch {
+impl<T: Clone> Clone for Locked<T> {
     fn clone(&self) -> Self {
-        Self(std::sync::Mutex::new(
-            self.0.lock().unwrap_or_else(|e| e.into_inner()).clone(),
-        ))
+        Self(std::sync::Mutex::new(self.lock().clone()))
+    }
+}
+
+impl<T> Locked<T> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, T> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
     }
 }
 
@@ -129,10 +134,39 @@ pub struct MultigridWorkspace {
     /// False where the coarsest level is smoothed instead (see [`MAX_COARSEST_WORK`]).
     coarsest_factored: bool,
     /// The coarsest solve's vector, in the factor's order.
-    coarsest_scratch: Scratch,
+    coarsest_scratch: Locked<Vec<f64>>,
     /// Intermediate level between the two pairing passes.
     half: Level,
-    /// Scratch of the Galerkin product: the output slot of each coarse column in the current row.
+    /// The Galerkin product that the setup's next parallel phase computes, and its coarse size.
+    product: Product,
+    count: usize,
+    /// Unknowns of the finer level of the level being built (for the stall check).
+    finer_unknowns: usize,
+    /// Each member's rows of the pending Galerkin product, for `members` members.
+    parts: Vec<Locked<CoarseRows>>,
+    members: usize,
+}
+
+/// The Galerkin product pending between two serial phases of the setup.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+enum Product {
+    #[default]
+    None,
+    /// The intermediate level, from the finer level and the first pairing.
+    Half,
+    /// The new coarse level, from the intermediate one and the second pairing.
+    Level,
+}
+
+/// Consecutive rows of a Galerkin product, as one member computes them.
+#[derive(Debug, Clone, Default)]
+struct CoarseRows {
+    /// Off-diagonal entries of each row.
+    lengths: Vec<u32>,
+    columns: Vec<u32>,
+    values: Vec<f64>,
+    diagonal: Vec<f64>,
+    /// The output slot of each coarse column in the current row.
     slot: Vec<u32>,
 }
 
@@ -146,39 +180,100 @@ impl MultigridWorkspace {
 
     /// Builds the hierarchy for `system`. Errors when the coarsest matrix is not positive definite.
     pub fn setup(&mut self, system: &SparseSystem) -> Result<(), String> {
-        self.depth = 0;
-        loop {
-            if self.levels.len() == self.depth {
-                self.levels.push(Level::default());
-            }
-            let (built, rest) = self.levels.split_at_mut(self.depth);
-            let finer = built.last().map_or(system, |l| &l.matrix);
-            let n = finer.len();
-            if n <= COARSEST_UNKNOWNS {
-                break;
-            }
-            // Two pairing passes; the second pairs the pairs.
-            let (half, level) = (&mut self.half, &mut rest[0]);
-            let pairs = pair(finer, &mut half.aggregate);
-            galerkin(finer, half, pairs, &mut self.slot);
-            let quads = pair(&half.matrix, &mut level.aggregate);
-            galerkin(&half.matrix, level, quads, &mut self.slot);
-            // Compose the two maps and regroup the members by final aggregate.
-            for a in half.aggregate.iter_mut() {
-                *a = level.aggregate[*a as usize];
-            }
-            std::mem::swap(&mut level.aggregate, &mut half.aggregate);
-            group_members(
-                &level.aggregate,
-                quads,
-                &mut level.member_start,
-                &mut level.members,
-            );
-            self.depth += 1;
-            if quads as f64 > MIN_COARSENING * n as f64 {
-                break;
-            }
+        self.begin(1);
+        while self.advance(system)? {
+            self.galerkin_share(Member::solo(), system);
         }
+        Ok(())
+    }
+
+    /// Starts a setup whose Galerkin products `members` members share: then [`Self::advance`]
+    /// (one member) and, while it returns true, [`Self::galerkin_share`] (every member).
+    pub(crate) fn begin(&mut self, members: usize) {
+        self.depth = 0;
+        self.product = Product::None;
+        self.members = members.max(1);
+        if self.parts.len() < self.members {
+            self.parts.resize_with(self.members, Locked::default);
+        }
+    }
+
+    /// The serial part of the setup: takes it to its next Galerkin product (true) or finishes it
+    /// (false). Errors when the coarsest matrix is not positive definite.
+    pub(crate) fn advance(&mut self, system: &SparseSystem) -> Result<bool, String> {
+        match self.product {
+            Product::Half => {
+                gather(&self.parts[..self.members], &mut self.half.matrix);
+                // The second pass pairs the pairs.
+                let level = &mut self.levels[self.depth];
+                let quads = pair(&self.half.matrix, &mut level.aggregate);
+                group_members(
+                    &level.aggregate,
+                    quads,
+                    &mut level.member_start,
+                    &mut level.members,
+                );
+                self.count = quads;
+                self.product = Product::Level;
+                return Ok(true);
+            }
+            Product::Level => {
+                let (half, level) = (&mut self.half, &mut self.levels[self.depth]);
+                gather(&self.parts[..self.members], &mut level.matrix);
+                // Compose the two maps and regroup the members by final aggregate.
+                for a in half.aggregate.iter_mut() {
+                    *a = level.aggregate[*a as usize];
+                }
+                std::mem::swap(&mut level.aggregate, &mut half.aggregate);
+                group_members(
+                    &level.aggregate,
+                    self.count,
+                    &mut level.member_start,
+                    &mut level.members,
+                );
+                self.depth += 1;
+                self.product = Product::None;
+                if self.count as f64 > MIN_COARSENING * self.finer_unknowns as f64 {
+                    return self.finish(system).map(|()| false);
+                }
+            }
+            Product::None => {}
+        }
+        if self.levels.len() == self.depth {
+            self.levels.push(Level::default());
+        }
+        let finer = level_matrix(&self.levels, system, self.depth);
+        if finer.len() <= COARSEST_UNKNOWNS {
+            return self.finish(system).map(|()| false);
+        }
+        self.finer_unknowns = finer.len();
+        let half = &mut self.half;
+        let pairs = pair(finer, &mut half.aggregate);
+        group_members(
+            &half.aggregate,
+            pairs,
+            &mut half.member_start,
+            &mut half.members,
+        );
+        self.count = pairs;
+        self.product = Product::Half;
+        Ok(true)
+    }
+
+    /// This member's share of the rows of the pending Galerkin product (all members call it
+    /// between two [`Self::advance`]s).
+    pub(crate) fn galerkin_share(&self, m: Member<'_>, system: &SparseSystem) {
+        let (fine, level) = match self.product {
+            Product::Half => (level_matrix(&self.levels, system, self.depth), &self.half),
+            Product::Level => (&self.half.matrix, &self.levels[self.depth]),
+            Product::None => return,
+        };
+        let mut part = self.parts[m.index()].lock();
+        galerkin_rows(fine, level, self.count, m.share(self.count), &mut part);
+    }
+
+    /// The vectors of every level and the coarsest level's factor.
+    fn finish(&mut self, system: &SparseSystem) -> Result<(), String> {
         self.vectors.resize_with(self.depth + 1, Vectors::default);
         for k in 0..=self.depth {
             let matrix = level_matrix(&self.levels, system, k);
@@ -390,21 +485,24 @@ fn group_members(aggregate: &[u32], count: usize, start: &mut Vec<u32>, members:
     }
 }
 
-/// A_c = Pᵀ A P for the piecewise-constant P of `level.aggregate`: entry (I, J) is the sum of a_ij
-/// over i in I and j in J. Columns of a row appear in the order first met.
-fn galerkin(fine: &SparseSystem, level: &mut Level, count: usize, slot: &mut Vec<u32>) {
-    group_members(
-        &level.aggregate,
-        count,
-        &mut level.member_start,
-        &mut level.members,
-    );
-    let coarse = &mut level.matrix;
-    coarse.clear();
-    slot.clear();
-    slot.resize(count, FREE);
-    for c in 0..count {
-        let row_start = coarse.columns.len();
+/// Rows `rows` of A_c = Pᵀ A P for the piecewise-constant P of `level.aggregate` (`count` coarse
+/// unknowns): entry (I, J) is the sum of a_ij over i in I and j in J. Columns of a row appear in
+/// the order first met. Every row comes out the same whoever computes it.
+fn galerkin_rows(
+    fine: &SparseSystem,
+    level: &Level,
+    count: usize,
+    rows: std::ops::Range<usize>,
+    out: &mut CoarseRows,
+) {
+    out.lengths.clear();
+    out.columns.clear();
+    out.values.clear();
+    out.diagonal.clear();
+    out.slot.clear();
+    out.slot.resize(count, FREE);
+    for c in rows {
+        let row_start = out.columns.len();
         let mut diagonal = 0.0;
         for &i in &level.members[level.member_start[c] as usize..level.member_start[c + 1] as usize]
         {
@@ -415,17 +513,33 @@ fn galerkin(fine: &SparseSystem, level: &mut Level, count: usize, slot: &mut Vec
                 let value = fine.values[k];
                 if target == c {
                     diagonal += value;
-                } else if (slot[target] as usize) < row_start || slot[target] == FREE {
-                    slot[target] = coarse.columns.len() as u32;
-                    coarse.columns.push(target as u32);
-                    coarse.values.push(value);
+                } else if (out.slot[target] as usize) < row_start || out.slot[target] == FREE {
+                    out.slot[target] = out.columns.len() as u32;
+                    out.columns.push(target as u32);
+                    out.values.push(value);
                 } else {
-                    coarse.values[slot[target] as usize] += value;
+                    out.values[out.slot[target] as usize] += value;
                 }
             }
         }
-        coarse.diagonal.push(diagonal);
-        coarse.row_offsets.push(coarse.columns.len() as u32);
+        out.diagonal.push(diagonal);
+        out.lengths.push((out.columns.len() - row_start) as u32);
+    }
+}
+
+/// The members' rows, in member order, as one matrix.
+fn gather(parts: &[Locked<CoarseRows>], coarse: &mut SparseSystem) {
+    coarse.clear();
+    let mut total = 0;
+    for part in parts {
+        let part = part.lock();
+        for &length in &part.lengths {
+            total += length;
+            coarse.row_offsets.push(total);
+        }
+        coarse.columns.extend_from_slice(&part.columns);
+        coarse.values.extend_from_slice(&part.values);
+        coarse.diagonal.extend_from_slice(&part.diagonal);
     }
 }
 
