@@ -602,18 +602,16 @@ impl Simulation {
             });
         let system = &mut work.system;
         system.clear();
-        let mut total = 0;
         let grounded = &mut work.grounded;
         grounded.clear();
         for block in &work.row_blocks[..tasks] {
             grounded.extend_from_slice(&block.grounded);
-            for &c in &block.counts {
-                total += c;
-                system.row_offsets.push(total);
-            }
-            system.columns.extend_from_slice(&block.columns);
-            system.values.extend_from_slice(&block.values);
-            system.diagonal.extend_from_slice(&block.diagonal);
+            system.append_rows(
+                &block.counts,
+                &block.columns,
+                &block.values,
+                &block.diagonal,
+            );
             system.rhs.extend_from_slice(&block.rhs);
         }
         regularise_floating_clusters(system, grounded, &mut work.flood);

@@ -54,6 +54,25 @@ impl SparseSystem {
         self.rhs.clear();
     }
 
+    /// Appends rows: row r has `lengths[r]` off-diagonal entries, taken in order from `columns` and
+    /// `values`, and the diagonal entry `diagonal[r]` (the right-hand side is the caller's).
+    pub fn append_rows(
+        &mut self,
+        lengths: &[u32],
+        columns: &[u32],
+        values: &[f64],
+        diagonal: &[f64],
+    ) {
+        let mut total = self.row_offsets.last().copied().unwrap_or(0);
+        for &length in lengths {
+            total += length;
+            self.row_offsets.push(total);
+        }
+        self.columns.extend_from_slice(columns);
+        self.values.extend_from_slice(values);
+        self.diagonal.extend_from_slice(diagonal);
+    }
+
     /// (A x)_row.
     #[inline(always)]
     fn row_product<V: Entries + ?Sized>(&self, row: usize, x: &V) -> f64 {

@@ -530,16 +530,9 @@ fn galerkin_rows(
 /// The members' rows, in member order, as one matrix.
 fn gather(parts: &[Locked<CoarseRows>], coarse: &mut SparseSystem) {
     coarse.clear();
-    let mut total = 0;
     for part in parts {
         let part = part.lock();
-        for &length in &part.lengths {
-            total += length;
-            coarse.row_offsets.push(total);
-        }
-        coarse.columns.extend_from_slice(&part.columns);
-        coarse.values.extend_from_slice(&part.values);
-        coarse.diagonal.extend_from_slice(&part.diagonal);
+        coarse.append_rows(&part.lengths, &part.columns, &part.values, &part.diagonal);
     }
 }
 
