@@ -89,30 +89,6 @@ pub fn number_density_and_weights(
     (sum, count)
 }
 
-/// n_i and the number of neighbours with w > 0.
-#[inline]
-pub fn number_density(
-    at: Positions<'_>,
-    i: usize,
-    neighbours: &[u32],
-    c: &LatticeConstants,
-    include: impl Fn(usize) -> bool,
-) -> (f64, usize) {
-    let (mut sum, mut count) = (0.0, 0);
-    for &j in neighbours {
-        let j = j as usize;
-        if include(j) {
-            let (_, _, r2) = at.offset(i, j);
-            let w = weight(r2.sqrt(), c.re);
-            if w > 0.0 {
-                sum += w;
-                count += 1;
-            }
-        }
-    }
-    (sum, count)
-}
-
 /// ⟨∇φ⟩_i with φ_i replaced by `reference` (φ_i itself for the plain gradient, the minimum
 /// neighbourhood value for the Koshizuka–Nobe–Oka pressure gradient).
 #[inline]

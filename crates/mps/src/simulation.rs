@@ -471,8 +471,8 @@ impl Simulation {
         let n = p.len();
         let surface = &mut self.work.surface;
         surface.resize(n, false);
+        // Every entry is written below (inactive particles have empty lists): no zeroing.
         let weights = &mut self.work.pair_weight;
-        weights.clear();
         weights.resize(list.indices.len(), 0.0);
         // The weights of each task's particles are one contiguous piece of the list.
         let mut pieces = Vec::with_capacity(n.div_ceil(MIN_TASK));

@@ -47,6 +47,19 @@ impl EnvelopeWorkspace {
         self.keys.sort_unstable();
         self.order.clear();
         self.order.extend(self.keys.iter().map(|k| k.2));
+        self.size_envelope(system)
+    }
+
+    /// As [`EnvelopeWorkspace::analyse`], keeping the unknowns in their own order.
+    pub fn analyse_in_order(&mut self, system: &SparseSystem) -> f64 {
+        self.order.clear();
+        self.order.extend(0..system.len() as u32);
+        self.size_envelope(system)
+    }
+
+    /// Sizes the envelope of `system` in the order `self.order`; returns Σ b_i².
+    fn size_envelope(&mut self, system: &SparseSystem) -> f64 {
+        let n = system.len();
         self.position.resize(n, 0);
         for (new, &old) in self.order.iter().enumerate() {
             self.position[old as usize] = new as u32;

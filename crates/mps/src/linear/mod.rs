@@ -167,8 +167,6 @@ pub struct CgWorkspace {
     multigrid: MultigridWorkspace,
     /// The preconditioner the last setup built (None where it failed).
     chosen: Option<Preconditioner>,
-    /// A multigrid Galerkin product is pending in the setup on a team.
-    setup_pending: bool,
 }
 
 impl CgWorkspace {
@@ -178,8 +176,13 @@ impl CgWorkspace {
         system: &SparseSystem,
         preconditioner: Preconditioner,
     ) -> Result<(), String> {
+        if preconditioner == Preconditioner::Multigrid {
+            return self.multigrid.setup(system);
+        }
+        // Every entry is written below.
+        self.inverse_diagonal.resize(system.len(), 0.0);
         match preconditioner {
-            Preconditioner::Multigrid => return self.multigrid.setup(system),
+            Preconditioner::Multigrid => {}
             Preconditioner::Jacobi => {
                 self.inverse_diagonal
                     .par_iter_mut()
@@ -337,8 +340,6 @@ pub fn conjugate_gradient(
     ] {
         v.resize(n.div_ceil(CHUNK));
     }
-    work.inverse_diagonal.clear();
-    work.inverse_diagonal.resize(n, 0.0);
     work.solution.copy_from(x);
     let members = rayon::current_num_threads()
         .min(n / UNKNOWNS_PER_MEMBER)
@@ -404,15 +405,13 @@ fn multigrid_setup_on_team(
     loop {
         if m.index() == 0 {
             let mut work = shared.write().unwrap_or_else(|e| e.into_inner());
-            let step = work.multigrid.advance(system);
-            work.setup_pending = matches!(step, Ok(true));
-            if let Err(message) = step {
+            if let Err(message) = work.multigrid.advance(system) {
                 outcome = Err(message);
             }
         }
         m.sync();
         let work = shared.read().unwrap_or_else(|e| e.into_inner());
-        if !work.setup_pending {
+        if !work.multigrid.pending() {
             break;
         }
         work.multigrid.galerkin_share(m, system);

@@ -260,6 +260,12 @@ impl MultigridWorkspace {
         Ok(true)
     }
 
+    /// True while a Galerkin product is pending (between an [`Self::advance`] that returned true
+    /// and the next one).
+    pub(crate) fn pending(&self) -> bool {
+        self.product != Product::None
+    }
+
     /// This member's share of the rows of the pending Galerkin product (all members call it
     /// between two [`Self::advance`]s).
     pub(crate) fn galerkin_share(&self, m: Member<'_>, system: &SparseSystem) {
@@ -295,9 +301,7 @@ impl MultigridWorkspace {
         // The coarsest level in its own order, which follows the finest level's (aggregates are
         // numbered by their first member), so its envelope stays narrow.
         let coarsest = level_matrix(&self.levels, system, self.depth);
-        let n = coarsest.len();
-        let (key_x, key_y): (Vec<f64>, Vec<f64>) = (0..n).map(|i| (i as f64, 0.0)).unzip();
-        let work = self.coarsest.analyse(coarsest, &key_x, &key_y);
+        let work = self.coarsest.analyse_in_order(coarsest);
         self.coarsest_factored = work <= MAX_COARSEST_WORK;
         if !self.coarsest_factored {
             // Aggregation stalled on a large, coupled level: its factor would cost more than the

@@ -82,12 +82,6 @@ impl SharedVector {
         self.bits.is_empty()
     }
 
-    /// Resizes to `n` entries, all zero.
-    pub fn reset(&mut self, n: usize) {
-        self.bits.clear();
-        self.bits.resize_with(n, || AtomicU64::new(0));
-    }
-
     /// Resizes to `n` entries, keeping what the first ones held (new ones are zero): for scratch
     /// vectors whose every entry is written before it is read.
     pub fn resize(&mut self, n: usize) {
@@ -302,33 +296,34 @@ mod tests {
             .build()
             .unwrap();
         let n = 3000;
-        let values = SharedVector::default();
-        let mut values = values;
-        values.reset(n);
-        let partials = {
-            let mut p = SharedVector::default();
-            p.reset(n.div_ceil(CHUNK));
-            p
-        };
+        let mut values = SharedVector::default();
+        values.resize(n);
+        let mut partials = SharedVector::default();
+        partials.resize(n.div_ceil(CHUNK));
         // Each round: every member writes its rows, then all read all rows (a barrier apart).
-        let team_result = pool.install(|| {
-            run(3, |m| {
-                let mut total = 0.0;
-                for round in 0..50 {
-                    for i in m.rows(n) {
-                        values.set(i, (i * (round + 1)) as f64 * 0.5);
-                    }
-                    m.sync();
-                    for b in m.blocks(n) {
-                        partials.set(b, block_rows(b, n).map(|i| values.get(i)).sum());
-                    }
-                    m.sync();
-                    total += (0..partials.len()).map(|b| partials.get(b)).sum::<f64>();
-                    m.sync();
+        let sums = |m: Member<'_>| {
+            let mut total = 0.0;
+            for round in 0..50 {
+                for i in m.rows(n) {
+                    values.set(i, (i * (round + 1)) as f64 * 0.5);
                 }
-                total
-            })
-        });
+                m.sync();
+                for b in m.blocks(n) {
+                    partials.set(b, block_rows(b, n).map(|i| values.get(i)).sum());
+                }
+                m.sync();
+                total += (0..partials.len()).map(|b| partials.get(b)).sum::<f64>();
+                m.sync();
+            }
+            (total, m.size())
+        };
+        // Helpers join only within the join window: retry until a team of more than one formed,
+        // so that the test checks a real team.
+        let (team_result, size) = (0..20)
+            .map(|_| pool.install(|| run(3, sums)))
+            .find(|&(_, size)| size > 1)
+            .expect("no helper joined in 20 tries");
+        println!("team of {size}");
         let expected: f64 = (0..50)
             .map(|round| {
                 (0..n)
