@@ -444,26 +444,24 @@ fn pair(matrix: &SparseSystem, aggregate: &mut Vec<u32>) -> usize {
         if aggregate[i] != FREE {
             continue;
         }
+        // One pass finds both the strongest coupling of the row and the strongest free one (the
+        // first of equals); the latter qualifies if it reaches β times the former.
         let range = matrix.row_offsets[i] as usize..matrix.row_offsets[i + 1] as usize;
-        let strongest = matrix.values[range.clone()]
-            .iter()
-            .fold(0.0f64, |m, &v| m.max(-v));
-        let threshold = STRONG_COUPLING * strongest;
-        let mut best: Option<usize> = None;
-        let mut best_coupling = 0.0;
+        let (mut strongest, mut best, mut best_coupling) = (0.0f64, FREE, 0.0);
         for (&j, &v) in matrix.columns[range.clone()]
             .iter()
             .zip(&matrix.values[range])
         {
-            let (j, coupling) = (j as usize, -v);
-            if aggregate[j] == FREE && coupling >= threshold && coupling > best_coupling {
-                best = Some(j);
+            let coupling = -v;
+            strongest = strongest.max(coupling);
+            if coupling > best_coupling && aggregate[j as usize] == FREE {
+                best = j;
                 best_coupling = coupling;
             }
         }
         aggregate[i] = count;
-        if let Some(j) = best {
-            aggregate[j] = count;
+        if best != FREE && best_coupling >= STRONG_COUPLING * strongest {
+            aggregate[best as usize] = count;
         }
         count += 1;
     }
