@@ -529,10 +529,22 @@ fn galerkin_rows(
     }
 }
 
-/// The members' rows, in member order, as one matrix.
+/// The members' rows, in member order, as one matrix. The first member's rows are moved in, not
+/// copied (its part gets the matrix's old buffers to fill next time).
 fn gather(parts: &[Locked<CoarseRows>], coarse: &mut SparseSystem) {
     coarse.clear();
-    for part in parts {
+    let Some((first, others)) = parts.split_first() else {
+        return;
+    };
+    {
+        let mut first = first.lock();
+        let first = &mut *first;
+        std::mem::swap(&mut coarse.columns, &mut first.columns);
+        std::mem::swap(&mut coarse.values, &mut first.values);
+        std::mem::swap(&mut coarse.diagonal, &mut first.diagonal);
+        coarse.append_rows(&first.lengths, &[], &[], &[]);
+    }
+    for part in others {
         let part = part.lock();
         coarse.append_rows(&part.lengths, &part.columns, &part.values, &part.diagonal);
     }
