@@ -132,4 +132,41 @@ fn region_cost() {
         }
     });
     println!("empty parallel region: {:.2} µs", t / 10_000.0 * 1e6);
+    // A loop of one 20 µs task per thread, straight after another loop or after serial work: an
+    // idle rayon thread falls asleep within tens of µs, and the caller then starts alone.
+    let busy = |d: std::time::Duration| {
+        let started = Instant::now();
+        while started.elapsed() < d {
+            std::hint::spin_loop();
+        }
+    };
+    let threads = rayon::current_num_threads();
+    let mut tasks = vec![0u8; threads];
+    for gap in [0u64, 10, 30, 100, 1000] {
+        let repeats = 1000;
+        let mut total = 0.0;
+        for _ in 0..repeats {
+            busy(std::time::Duration::from_micros(gap));
+            let started = Instant::now();
+            tasks
+                .par_iter_mut()
+                .for_each(|_| busy(std::time::Duration::from_micros(20)));
+            total += started.elapsed().as_secs_f64();
+        }
+        let mut kept_awake = 0.0;
+        for _ in 0..repeats {
+            overtop_mps::parallel::serial(|| busy(std::time::Duration::from_micros(gap)));
+            let started = Instant::now();
+            tasks
+                .par_iter_mut()
+                .for_each(|_| busy(std::time::Duration::from_micros(20)));
+            kept_awake += started.elapsed().as_secs_f64();
+        }
+        println!(
+            "loop of {threads} × 20 µs tasks after {gap} µs of serial work: {:.1} µs \
+             ({:.1} µs with the serial work in parallel::serial)",
+            total / repeats as f64 * 1e6,
+            kept_awake / repeats as f64 * 1e6
+        );
+    }
 }

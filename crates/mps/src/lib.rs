@@ -57,6 +57,7 @@ pub mod kernel;
 pub mod linear;
 pub mod neighbours;
 pub mod operators;
+pub mod parallel;
 pub mod params;
 pub mod particles;
 pub mod scenario;

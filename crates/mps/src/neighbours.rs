@@ -46,7 +46,7 @@ impl NeighbourList {
     pub fn rebuild(&mut self, x: &[f64], y: &[f64], active: &[bool], radius: f64) {
         debug_assert!(radius > 0.0);
         self.radius = radius;
-        self.grid.rebuild(x, y, active, radius);
+        crate::parallel::serial(|| self.grid.rebuild(x, y, active, radius));
         let grid = &self.grid;
         let r2 = radius * radius;
         let n = x.len();
@@ -89,18 +89,20 @@ impl NeighbourList {
                 found.truncate(kept);
                 *block = (counts, found);
             });
-        self.offsets.clear();
-        self.offsets.reserve(n + 1);
-        self.offsets.push(0);
-        self.indices.clear();
-        let mut total = 0u32;
-        for (counts, found) in &self.blocks[..tasks] {
-            for &c in counts {
-                total += c;
-                self.offsets.push(total);
+        crate::parallel::serial(|| {
+            self.offsets.clear();
+            self.offsets.reserve(n + 1);
+            self.offsets.push(0);
+            self.indices.clear();
+            let mut total = 0u32;
+            for (counts, found) in &self.blocks[..tasks] {
+                for &c in counts {
+                    total += c;
+                    self.offsets.push(total);
+                }
+                self.indices.extend_from_slice(found);
             }
-            self.indices.extend_from_slice(found);
-        }
+        });
     }
 }
 

@@ -12,6 +12,7 @@ use crate::operators::{
     DIM, Positions, Weights, gradient_with, laplacian_vector, neighbourhood_minimum,
     number_density_and_weights,
 };
+use crate::parallel;
 use crate::params::{AUTO_RECHECK_STEPS, MAX_PARTICLES, PressureSolver, SolverParams, SourceTerm};
 use crate::particles::{ParticleKind, Particles, STATIC};
 use crate::scenario::{BoundaryMotion, Domain, Scenario};
@@ -297,15 +298,17 @@ impl Simulation {
 
     /// Fluid outside the domain becomes [`ParticleKind::Outside`], at rest, without pressure.
     fn mark_outside(&mut self) {
-        let p = &mut self.particles;
-        for i in 0..p.len() {
-            if p.kind[i] == ParticleKind::Fluid && !self.domain.contains(p.x[i], p.y[i]) {
-                p.kind[i] = ParticleKind::Outside;
-                p.vx[i] = 0.0;
-                p.vy[i] = 0.0;
-                p.pressure[i] = 0.0;
+        let (p, domain) = (&mut self.particles, &self.domain);
+        parallel::serial(|| {
+            for i in 0..p.len() {
+                if p.kind[i] == ParticleKind::Fluid && !domain.contains(p.x[i], p.y[i]) {
+                    p.kind[i] = ParticleKind::Outside;
+                    p.vx[i] = 0.0;
+                    p.vy[i] = 0.0;
+                    p.pressure[i] = 0.0;
+                }
             }
-        }
+        });
     }
 
     /// One semi-implicit step of length `dt` (s).
@@ -514,15 +517,17 @@ impl Simulation {
         let p = &self.particles;
         let work = &mut self.work;
         let n = p.len();
-        work.unknown.clear();
-        work.unknown.resize(n, u32::MAX);
-        work.particle_of.clear();
-        for i in 0..n {
-            if p.kind[i].has_pressure() && !work.surface[i] {
-                work.unknown[i] = work.particle_of.len() as u32;
-                work.particle_of.push(i as u32);
+        parallel::serial(|| {
+            work.unknown.clear();
+            work.unknown.resize(n, u32::MAX);
+            work.particle_of.clear();
+            for i in 0..n {
+                if p.kind[i].has_pressure() && !work.surface[i] {
+                    work.unknown[i] = work.particle_of.len() as u32;
+                    work.particle_of.push(i as u32);
+                }
             }
-        }
+        });
         let lap = self.radii.laplacian;
         let grad = self.radii.gradient;
         let nd = self.radii.number_density;
@@ -600,80 +605,92 @@ impl Simulation {
                 }
                 *shared = block;
             });
-        let system = &mut work.system;
-        system.clear();
-        let grounded = &mut work.grounded;
-        grounded.clear();
-        for block in &work.row_blocks[..tasks] {
-            grounded.extend_from_slice(&block.grounded);
-            system.append_rows(
-                &block.counts,
-                &block.columns,
-                &block.values,
-                &block.diagonal,
-            );
-            system.rhs.extend_from_slice(&block.rhs);
-        }
-        regularise_floating_clusters(system, grounded, &mut work.flood);
+        parallel::serial(|| {
+            let system = &mut work.system;
+            system.clear();
+            let grounded = &mut work.grounded;
+            grounded.clear();
+            for block in &work.row_blocks[..tasks] {
+                grounded.extend_from_slice(&block.grounded);
+                system.append_rows(
+                    &block.counts,
+                    &block.columns,
+                    &block.values,
+                    &block.diagonal,
+                );
+                system.rhs.extend_from_slice(&block.rhs);
+            }
+            regularise_floating_clusters(system, grounded, &mut work.flood);
+        });
     }
 
     fn solve_pressure(&mut self) -> Result<()> {
         let work = &mut self.work;
         let p = &mut self.particles;
         let m = work.particle_of.len();
-        work.solution.clear();
-        work.solution
-            .extend(work.particle_of.iter().map(|&i| p.pressure[i as usize]));
         let step = self.stats.steps;
-        // `auto` weighs the two solvers every AUTO_RECHECK_STEPS steps (the flow changes slowly)
-        // and keeps its choice in between, so a conjugate-gradient step never pays for the
-        // envelope's ordering.
-        let solver = match (self.params.pressure_solver, work.auto_choice) {
-            (PressureSolver::Auto, Some((choice, since))) if step < since + AUTO_RECHECK_STEPS => {
-                choice
-            }
-            (PressureSolver::Auto, _) => PressureSolver::Auto,
-            (other, _) => other,
-        };
-        let solver = if matches!(solver, PressureSolver::Auto | PressureSolver::Envelope) {
-            work.key_x.clear();
-            work.key_x
-                .extend(work.particle_of.iter().map(|&i| p.x[i as usize]));
-            work.key_y.clear();
-            work.key_y
-                .extend(work.particle_of.iter().map(|&i| p.y[i as usize]));
-            let envelope_work = work
-                .envelope
-                .analyse(&work.system, &work.key_x, &work.key_y);
-            let envelope_cost = linear::envelope_cost(envelope_work, m);
-            let cg_cost =
-                linear::conjugate_gradient_cost(self.params.pressure_preconditioner, &work.system);
-            let chosen = if solver == PressureSolver::Envelope || envelope_cost < cg_cost {
-                PressureSolver::Envelope
-            } else {
-                PressureSolver::ConjugateGradient
+        let params = &self.params;
+        // The serial parts (gathering the warm start, weighing the solvers, the envelope solve,
+        // scattering the pressure) keep rayon's other threads awake for the loops that follow.
+        let solver = parallel::serial(|| {
+            work.solution.clear();
+            work.solution
+                .extend(work.particle_of.iter().map(|&i| p.pressure[i as usize]));
+            // `auto` weighs the two solvers every AUTO_RECHECK_STEPS steps (the flow changes slowly)
+            // and keeps its choice in between, so a conjugate-gradient step never pays for the
+            // envelope's ordering.
+            let solver = match (params.pressure_solver, work.auto_choice) {
+                (PressureSolver::Auto, Some((choice, since)))
+                    if step < since + AUTO_RECHECK_STEPS =>
+                {
+                    choice
+                }
+                (PressureSolver::Auto, _) => PressureSolver::Auto,
+                (other, _) => other,
             };
-            if solver == PressureSolver::Auto {
-                work.auto_choice = Some((chosen, step));
+            if matches!(solver, PressureSolver::Auto | PressureSolver::Envelope) {
+                work.key_x.clear();
+                work.key_x
+                    .extend(work.particle_of.iter().map(|&i| p.x[i as usize]));
+                work.key_y.clear();
+                work.key_y
+                    .extend(work.particle_of.iter().map(|&i| p.y[i as usize]));
+                let envelope_work = work
+                    .envelope
+                    .analyse(&work.system, &work.key_x, &work.key_y);
+                let envelope_cost = linear::envelope_cost(envelope_work, m);
+                let cg_cost =
+                    linear::conjugate_gradient_cost(params.pressure_preconditioner, &work.system);
+                let chosen = if solver == PressureSolver::Envelope || envelope_cost < cg_cost {
+                    PressureSolver::Envelope
+                } else {
+                    PressureSolver::ConjugateGradient
+                };
+                if solver == PressureSolver::Auto {
+                    work.auto_choice = Some((chosen, step));
+                }
+                chosen
+            } else {
+                solver
             }
-            chosen
-        } else {
-            solver
-        };
+        });
         let outcome = match solver {
-            PressureSolver::Envelope => work
-                .envelope
-                .factor_and_solve(&work.system, &mut work.solution)
-                .map(|()| linear::SolveStats {
+            PressureSolver::Envelope => work.envelope.factor(&work.system).map(|()| {
+                // Only the substitutions (a tenth of the work or less) keep the other threads
+                // awake: a thread spinning beside the factorisation slows it by more than the
+                // wake-up it saves.
+                parallel::serial(|| work.envelope.solve(&work.system, &mut work.solution));
+                linear::SolveStats {
                     iterations: 0,
                     relative_residual: 0.0,
-                }),
+                }
+            }),
             PressureSolver::Auto | PressureSolver::ConjugateGradient => linear::conjugate_gradient(
                 &work.system,
                 &mut work.solution,
-                self.params.pressure_tolerance,
-                self.params.pressure_max_iterations,
-                self.params.pressure_preconditioner,
+                params.pressure_tolerance,
+                params.pressure_max_iterations,
+                params.pressure_preconditioner,
                 &mut work.cg,
             ),
             PressureSolver::Cholesky => linear::cholesky(&work.system, &mut work.solution),
@@ -683,10 +700,12 @@ impl Simulation {
             message,
         })?;
         self.stats.ppe_iterations += stats.iterations as u64;
-        p.pressure.fill(0.0);
-        for k in 0..m {
-            p.pressure[work.particle_of[k] as usize] = work.solution[k];
-        }
+        parallel::serial(|| {
+            p.pressure.fill(0.0);
+            for k in 0..m {
+                p.pressure[work.particle_of[k] as usize] = work.solution[k];
+            }
+        });
         Ok(())
     }
 

@@ -206,12 +206,15 @@ impl FlumeRun {
                 break Err(e);
             }
             let t = self.simulation.time();
-            if let Some(counter) = &mut self.counter {
-                counter.observe(t, self.simulation.particles());
-            }
-            if t >= self.next_sample - 1e-12 {
-                self.sample();
-            }
+            // Serial measurements between two steps' parallel loops.
+            crate::parallel::serial(|| {
+                if let Some(counter) = &mut self.counter {
+                    counter.observe(t, self.simulation.particles());
+                }
+                if t >= self.next_sample - 1e-12 {
+                    self.sample();
+                }
+            });
             if !observe(self) {
                 break Err(crate::MpsError::Cancelled { time: t });
             }

@@ -87,10 +87,15 @@ impl EnvelopeWorkspace {
     /// is not positive (the matrix is not positive definite).
     pub fn factor_and_solve(&mut self, system: &SparseSystem, x: &mut [f64]) -> Result<(), String> {
         self.factor(system)?;
+        self.solve(system, x);
+        Ok(())
+    }
+
+    /// Solves `system` (its right-hand side) into `x` (unknown order) with the last factor.
+    pub fn solve(&mut self, system: &SparseSystem, x: &mut [f64]) {
         let mut rhs = std::mem::take(&mut self.rhs);
         self.solve_with(|i| system.rhs[i], |i, value| x[i] = value, &mut rhs);
         self.rhs = rhs;
-        Ok(())
     }
 
     /// Factors the system analysed last. Errors when a pivot is not positive (the matrix is not
