@@ -177,7 +177,7 @@ enum Precond {
     Jacobi,
     /// Block incomplete Cholesky.
     BlockIc,
-    /// Aggregation multigrid V-cycle.
+    /// Aggregation multigrid W-cycle (the default).
     Multigrid,
 }
 

@@ -117,7 +117,7 @@ fn measure(time: f64) {
     );
     let cycle = fastest(200, || mg.apply(&system, &x, &mut y));
     println!(
-        "multigrid V-cycle {:.1} µs = {:.1} matvecs",
+        "multigrid W-cycle {:.1} µs = {:.1} matvecs",
         1e6 * cycle,
         cycle / matvec
     );

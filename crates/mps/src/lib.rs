@@ -38,10 +38,12 @@
 //! incomplete Cholesky halves Jacobi's iterations but costs 13 ms, faer's sparse Cholesky (symbolic
 //! and numeric factorisation every step, as the pattern changes) about 9 ms, and the envelope, wide
 //! in a square tank, 9.5 ms. The conjugate gradient runs on a [`linear::team`] of threads (one fork
-//! per solve, spin barriers between its loops): 2.5–2.9 ms per solve on two threads. In the long,
+//! per solve, spin barriers between its loops): 2.0–2.6 ms per solve on two threads. In the long,
 //! shallow flume the envelope is narrow and wins: case 8 (3926 particles) 0.66 ms per solve against
 //! 2.4 ms for the multigrid conjugate gradient, so the whole 8 s experiment runs in 9–11 s on one
-//! thread and 7–9 s on two (this machine's speed varies that much from hour to hour).
+//! thread and 7.5–9.5 s on two (this machine's speed varies that much from hour to hour). The
+//! step's short serial parts between its parallel loops run under [`parallel::serial`], which keeps
+//! rayon's other threads spinning so that the next loop does not wait 20–30 µs for one to wake.
 //!
 //! **Dam break.** The front runs ahead of Martin & Moyce by a constant ≈ 0.11 in T after the
 //! conventional gate-lag shift of 0.175: mean relative deviation 4.36 / 4.94 / 5.20 / 5.25 % at

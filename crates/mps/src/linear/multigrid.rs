@@ -23,8 +23,12 @@
 //! Aggregation is serial and visits rows in index order; on the conjugate gradient's
 //! [`team`](super::team) the members share the rows of each Galerkin product (every row comes out
 //! the same whoever computes it). The cycle runs on the team too: the members share each level's
-//! rows and meet at a barrier between loops; levels below `PARALLEL_UNKNOWNS` (512; with all coarser ones) run on
-//! the first member alone.
+//! rows and meet at a barrier between loops; levels below `PARALLEL_UNKNOWNS` (512; with all
+//! coarser ones) run on the first member alone. In the dam-break benchmark the setup takes about
+//! 0.8 ms per step on one thread, of which the serial part (pairing, grouping, the coarsest
+//! factor) is 270 µs (330 before the pairing found a row's strongest and best free coupling in
+//! one pass) and the Galerkin products 470 µs; on two threads the products take 280–310 µs and
+//! the serial part stays, a quarter of the two-thread solve.
 //!
 //! Measured on the dam-break matrix (4030 unknowns; levels 4030, 1016, 260): setup 0.57 ms; a
 //! cycle 114 µs on one thread. With rayon's fork–join per loop a cycle took 105 µs on two threads
@@ -35,7 +39,11 @@
 //! instead of 14 iterations), a W-cycle on the top two levels only (15 iterations), a parallel
 //! Galerkin product (with rayon), a setup in parallel blocks of 1024 rows that pair only within
 //! their block (16 iterations instead of 15; setup 0.47 ms on two threads, 0.66 ms on one), a
-//! Galerkin product without a branch on new columns (slower: 0.61 against 0.58 ms), and a K-cycle (Notay & Vassilevski 2008: two flexible-CG steps per coarse
+//! Galerkin product without a branch on new columns (slower: 0.61 against 0.58 ms), restricting the
+//! pre-smoothed residual row by row of the coarse level without storing it (a cycle of 122 against
+//! 113 µs: the rows are then visited out of order), ordering the coarsest level by reverse
+//! Cuthill–McKee (its Σb² falls from 157 000 to 68 000 and its factor from 84 to 47 µs per step,
+//! but the ordering costs 23 µs and the cycle did not measurably change), and a K-cycle (Notay & Vassilevski 2008: two flexible-CG steps per coarse
 //! level, with a flexible outer CG) — the same 15 iterations from zero as this W-cycle, at a
 //! dearer cycle (145 against 128 µs).
 
