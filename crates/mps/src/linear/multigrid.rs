@@ -27,8 +27,8 @@
 //! coarser ones) run on the first member alone. In the dam-break benchmark the setup takes about
 //! 0.8 ms per step on one thread, of which the serial part (pairing, grouping, the coarsest
 //! factor) is 270 µs (330 before the pairing found a row's strongest and best free coupling in
-//! one pass) and the Galerkin products 470 µs; on two threads the products take 280–310 µs and
-//! the serial part stays, a quarter of the two-thread solve.
+//! one pass) and the Galerkin products 470 µs. On two threads the products take 280–310 µs and
+//! the serial part stays: the setup is then a quarter of the solve, its serial part a ninth.
 //!
 //! Measured on the dam-break matrix (4030 unknowns; levels 4030, 1016, 260): setup 0.57 ms; a
 //! cycle 114 µs on one thread. With rayon's fork–join per loop a cycle took 105 µs on two threads
