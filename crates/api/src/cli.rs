@@ -678,6 +678,17 @@ fn bench(args: BenchArgs) -> Result<()> {
                 per_step(s.ppe_solve),
                 per_step(s.correction)
             );
+            // The dam break runs at a fixed Δt; the flume's Δt keeps to the limit by itself.
+            let limit = params.courant;
+            let remark = if name == "dam break" && report.max_courant > limit {
+                format!(", above the {limit} that a Courant-limited Δt would keep")
+            } else {
+                String::new()
+            };
+            println!(
+                "  largest Courant number {:.2} (at t = {:.3} s){remark}",
+                report.max_courant, report.max_courant_time,
+            );
         }
         reports.push(serde_json::json!({"case": name, "report": report}));
     }

@@ -67,6 +67,12 @@ pub struct BenchReport {
     pub fluid_particle_steps_per_second: f64,
     /// Mean conjugate-gradient iterations per step.
     pub ppe_iterations_per_step: f64,
+    /// Largest Courant number of the run and when it came ([`crate::RunStats::max_courant`]). At
+    /// the dam break's fixed Δt it is 0.15 over 0–0.2 s, within the 0.2 that the Courant-limited
+    /// Δt keeps, but 0.90 at t = 0.86 s in the 0–1 s run, after the surge has hit the far wall.
+    pub max_courant: f64,
+    /// Simulated time of `max_courant` (s).
+    pub max_courant_time: f64,
     /// Wall time per stage (s).
     pub stages: StageTimes,
 }
@@ -93,6 +99,8 @@ pub fn run(case: &BenchCase, params: &SolverParams, threads: usize) -> Result<Be
             particle_steps_per_second: particles as f64 * stats.steps as f64 / wall_seconds,
             fluid_particle_steps_per_second: fluid as f64 * stats.steps as f64 / wall_seconds,
             ppe_iterations_per_step: stats.ppe_iterations as f64 / stats.steps as f64,
+            max_courant: stats.max_courant,
+            max_courant_time: stats.max_courant_time,
             stages: stats.stage_seconds,
         })
     })
@@ -151,6 +159,8 @@ pub fn run_flume(end_time: f64, params: &SolverParams, threads: usize) -> Result
             particle_steps_per_second: r.run.particle_steps_per_second,
             fluid_particle_steps_per_second: r.particles.fluid as f64 * steps / r.run.wall_seconds,
             ppe_iterations_per_step: stats.ppe_iterations as f64 / steps,
+            max_courant: stats.max_courant,
+            max_courant_time: stats.max_courant_time,
             stages: stats.stage_seconds,
         })
     })

@@ -53,6 +53,15 @@ pub struct RunStats {
     pub dt_max: f64,
     /// Conjugate-gradient iterations, summed over steps.
     pub ppe_iterations: u64,
+    /// Largest Courant number |u| Δt / l0 of any fluid particle after any step (its velocity at
+    /// the end of the step, with that step's Δt). Above about 1 a particle moves more than a spacing
+    /// per step and the flow is no longer resolved: with a fixed Δt (`dt_fixed`) this is the check
+    /// that it was short enough.
+    #[serde(default)]
+    pub max_courant: f64,
+    /// Simulated time (s) at the end of the step that reached `max_courant`.
+    #[serde(default)]
+    pub max_courant_time: f64,
     /// Wall time per stage.
     pub stage_seconds: StageTimes,
 }
@@ -336,10 +345,14 @@ impl Simulation {
         self.stats.stage_seconds.ppe_solve += started.elapsed().as_secs_f64();
 
         let started = Instant::now();
-        self.correct(dt);
+        let courant = self.correct(dt);
         self.stats.stage_seconds.correction += started.elapsed().as_secs_f64();
 
         self.time = t1;
+        if courant > self.stats.max_courant {
+            self.stats.max_courant = courant;
+            self.stats.max_courant_time = t1;
+        }
         self.stats.steps += 1;
         self.stats.dt_min = self.stats.dt_min.min(dt);
         self.stats.dt_max = self.stats.dt_max.max(dt);
@@ -711,7 +724,9 @@ impl Simulation {
 
     /// u = u* − (Δt/ρ)⟨∇p⟩ with the minimum-pressure gradient (Koshizuka, Nobe & Oka 1998) of the
     /// pressure clipped at 0; r = r* + Δt (u − u*).
-    fn correct(&mut self, dt: f64) {
+    ///
+    /// Returns the step's Courant number (see [`RunStats::max_courant`]).
+    fn correct(&mut self, dt: f64) -> f64 {
         let grad = self.radii.gradient;
         let nd_re = self.radii.number_density.re;
         let cached = &self.work.pair_weight;
@@ -754,19 +769,25 @@ impl Simulation {
         let p = &mut self.particles;
         let (xs, ys, vxs, vys) = (&mut p.x, &mut p.y, &mut p.vx, &mut p.vy);
         let kind = &p.kind;
-        xs.par_iter_mut()
+        // The largest |u|² of the fluid, in the same pass (a maximum is exact in any order).
+        let fastest = xs
+            .par_iter_mut()
             .zip(ys.par_iter_mut())
             .zip(vxs.par_iter_mut().zip(vys.par_iter_mut()))
             .enumerate()
             .with_min_len(MIN_TASK)
-            .for_each(|(i, ((x, y), (vx, vy)))| {
-                if kind[i] == ParticleKind::Fluid {
-                    *vx += new_vx[i];
-                    *vy += new_vy[i];
-                    *x += dt * new_vx[i];
-                    *y += dt * new_vy[i];
+            .map(|(i, ((x, y), (vx, vy)))| {
+                if kind[i] != ParticleKind::Fluid {
+                    return 0.0;
                 }
-            });
+                *vx += new_vx[i];
+                *vy += new_vy[i];
+                *x += dt * new_vx[i];
+                *y += dt * new_vy[i];
+                *vx * *vx + *vy * *vy
+            })
+            .reduce(|| 0.0, f64::max);
+        fastest.sqrt() * dt / self.params.particle_spacing
     }
 
     fn check_finite(&self) -> Result<()> {

@@ -1,4 +1,5 @@
-//! Bit-identical results for any thread count; typed errors for bad input; no singular PPE.
+//! Bit-identical results for any thread count; typed errors for bad input; no singular PPE; the run's
+//! counters.
 
 use overtop_mps::linear::Preconditioner;
 use overtop_mps::scenario::{Domain, LatticeSampler, Scenario};
@@ -245,4 +246,40 @@ fn a_box_without_free_surface_does_not_make_the_pressure_singular() {
         p.pressure.iter().cloned().fold(0.0, f64::max)
     );
     assert!(p.pressure.iter().all(|q| q.is_finite()));
+}
+
+#[test]
+fn the_largest_courant_number_is_that_of_the_fastest_fluid_particle_after_any_step() {
+    let case = DamBreakCase::default();
+    let l0 = case.column_width / 20.0;
+    let dt = 1.0e-3;
+    let params = SolverParams {
+        particle_spacing: l0,
+        dt_fixed: Some(dt),
+        ..Default::default()
+    };
+    let mut sim = Simulation::new(case.scenario(&params).unwrap(), params).unwrap();
+    let (mut expected, mut expected_time) = (0.0f64, 0.0);
+    for _ in 0..60 {
+        sim.step().unwrap();
+        let p = sim.particles();
+        let fastest = (0..p.len())
+            .filter(|&i| p.kind[i] == ParticleKind::Fluid)
+            .map(|i| p.vx[i].hypot(p.vy[i]))
+            .fold(0.0, f64::max);
+        let courant = fastest * dt / l0;
+        if courant > expected {
+            (expected, expected_time) = (courant, sim.time());
+        }
+        let stats = sim.stats();
+        assert!(
+            (stats.max_courant - expected).abs() <= 1e-12 * expected,
+            "{} against {expected}",
+            stats.max_courant
+        );
+        assert_eq!(stats.max_courant_time, expected_time);
+    }
+    println!("largest Courant number {expected:.3} at t = {expected_time:.3} s");
+    // The collapsing column has accelerated (0.17 at 60 ms with Δt = 1 ms and l0 = a/20).
+    assert!(expected > 0.1, "{expected}");
 }
