@@ -54,9 +54,9 @@ pub struct RunStats {
     /// Conjugate-gradient iterations, summed over steps.
     pub ppe_iterations: u64,
     /// Largest Courant number |u| Δt / l0 of any fluid particle after any step (its velocity at
-    /// the end of the step, with that step's Δt). Above about 1 a particle moves more than a spacing
-    /// per step and the flow is no longer resolved: with a fixed Δt (`dt_fixed`) this is the check
-    /// that it was short enough.
+    /// the end of the step, with that step's Δt). The Courant-limited Δt aims at
+    /// [`SolverParams::courant`] (0.2) from the velocities before the step; with a fixed Δt
+    /// (`dt_fixed`) this is the check of how far the run went beyond that.
     #[serde(default)]
     pub max_courant: f64,
     /// Simulated time (s) at the end of the step that reached `max_courant`.
@@ -637,56 +637,59 @@ impl Simulation {
         });
     }
 
+    /// Gathers the warm start and picks this step's solver (serial).
+    fn prepare_pressure_solve(&mut self) -> PressureSolver {
+        let work = &mut self.work;
+        let p = &self.particles;
+        let step = self.stats.steps;
+        work.solution.clear();
+        work.solution
+            .extend(work.particle_of.iter().map(|&i| p.pressure[i as usize]));
+        // `auto` weighs the two solvers every AUTO_RECHECK_STEPS steps (the flow changes slowly)
+        // and keeps its choice in between, so a conjugate-gradient step never pays for the
+        // envelope's ordering.
+        let solver = match (self.params.pressure_solver, work.auto_choice) {
+            (PressureSolver::Auto, Some((choice, since))) if step < since + AUTO_RECHECK_STEPS => {
+                choice
+            }
+            (PressureSolver::Auto, _) => PressureSolver::Auto,
+            (other, _) => other,
+        };
+        if !matches!(solver, PressureSolver::Auto | PressureSolver::Envelope) {
+            return solver;
+        }
+        work.key_x.clear();
+        work.key_x
+            .extend(work.particle_of.iter().map(|&i| p.x[i as usize]));
+        work.key_y.clear();
+        work.key_y
+            .extend(work.particle_of.iter().map(|&i| p.y[i as usize]));
+        let envelope_work = work
+            .envelope
+            .analyse(&work.system, &work.key_x, &work.key_y);
+        let envelope_cost = linear::envelope_cost(envelope_work, work.particle_of.len());
+        let cg_cost =
+            linear::conjugate_gradient_cost(self.params.pressure_preconditioner, &work.system);
+        let chosen = if solver == PressureSolver::Envelope || envelope_cost < cg_cost {
+            PressureSolver::Envelope
+        } else {
+            PressureSolver::ConjugateGradient
+        };
+        if solver == PressureSolver::Auto {
+            work.auto_choice = Some((chosen, step));
+        }
+        chosen
+    }
+
     fn solve_pressure(&mut self) -> Result<()> {
+        // The serial parts (gathering the warm start, weighing the solvers, the envelope's
+        // substitutions, scattering the pressure) keep rayon's other threads awake for the loops
+        // that follow.
+        let solver = parallel::serial(|| self.prepare_pressure_solve());
         let work = &mut self.work;
         let p = &mut self.particles;
         let m = work.particle_of.len();
-        let step = self.stats.steps;
         let params = &self.params;
-        // The serial parts (gathering the warm start, weighing the solvers, the envelope solve,
-        // scattering the pressure) keep rayon's other threads awake for the loops that follow.
-        let solver = parallel::serial(|| {
-            work.solution.clear();
-            work.solution
-                .extend(work.particle_of.iter().map(|&i| p.pressure[i as usize]));
-            // `auto` weighs the two solvers every AUTO_RECHECK_STEPS steps (the flow changes slowly)
-            // and keeps its choice in between, so a conjugate-gradient step never pays for the
-            // envelope's ordering.
-            let solver = match (params.pressure_solver, work.auto_choice) {
-                (PressureSolver::Auto, Some((choice, since)))
-                    if step < since + AUTO_RECHECK_STEPS =>
-                {
-                    choice
-                }
-                (PressureSolver::Auto, _) => PressureSolver::Auto,
-                (other, _) => other,
-            };
-            if matches!(solver, PressureSolver::Auto | PressureSolver::Envelope) {
-                work.key_x.clear();
-                work.key_x
-                    .extend(work.particle_of.iter().map(|&i| p.x[i as usize]));
-                work.key_y.clear();
-                work.key_y
-                    .extend(work.particle_of.iter().map(|&i| p.y[i as usize]));
-                let envelope_work = work
-                    .envelope
-                    .analyse(&work.system, &work.key_x, &work.key_y);
-                let envelope_cost = linear::envelope_cost(envelope_work, m);
-                let cg_cost =
-                    linear::conjugate_gradient_cost(params.pressure_preconditioner, &work.system);
-                let chosen = if solver == PressureSolver::Envelope || envelope_cost < cg_cost {
-                    PressureSolver::Envelope
-                } else {
-                    PressureSolver::ConjugateGradient
-                };
-                if solver == PressureSolver::Auto {
-                    work.auto_choice = Some((chosen, step));
-                }
-                chosen
-            } else {
-                solver
-            }
-        });
         let outcome = match solver {
             PressureSolver::Envelope => work.envelope.factor(&work.system).map(|()| {
                 // Only the substitutions (a tenth of the work or less) keep the other threads
