@@ -44,10 +44,20 @@ pub fn serial<R>(work: impl FnOnce() -> R) -> R {
                 }
             });
         }
-        let result = work();
-        done.store(true, Ordering::Release);
-        result
+        // Set when `work` returns or unwinds: a panic in it must not leave the spinners spinning
+        // (the scope waits for them before it passes the panic on).
+        let _stop = StopOnDrop(&done);
+        work()
     })
+}
+
+/// Sets its flag when dropped.
+struct StopOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for StopOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Release);
+    }
 }
 
 #[cfg(test)]
@@ -76,5 +86,23 @@ mod tests {
             });
             assert_eq!(total, 200 * 2 * 500_500 + 199 * 100, "{threads} threads");
         }
+    }
+
+    #[test]
+    fn a_panic_in_the_serial_work_reaches_the_caller_and_stops_the_spinners() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .expect("pool");
+        let outcome = pool.install(|| {
+            std::panic::catch_unwind(|| serial(|| -> u32 { panic!("serial work failed") }))
+        });
+        assert!(outcome.is_err());
+        // The pool's other thread is free again.
+        let sum: u64 = pool.install(|| {
+            use rayon::prelude::*;
+            (0..1000u64).into_par_iter().sum()
+        });
+        assert_eq!(sum, 499_500);
     }
 }
