@@ -9,7 +9,10 @@
 //! [`COARSEST_UNKNOWNS`], which an envelope Cholesky factor (in the level's own order, which follows
 //! the finest level's) solves exactly. Stopping at 300 rather than at 40 with a dense factor (levels
 //! 4030, 1016, 260 against 4030, 1016, 260, 72, 24 on the dam-break matrix) takes the same 15
-//! iterations from zero, and a cycle costs 114 instead of 129 µs (one thread; setup +25 µs).
+//! iterations from zero, and a cycle costs 114 instead of 129 µs (one thread; setup +25 µs). Stopping
+//! at 100 with the envelope factor (levels 4030, 1016, 260, 72; a factor of 764 entries instead of
+//! 5128) also takes 15 iterations, but a cycle costs 125 against 116 µs, and the two-thread solve
+//! 1.98 against 1.81 ms, although the coarsest solves run on one member.
 //!
 //! One application is a W(1,1)-cycle: one damped-Jacobi step from zero, restriction of the residual,
 //! two coarse corrections (the second from the first one's residual; a V-cycle took 22 iterations
