@@ -193,10 +193,12 @@ pub fn run(args: RunArgs) -> Result<()> {
         }
     );
     println!(
-        "  run: {} steps, Δt {:.2e}–{:.2e} s, wall {:.2} s, {:.0} particle-steps/s on {} thread(s)",
+        "  run: {} steps, Δt {:.2e}–{:.2e} s (largest Courant number {:.2}), wall {:.2} s, \
+         {:.0} particle-steps/s on {} thread(s)",
         r.run.steps,
         r.run.dt_min,
         r.run.dt_max,
+        r.run.max_courant,
         r.run.wall_seconds,
         r.run.particle_steps_per_second,
         r.run.threads

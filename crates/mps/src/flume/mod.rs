@@ -398,6 +398,7 @@ impl FlumeRun {
                 steps: stats.steps,
                 dt_min: if stats.steps > 0 { stats.dt_min } else { 0.0 },
                 dt_max: stats.dt_max,
+                max_courant: stats.max_courant,
                 wall_seconds: self.wall_seconds,
                 particle_steps_per_second: total as f64 * stats.steps as f64
                     / self.wall_seconds.max(1e-9),

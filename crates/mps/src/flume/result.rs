@@ -134,6 +134,11 @@ pub struct RunReport {
     pub dt_min: f64,
     /// Largest Δt (s).
     pub dt_max: f64,
+    /// Largest Courant number |u| Δt / l0 of any fluid particle after any step
+    /// ([`crate::RunStats::max_courant`]; the Courant-limited Δt aims at `courant` from the
+    /// velocities before each step). 0 in results stored before it was reported.
+    #[serde(default)]
+    pub max_courant: f64,
     /// Wall time of the simulation (s).
     pub wall_seconds: f64,
     /// Particles × steps / wall seconds.
