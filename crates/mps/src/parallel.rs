@@ -19,10 +19,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 /// Spins between two yields of a waiting thread's core.
 const SPINS_BEFORE_YIELD: u32 = 1 << 12;
 
-/// Runs `work` (which must not itself use rayon) on this thread while the pool's other threads
-/// spin, and returns its result. The spinning jobs run nothing else and stop as soon as `work`
-/// returns, so they cannot hold up anything: any thread that has not started one by then starts
-/// and ends it at once.
+/// Runs `work` on this thread while the pool's other threads spin, and returns its result (or
+/// passes its panic on). `work` should not use rayon itself: its loops would run on this thread
+/// alone. The spinning jobs run nothing else and stop as soon as `work` returns, so they hold up
+/// nothing for longer than `work` takes: a thread that has not started one by then starts and ends
+/// it at once. Outside a rayon pool, or on a pool of one thread, this is just `work()`.
 pub fn serial<R>(work: impl FnOnce() -> R) -> R {
     let helpers = rayon::current_num_threads().saturating_sub(1);
     if helpers == 0 || rayon::current_thread_index().is_none() {
