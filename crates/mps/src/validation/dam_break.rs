@@ -213,7 +213,9 @@ impl DamBreakCase {
         let mut next_sample = self.sample_interval;
         sim.run_until(self.end_time, |sim| {
             if sim.time() >= next_sample - 1e-12 {
-                front.push(sample(sim.time(), front_of(sim.particles())));
+                // A serial search between two steps' parallel loops.
+                let x = crate::parallel::serial(|| front_of(sim.particles()));
+                front.push(sample(sim.time(), x));
                 next_sample += self.sample_interval;
             }
             progress(sim.time());
