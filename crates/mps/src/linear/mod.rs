@@ -170,26 +170,26 @@ pub struct CgWorkspace {
 }
 
 impl CgWorkspace {
-    /// Builds the preconditioner's diagonal for `system`.
+    /// Builds the preconditioner for `system` on this thread (the conjugate gradient builds the
+    /// multigrid on its team instead, [`multigrid_setup_on_team`]).
     fn prepare(
         &mut self,
         system: &SparseSystem,
         preconditioner: Preconditioner,
     ) -> Result<(), String> {
-        if preconditioner == Preconditioner::Multigrid {
-            return self.multigrid.setup(system);
-        }
-        // Every entry is written below.
-        self.inverse_diagonal.resize(system.len(), 0.0);
+        // Every entry of the diagonal is written below.
+        let n = system.len();
         match preconditioner {
-            Preconditioner::Multigrid => {}
+            Preconditioner::Multigrid => return self.multigrid.setup(system),
             Preconditioner::Jacobi => {
+                self.inverse_diagonal.resize(n, 0.0);
                 self.inverse_diagonal
                     .par_iter_mut()
                     .zip(&system.diagonal)
                     .for_each(|(m, d)| *m = 1.0 / d);
             }
             Preconditioner::BlockIncompleteCholesky => {
+                self.inverse_diagonal.resize(n, 0.0);
                 self.inverse_diagonal
                     .par_chunks_mut(BLOCK)
                     .enumerate()

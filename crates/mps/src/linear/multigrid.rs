@@ -115,6 +115,26 @@ struct Level {
     matrix: SparseSystem,
 }
 
+impl Level {
+    /// Pairs the unknowns of `finer` (one pass of [`pair`]) into this level's aggregates and groups
+    /// their members; returns the number of pairs.
+    fn pair(&mut self, finer: &SparseSystem) -> usize {
+        let count = pair(finer, &mut self.aggregate);
+        self.group(count);
+        count
+    }
+
+    /// Groups the finer unknowns by `aggregate` (`count` aggregates).
+    fn group(&mut self, count: usize) {
+        group_members(
+            &self.aggregate,
+            count,
+            &mut self.member_start,
+            &mut self.members,
+        );
+    }
+}
+
 /// The vectors of one level during a cycle (on level 0 the right-hand side and the correction are the
 /// caller's; these two serve [`MultigridWorkspace::apply`]).
 #[derive(Debug, Clone, Default)]
@@ -216,15 +236,7 @@ impl MultigridWorkspace {
             Product::Half => {
                 gather(&self.parts[..self.members], &mut self.half.matrix);
                 // The second pass pairs the pairs.
-                let level = &mut self.levels[self.depth];
-                let quads = pair(&self.half.matrix, &mut level.aggregate);
-                group_members(
-                    &level.aggregate,
-                    quads,
-                    &mut level.member_start,
-                    &mut level.members,
-                );
-                self.count = quads;
+                self.count = self.levels[self.depth].pair(&self.half.matrix);
                 self.product = Product::Level;
                 return Ok(true);
             }
@@ -236,12 +248,7 @@ impl MultigridWorkspace {
                     *a = level.aggregate[*a as usize];
                 }
                 std::mem::swap(&mut level.aggregate, &mut half.aggregate);
-                group_members(
-                    &level.aggregate,
-                    self.count,
-                    &mut level.member_start,
-                    &mut level.members,
-                );
+                level.group(self.count);
                 self.depth += 1;
                 self.product = Product::None;
                 if self.count as f64 > MIN_COARSENING * self.finer_unknowns as f64 {
@@ -258,15 +265,7 @@ impl MultigridWorkspace {
             return self.finish(system).map(|()| false);
         }
         self.finer_unknowns = finer.len();
-        let half = &mut self.half;
-        let pairs = pair(finer, &mut half.aggregate);
-        group_members(
-            &half.aggregate,
-            pairs,
-            &mut half.member_start,
-            &mut half.members,
-        );
-        self.count = pairs;
+        self.count = self.half.pair(finer);
         self.product = Product::Half;
         Ok(true)
     }
@@ -380,11 +379,7 @@ impl MultigridWorkspace {
                     x.set(i, b.get(i) * inverse[i]);
                 }
             } else if m.index() == 0 {
-                let mut scratch = self
-                    .coarsest_scratch
-                    .0
-                    .lock()
-                    .unwrap_or_else(|e| e.into_inner());
+                let mut scratch = self.coarsest_scratch.lock();
                 self.coarsest
                     .solve_with(|i| b.get(i), |i, value| x.set(i, value), &mut scratch);
             }
