@@ -595,6 +595,43 @@ fn dam_break(args: DamBreakArgs) -> Result<()> {
     Ok(())
 }
 
+/// `copies` one-thread dam breaks at once (how a sweep's local slots use the cores), against the
+/// one run on as many threads (`shared`) and the one-thread run.
+fn print_independent(
+    independent: &overtop_mps::bench::IndependentReport,
+    shared: &overtop_mps::bench::BenchReport,
+    single_thread_rate: Option<f64>,
+) {
+    let each: Vec<String> = independent
+        .runs
+        .iter()
+        .map(|r| format!("{:.0}", r.particle_steps_per_second))
+        .collect();
+    println!(
+        "dam break, {} independent 1-thread runs at once: {:.0} particle-steps/s in all ({} each)",
+        independent.copies,
+        independent.particle_steps_per_second,
+        each.join(", ")
+    );
+    let all = independent.particle_steps_per_second;
+    let one_run = shared.particle_steps_per_second;
+    if let Some(one) = single_thread_rate {
+        println!(
+            "  {:.2}× the 1-thread run, where one run on {} threads gave {:.2}× ({:.0} % of the independent runs)",
+            all / one,
+            shared.threads,
+            one_run / one,
+            100.0 * one_run / all
+        );
+    } else {
+        println!(
+            "  one run on {} threads gave {:.0} % of that",
+            shared.threads,
+            100.0 * one_run / all
+        );
+    }
+}
+
 fn bench(args: BenchArgs) -> Result<()> {
     let cores = std::thread::available_parallelism()
         .map(|n| n.get())
@@ -643,6 +680,8 @@ fn bench(args: BenchArgs) -> Result<()> {
             runs.push(("flume case 8", threads));
         }
     }
+    // One-thread dam-break rate, for the ceiling of the many-thread runs.
+    let mut single_thread_rate = None;
     for (name, threads) in runs {
         let (report, dt) = if name == "dam break" {
             (
@@ -690,7 +729,20 @@ fn bench(args: BenchArgs) -> Result<()> {
                 report.max_courant, report.max_courant_time,
             );
         }
+        if name == "dam break" && threads == 1 {
+            single_thread_rate = Some(report.particle_steps_per_second);
+        }
+        let many_threads = name == "dam break" && threads > 1;
         reports.push(serde_json::json!({"case": name, "report": report}));
+        if many_threads {
+            let independent = overtop_mps::bench::run_independent(&case, &params, threads)?;
+            if !args.json {
+                print_independent(&independent, &report, single_thread_rate);
+            }
+            reports.push(
+                serde_json::json!({"case": "dam break, independent runs", "report": independent}),
+            );
+        }
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&reports)?);

@@ -111,9 +111,10 @@ fn measure(time: f64) {
     let mut mg = MultigridWorkspace::default();
     let setup = fastest(50, || mg.setup(&system).expect("setup"));
     println!(
-        "multigrid setup {:.1} µs, levels {:?}, coarsest factor {} entries",
+        "multigrid setup {:.1} µs, levels {:?} with {:?} off-diagonal entries, coarsest factor {} entries",
         1e6 * setup,
         mg.level_sizes(&system),
+        mg.level_entries(&system),
         mg.coarsest_factor_entries()
     );
     let cycle = fastest(200, || mg.apply(&system, &x, &mut y));

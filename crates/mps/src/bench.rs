@@ -106,6 +106,48 @@ pub fn run(case: &BenchCase, params: &SolverParams, threads: usize) -> Result<Be
     })
 }
 
+/// What `copies` single-thread runs of the benchmark measured when they ran at the same time, each on
+/// its own core (as a sweep's local slots run their jobs): the most that `copies` threads of this
+/// machine deliver on this case when nothing is shared, and so the ceiling for one run on that many
+/// threads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IndependentReport {
+    /// Runs at the same time.
+    pub copies: usize,
+    /// Wall time from the start of all the runs to the end of the last, set-up included (s).
+    pub wall_seconds: f64,
+    /// The sum of the runs' particle-steps per second (each timed over its own stepping loop, as
+    /// [`BenchReport::particle_steps_per_second`]; the runs take the same steps, so they end
+    /// within a few per cent of each other).
+    pub particle_steps_per_second: f64,
+    /// Each run's own report.
+    pub runs: Vec<BenchReport>,
+}
+
+/// Runs `copies` single-thread benchmarks at the same time, each on its own thread and rayon pool.
+pub fn run_independent(
+    case: &BenchCase,
+    params: &SolverParams,
+    copies: usize,
+) -> Result<IndependentReport> {
+    let started = std::time::Instant::now();
+    let runs = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..copies.max(1))
+            .map(|_| scope.spawn(|| run(case, params, 1)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            .collect::<Result<Vec<_>>>()
+    })?;
+    Ok(IndependentReport {
+        copies: runs.len(),
+        wall_seconds: started.elapsed().as_secs_f64(),
+        particle_steps_per_second: runs.iter().map(|r| r.particle_steps_per_second).sum(),
+        runs,
+    })
+}
+
 /// A fresh rayon pool of `threads` threads.
 fn pool(threads: usize) -> Result<rayon::ThreadPool> {
     rayon::ThreadPoolBuilder::new()

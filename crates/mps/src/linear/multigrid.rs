@@ -209,6 +209,17 @@ impl MultigridWorkspace {
             .collect()
     }
 
+    /// Off-diagonal entries on each level, finest first.
+    pub fn level_entries(&self, system: &SparseSystem) -> Vec<usize> {
+        std::iter::once(system.values.len())
+            .chain(
+                self.levels[..self.depth]
+                    .iter()
+                    .map(|l| l.matrix.values.len()),
+            )
+            .collect()
+    }
+
     /// Builds the hierarchy for `system`. Errors when the coarsest matrix is not positive definite.
     pub fn setup(&mut self, system: &SparseSystem) -> Result<(), String> {
         self.begin(1);
