@@ -22,6 +22,8 @@ pub struct NeighbourList {
     grid: CellGrid,
     /// Each task's neighbour counts and lists, kept so that their buffers are reused.
     blocks: Vec<(Vec<u32>, Vec<u32>)>,
+    /// Neighbours listed before each task's, and in all.
+    block_start: Vec<u32>,
 }
 
 impl NeighbourList {
@@ -46,7 +48,7 @@ impl NeighbourList {
     pub fn rebuild(&mut self, x: &[f64], y: &[f64], active: &[bool], radius: f64) {
         debug_assert!(radius > 0.0);
         self.radius = radius;
-        crate::parallel::serial(|| self.grid.rebuild(x, y, active, radius));
+        self.grid.rebuild(x, y, active, radius);
         let grid = &self.grid;
         let r2 = radius * radius;
         let n = x.len();
@@ -89,20 +91,36 @@ impl NeighbourList {
                 found.truncate(kept);
                 *block = (counts, found);
             });
-        crate::parallel::serial(|| {
-            self.offsets.clear();
-            self.offsets.reserve(n + 1);
-            self.offsets.push(0);
-            self.indices.clear();
-            let mut total = 0u32;
-            for (counts, found) in &self.blocks[..tasks] {
-                for &c in counts {
-                    total += c;
-                    self.offsets.push(total);
+        // Join the tasks' lists: each task's first offset is the number of neighbours before it.
+        let blocks = &self.blocks[..tasks];
+        self.block_start.clear();
+        self.block_start.push(0);
+        for (_, found) in blocks {
+            let start = self.block_start.last().copied().unwrap_or(0);
+            self.block_start.push(start + found.len() as u32);
+        }
+        let starts = &self.block_start;
+        self.offsets.resize(n + 1, 0);
+        self.offsets[0] = 0;
+        crate::parallel::fill_pieces(
+            &mut self.offsets[1..],
+            blocks,
+            &|(counts, _)| counts.len(),
+            &|k, (counts, _), piece| {
+                let mut total = starts[k];
+                for (offset, &count) in piece.iter_mut().zip(counts) {
+                    total += count;
+                    *offset = total;
                 }
-                self.indices.extend_from_slice(found);
-            }
-        });
+            },
+        );
+        self.indices.resize(starts[tasks] as usize, 0);
+        crate::parallel::fill_pieces(
+            &mut self.indices,
+            blocks,
+            &|(_, found)| found.len(),
+            &|_, (_, found), piece| piece.copy_from_slice(found),
+        );
     }
 }
 
@@ -124,54 +142,88 @@ struct CellGrid {
 }
 
 impl CellGrid {
+    /// The loops over particles run in parallel; the counting sort's histogram, prefix sums and
+    /// scatter run on one thread (in [`crate::parallel::serial`]). Every step is exact, so the grid
+    /// is the same for any number of threads.
     fn rebuild(&mut self, x: &[f64], y: &[f64], active: &[bool], cell: f64) {
-        let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-        for i in 0..x.len() {
-            if active[i] {
-                x0 = x0.min(x[i]);
-                x1 = x1.max(x[i]);
-                y0 = y0.min(y[i]);
-                y1 = y1.max(y[i]);
-            }
-        }
-        if x0 > x1 {
-            (x0, y0, x1, y1) = (0.0, 0.0, 0.0, 0.0);
-        }
+        let n = x.len();
+        // Bounding box of the active particles (a minimum or maximum is exact in any order).
+        let none = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
+        let [x0, y0, x1, y1] = (0..n)
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .filter(|&i| active[i])
+            .fold(
+                || none,
+                |[x0, y0, x1, y1], i| [x0.min(x[i]), y0.min(y[i]), x1.max(x[i]), y1.max(y[i])],
+            )
+            .reduce(
+                || none,
+                |a, b| {
+                    [
+                        a[0].min(b[0]),
+                        a[1].min(b[1]),
+                        a[2].max(b[2]),
+                        a[3].max(b[3]),
+                    ]
+                },
+            );
+        let [x0, y0, x1, y1] = if x0 > x1 { [0.0; 4] } else { [x0, y0, x1, y1] };
         self.origin = [x0, y0];
         self.inverse_cell = 1.0 / cell;
         self.columns = ((x1 - x0) * self.inverse_cell) as usize + 1;
         self.rows = ((y1 - y0) * self.inverse_cell) as usize + 1;
         let cells = self.columns * self.rows;
-        self.cell_start.clear();
-        self.cell_start.resize(cells + 1, 0);
-        self.cell_of.clear();
-        self.cell_of.resize(x.len(), u32::MAX);
-        for i in 0..x.len() {
-            if active[i] {
-                let c = self.cell_index(x[i], y[i]);
-                self.cell_of[i] = c as u32;
-                self.cell_start[c + 1] += 1;
+        let mut cell_of = std::mem::take(&mut self.cell_of);
+        cell_of.clear();
+        cell_of.resize(n, u32::MAX);
+        cell_of
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, out)| {
+                let start = c * CHUNK;
+                for (k, cell) in out.iter_mut().enumerate() {
+                    let i = start + k;
+                    if active[i] {
+                        *cell = self.cell_index(x[i], y[i]) as u32;
+                    }
+                }
+            });
+        self.cell_of = cell_of;
+        crate::parallel::serial(|| {
+            self.cell_start.clear();
+            self.cell_start.resize(cells + 1, 0);
+            for &c in &self.cell_of {
+                if c != u32::MAX {
+                    self.cell_start[c as usize + 1] += 1;
+                }
             }
-        }
-        for c in 0..cells {
-            self.cell_start[c + 1] += self.cell_start[c];
-        }
-        let mut next: Vec<u32> = self.cell_start[..cells].to_vec();
-        self.sorted.clear();
-        self.sorted.resize(self.cell_start[cells] as usize, 0);
-        for (i, &c) in self.cell_of.iter().enumerate() {
-            if c != u32::MAX {
-                let slot = &mut next[c as usize];
-                self.sorted[*slot as usize] = i as u32;
-                *slot += 1;
+            for c in 0..cells {
+                self.cell_start[c + 1] += self.cell_start[c];
             }
+            let mut next: Vec<u32> = self.cell_start[..cells].to_vec();
+            self.sorted.clear();
+            self.sorted.resize(self.cell_start[cells] as usize, 0);
+            for (i, &c) in self.cell_of.iter().enumerate() {
+                if c != u32::MAX {
+                    let slot = &mut next[c as usize];
+                    self.sorted[*slot as usize] = i as u32;
+                    *slot += 1;
+                }
+            }
+        });
+        let sorted = &self.sorted;
+        for (out, coordinate) in [(&mut self.sorted_x, x), (&mut self.sorted_y, y)] {
+            out.clear();
+            out.resize(sorted.len(), 0.0);
+            out.par_chunks_mut(CHUNK)
+                .zip(sorted.par_chunks(CHUNK))
+                .for_each(|(out, indices)| {
+                    for (o, &i) in out.iter_mut().zip(indices) {
+                        *o = coordinate[i as usize];
+                    }
+                });
         }
-        self.sorted_x.clear();
-        self.sorted_x
-            .extend(self.sorted.iter().map(|&i| x[i as usize]));
-        self.sorted_y.clear();
-        self.sorted_y
-            .extend(self.sorted.iter().map(|&i| y[i as usize]));
     }
 
     #[inline(always)]

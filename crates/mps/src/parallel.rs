@@ -52,6 +52,43 @@ pub fn serial<R>(work: impl FnOnce() -> R) -> R {
     })
 }
 
+/// Fills `dest` from `blocks` in parallel: `dest` is cut into consecutive pieces, `length(b)`
+/// entries for block `b` (the lengths must add up to `dest.len()`), and `fill(k, &blocks[k], piece)`
+/// writes piece k. This is how the per-task pieces of a step (neighbour lists, matrix rows) are
+/// joined into one array without a serial copy; the result does not depend on the thread count.
+pub fn fill_pieces<T: Send, B: Sync>(
+    dest: &mut [T],
+    blocks: &[B],
+    length: &(impl Fn(&B) -> usize + Sync),
+    fill: &(impl Fn(usize, &B, &mut [T]) + Sync),
+) {
+    fill_from(0, dest, blocks, length, fill);
+}
+
+/// [`fill_pieces`] for `blocks`, which start at block `first`.
+fn fill_from<T: Send, B: Sync>(
+    first: usize,
+    dest: &mut [T],
+    blocks: &[B],
+    length: &(impl Fn(&B) -> usize + Sync),
+    fill: &(impl Fn(usize, &B, &mut [T]) + Sync),
+) {
+    match blocks {
+        [] => debug_assert!(dest.is_empty()),
+        [block] => fill(first, block, dest),
+        _ => {
+            let middle = blocks.len() / 2;
+            let left: usize = blocks[..middle].iter().map(length).sum();
+            let (dest_left, dest_right) = dest.split_at_mut(left);
+            let (left_blocks, right_blocks) = blocks.split_at(middle);
+            rayon::join(
+                || fill_from(first, dest_left, left_blocks, length, fill),
+                || fill_from(first + middle, dest_right, right_blocks, length, fill),
+            );
+        }
+    }
+}
+
 /// Sets its flag when dropped.
 struct StopOnDrop<'a>(&'a AtomicBool);
 
@@ -87,6 +124,44 @@ mod tests {
             });
             assert_eq!(total, 200 * 2 * 500_500 + 199 * 100, "{threads} threads");
         }
+    }
+
+    #[test]
+    fn pieces_fill_their_own_part_of_the_array_on_any_pool() {
+        let blocks: Vec<Vec<u32>> = (0..37u32)
+            .map(|k| (0..k % 5).map(|i| 100 * k + i).collect())
+            .collect();
+        let expected: Vec<u32> = blocks.concat();
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            let mut joined = vec![u32::MAX; expected.len()];
+            let mut owner = vec![usize::MAX; expected.len()];
+            pool.install(|| {
+                fill_pieces(&mut joined, &blocks, &|b| b.len(), &|_, b, piece| {
+                    piece.copy_from_slice(b)
+                });
+                fill_pieces(&mut owner, &blocks, &|b| b.len(), &|k, _, piece| {
+                    piece.fill(k)
+                });
+            });
+            assert_eq!(joined, expected, "{threads} threads");
+            let owners: Vec<usize> = blocks
+                .iter()
+                .enumerate()
+                .flat_map(|(k, b)| std::iter::repeat_n(k, b.len()))
+                .collect();
+            assert_eq!(owner, owners, "{threads} threads");
+        }
+        let mut nothing: [u32; 0] = [];
+        fill_pieces(
+            &mut nothing,
+            &Vec::<Vec<u32>>::new(),
+            &|b| b.len(),
+            &|_, _, _| {},
+        );
     }
 
     #[test]

@@ -115,6 +115,8 @@ struct Workspace {
     /// [`regularise_floating_clusters`]).
     grounded: Vec<bool>,
     flood: Vec<u32>,
+    /// Entries of the pressure system before each assembly task's rows.
+    entry_start: Vec<u32>,
     /// w(r_ij) for the number-density radius of each entry of the neighbour list, at the positions
     /// of the pressure stages (number density, PPE, correction), which reuse them.
     pair_weight: Vec<f64>,
@@ -618,23 +620,14 @@ impl Simulation {
                 }
                 *shared = block;
             });
-        parallel::serial(|| {
-            let system = &mut work.system;
-            system.clear();
-            let grounded = &mut work.grounded;
-            grounded.clear();
-            for block in &work.row_blocks[..tasks] {
-                grounded.extend_from_slice(&block.grounded);
-                system.append_rows(
-                    &block.counts,
-                    &block.columns,
-                    &block.values,
-                    &block.diagonal,
-                );
-                system.rhs.extend_from_slice(&block.rhs);
-            }
-            regularise_floating_clusters(system, grounded, &mut work.flood);
-        });
+        join_row_blocks(
+            &work.row_blocks[..tasks],
+            &mut work.entry_start,
+            &mut work.system,
+            &mut work.grounded,
+        );
+        let (system, grounded, flood) = (&mut work.system, &mut work.grounded, &mut work.flood);
+        parallel::serial(|| regularise_floating_clusters(system, grounded, flood));
     }
 
     /// Gathers the warm start and picks this step's solver (serial).
@@ -811,6 +804,63 @@ impl Simulation {
             }),
         }
     }
+}
+
+/// Joins the assembly tasks' rows into `system` and `grounded` (in parallel: each task's rows and
+/// entries go to their own part of the arrays). `entry_start` receives the entries before each task.
+fn join_row_blocks(
+    blocks: &[RowBlock],
+    entry_start: &mut Vec<u32>,
+    system: &mut SparseSystem,
+    grounded: &mut Vec<bool>,
+) {
+    use parallel::fill_pieces;
+    entry_start.clear();
+    entry_start.push(0);
+    let mut rows = 0;
+    for block in blocks {
+        rows += block.counts.len();
+        let start = entry_start.last().copied().unwrap_or(0);
+        entry_start.push(start + block.columns.len() as u32);
+    }
+    let starts = &*entry_start;
+    let entries = starts.last().copied().unwrap_or(0) as usize;
+    let rows_of = |b: &RowBlock| b.counts.len();
+    let entries_of = |b: &RowBlock| b.columns.len();
+    system.row_offsets.resize(rows + 1, 0);
+    system.row_offsets[0] = 0;
+    fill_pieces(
+        &mut system.row_offsets[1..],
+        blocks,
+        &rows_of,
+        &|k, b, piece| {
+            let mut total = starts[k];
+            for (offset, &count) in piece.iter_mut().zip(&b.counts) {
+                total += count;
+                *offset = total;
+            }
+        },
+    );
+    system.columns.resize(entries, 0);
+    fill_pieces(&mut system.columns, blocks, &entries_of, &|_, b, piece| {
+        piece.copy_from_slice(&b.columns)
+    });
+    system.values.resize(entries, 0.0);
+    fill_pieces(&mut system.values, blocks, &entries_of, &|_, b, piece| {
+        piece.copy_from_slice(&b.values)
+    });
+    system.diagonal.resize(rows, 0.0);
+    fill_pieces(&mut system.diagonal, blocks, &rows_of, &|_, b, piece| {
+        piece.copy_from_slice(&b.diagonal)
+    });
+    system.rhs.resize(rows, 0.0);
+    fill_pieces(&mut system.rhs, blocks, &rows_of, &|_, b, piece| {
+        piece.copy_from_slice(&b.rhs)
+    });
+    grounded.resize(rows, false);
+    fill_pieces(grounded, blocks, &rows_of, &|_, b, piece| {
+        piece.copy_from_slice(&b.grounded)
+    });
 }
 
 /// Rows of a connected cluster of unknowns with no Dirichlet (free-surface) neighbour would make the
