@@ -75,8 +75,16 @@ impl NeighbourList {
                         // Room for every candidate, so that the filter can write each one and
                         // keep those within reach without a branch.
                         let candidates = grid.candidates(xi, yi);
-                        if found.len() < kept + candidates {
-                            found.resize((kept + candidates).max(2 * found.len()), 0);
+                        let needed = kept + candidates;
+                        if found.len() < needed {
+                            // The capacity kept from earlier steps, or twice it when that is short.
+                            let capacity = found.capacity();
+                            let wanted = if needed <= capacity {
+                                capacity
+                            } else {
+                                needed.max(2 * capacity)
+                            };
+                            found.resize(wanted, 0);
                         }
                         grid.for_each_candidate_row(xi, yi, |js, xs, ys| {
                             for ((&j, &xj), &yj) in js.iter().zip(xs).zip(ys) {
@@ -201,16 +209,19 @@ impl CellGrid {
             for c in 0..cells {
                 self.cell_start[c + 1] += self.cell_start[c];
             }
-            let mut next: Vec<u32> = self.cell_start[..cells].to_vec();
             self.sorted.clear();
             self.sorted.resize(self.cell_start[cells] as usize, 0);
+            // `cell_start[c]` serves as cell c's cursor, which ends where c + 1 starts; shifting
+            // the cursors up by one restores the starts.
             for (i, &c) in self.cell_of.iter().enumerate() {
                 if c != u32::MAX {
-                    let slot = &mut next[c as usize];
+                    let slot = &mut self.cell_start[c as usize];
                     self.sorted[*slot as usize] = i as u32;
                     *slot += 1;
                 }
             }
+            self.cell_start.copy_within(..cells, 1);
+            self.cell_start[0] = 0;
         });
         let sorted = &self.sorted;
         for (out, coordinate) in [(&mut self.sorted_x, x), (&mut self.sorted_y, y)] {

@@ -52,6 +52,31 @@ pub fn serial<R>(work: impl FnOnce() -> R) -> R {
     })
 }
 
+/// Runs `work(k, part)` for every block k of `blocks` (a range of block indices) in parallel. Each
+/// block's part is cut from `parts`: `split(parts, start, middle)` divides the parts of blocks
+/// `start..end` into those of `start..middle` and `middle..end`. So a task can fill its own
+/// pieces of several arrays at once, pieces of different lengths included, without a list of
+/// pieces to allocate. Which thread runs a block never changes what the block computes.
+pub fn for_each_block<P: Send>(
+    blocks: std::ops::Range<usize>,
+    parts: P,
+    split: &(impl Fn(P, usize, usize) -> (P, P) + Sync),
+    work: &(impl Fn(usize, P) + Sync),
+) {
+    match blocks.len() {
+        0 => {}
+        1 => work(blocks.start, parts),
+        len => {
+            let middle = blocks.start + len / 2;
+            let (left, right) = split(parts, blocks.start, middle);
+            rayon::join(
+                || for_each_block(blocks.start..middle, left, split, work),
+                || for_each_block(middle..blocks.end, right, split, work),
+            );
+        }
+    }
+}
+
 /// Fills `dest` from `blocks` in parallel: `dest` is cut into consecutive pieces, `length(b)`
 /// entries for block `b` (the lengths must add up to `dest.len()`), and `fill(k, &blocks[k], piece)`
 /// writes piece k. This is how the per-task pieces of a step (neighbour lists, matrix rows) are
@@ -62,31 +87,15 @@ pub fn fill_pieces<T: Send, B: Sync>(
     length: &(impl Fn(&B) -> usize + Sync),
     fill: &(impl Fn(usize, &B, &mut [T]) + Sync),
 ) {
-    fill_from(0, dest, blocks, length, fill);
-}
-
-/// [`fill_pieces`] for `blocks`, which start at block `first`.
-fn fill_from<T: Send, B: Sync>(
-    first: usize,
-    dest: &mut [T],
-    blocks: &[B],
-    length: &(impl Fn(&B) -> usize + Sync),
-    fill: &(impl Fn(usize, &B, &mut [T]) + Sync),
-) {
-    match blocks {
-        [] => debug_assert!(dest.is_empty()),
-        [block] => fill(first, block, dest),
-        _ => {
-            let middle = blocks.len() / 2;
-            let left: usize = blocks[..middle].iter().map(length).sum();
-            let (dest_left, dest_right) = dest.split_at_mut(left);
-            let (left_blocks, right_blocks) = blocks.split_at(middle);
-            rayon::join(
-                || fill_from(first, dest_left, left_blocks, length, fill),
-                || fill_from(first + middle, dest_right, right_blocks, length, fill),
-            );
-        }
-    }
+    debug_assert_eq!(blocks.iter().map(length).sum::<usize>(), dest.len());
+    for_each_block(
+        0..blocks.len(),
+        dest,
+        &|dest: &mut [T], start, middle| {
+            dest.split_at_mut(blocks[start..middle].iter().map(length).sum())
+        },
+        &|k, piece| fill(k, &blocks[k], piece),
+    );
 }
 
 /// Sets its flag when dropped.

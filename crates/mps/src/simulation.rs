@@ -88,7 +88,10 @@ pub struct Simulation {
     work: Workspace,
 }
 
-/// Per-step scratch arrays, kept to avoid allocation in the loop.
+/// Per-step scratch arrays, kept to avoid allocation in the loop. Measured with valgrind's dhat
+/// over 50 dam-break steps: on one thread a step allocates nothing once the buffers have grown
+/// (9 blocks in 50 steps, each a buffer growing with the unknowns); on two, about 7 small blocks
+/// per step, rayon's boxes for the jobs that the team and [`parallel::serial`] spawn.
 #[derive(Debug, Default)]
 struct Workspace {
     active: Vec<bool>,
@@ -120,6 +123,8 @@ struct Workspace {
     /// w(r_ij) for the number-density radius of each entry of the neighbour list, at the positions
     /// of the pressure stages (number density, PPE, correction), which reuse them.
     pair_weight: Vec<f64>,
+    /// Each moving group's displacement and velocity over the step.
+    moves: Vec<([f64; 2], [f64; 2])>,
 }
 
 /// The rows of the pressure system that one assembly task builds.
@@ -393,14 +398,13 @@ impl Simulation {
                 *uy = p.vy[i] + dt * (nu * ly - g);
             });
         let p = &mut self.particles;
-        let moves: Vec<([f64; 2], [f64; 2])> = self
-            .motions
-            .iter()
-            .map(|m| {
-                let (d0, d1) = (m.displacement(t0), m.displacement(t1));
-                ([d1[0] - d0[0], d1[1] - d0[1]], m.velocity(t1))
-            })
-            .collect();
+        let moves = &mut self.work.moves;
+        moves.clear();
+        moves.extend(self.motions.iter().map(|m| {
+            let (d0, d1) = (m.displacement(t0), m.displacement(t1));
+            ([d1[0] - d0[0], d1[1] - d0[1]], m.velocity(t1))
+        }));
+        let moves = &*moves;
         let (xs, ys, vxs, vys) = (&mut p.x, &mut p.y, &mut p.vx, &mut p.vy);
         xs.par_iter_mut()
             .zip(ys.par_iter_mut())
@@ -465,14 +469,21 @@ impl Simulation {
                 *uy = vy;
             });
         let p = &mut self.particles;
-        for i in 0..p.len() {
-            if p.kind[i] == ParticleKind::Fluid {
-                p.x[i] += dt * (new_vx[i] - p.vx[i]);
-                p.y[i] += dt * (new_vy[i] - p.vy[i]);
-                p.vx[i] = new_vx[i];
-                p.vy[i] = new_vy[i];
-            }
-        }
+        let (xs, ys, vxs, vys) = (&mut p.x, &mut p.y, &mut p.vx, &mut p.vy);
+        let kind = &p.kind;
+        xs.par_iter_mut()
+            .zip(ys.par_iter_mut())
+            .zip(vxs.par_iter_mut().zip(vys.par_iter_mut()))
+            .enumerate()
+            .with_min_len(MIN_TASK)
+            .for_each(|(i, ((x, y), (vx, vy)))| {
+                if kind[i] == ParticleKind::Fluid {
+                    *x += dt * (new_vx[i] - *vx);
+                    *y += dt * (new_vy[i] - *vy);
+                    *vx = new_vx[i];
+                    *vy = new_vy[i];
+                }
+            });
     }
 
     /// n* at the predicted positions and the free-surface flags (n* < β n0, and optionally too few
@@ -492,25 +503,28 @@ impl Simulation {
         // Every entry is written below (inactive particles have empty lists): no zeroing.
         let weights = &mut self.work.pair_weight;
         weights.resize(list.indices.len(), 0.0);
-        // The weights of each task's particles are one contiguous piece of the list.
-        let mut pieces = Vec::with_capacity(n.div_ceil(MIN_TASK));
-        let mut rest = weights.as_mut_slice();
-        for start in (0..n).step_by(MIN_TASK) {
-            let end = (start + MIN_TASK).min(n);
-            let len = (list.offsets[end] - list.offsets[start]) as usize;
-            let (piece, tail) = std::mem::take(&mut rest).split_at_mut(len);
-            pieces.push(piece);
-            rest = tail;
-        }
+        // Task k takes particles k·MIN_TASK.. and their densities, flags and weights, which are
+        // one contiguous piece of the list.
         let (x, y, kind) = (&p.x, &p.y, &p.kind);
-        p.number_density
-            .par_chunks_mut(MIN_TASK)
-            .zip(surface.par_chunks_mut(MIN_TASK))
-            .zip(pieces)
-            .enumerate()
-            .for_each(|(task, ((densities, flags), piece))| {
-                let first = task * MIN_TASK;
-                let base = list.offsets[first] as usize;
+        let particle = |task: usize| (task * MIN_TASK).min(n);
+        let entry = |task: usize| list.offsets[particle(task)] as usize;
+        type Parts<'a> = (&'a mut [f64], &'a mut [bool], &'a mut [f64]);
+        parallel::for_each_block(
+            0..n.div_ceil(MIN_TASK),
+            (
+                &mut p.number_density[..],
+                &mut surface[..],
+                &mut weights[..],
+            ),
+            &|(densities, flags, weights): Parts<'_>, start, middle| {
+                let (d0, d1) = densities.split_at_mut(particle(middle) - particle(start));
+                let (f0, f1) = flags.split_at_mut(particle(middle) - particle(start));
+                let (w0, w1) = weights.split_at_mut(entry(middle) - entry(start));
+                ((d0, f0, w0), (d1, f1, w1))
+            },
+            &|task, (densities, flags, piece): Parts<'_>| {
+                let first = particle(task);
+                let base = entry(task);
                 for (i, (n, s)) in (first..).zip(densities.iter_mut().zip(flags)) {
                     let own = list.offsets[i] as usize - base..list.offsets[i + 1] as usize - base;
                     let (sum, count) = if kind[i].is_active() {
@@ -523,7 +537,8 @@ impl Simulation {
                     *s = kind[i].has_pressure()
                         && (sum < beta_n0 || min_neighbours.is_some_and(|m| (count as f64) < m));
                 }
-            });
+            },
+        );
     }
 
     /// Builds −(1/ρ)⟨∇²p⟩ + (α/Δt²) p = S over the fluid and wall particles that are not on the free

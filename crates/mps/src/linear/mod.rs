@@ -120,12 +120,16 @@ impl SparseSystem {
 
 /// Deterministic dot product: fixed chunks, partial sums added in chunk order.
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let partial: Vec<f64> = a
-        .par_chunks(CHUNK)
+    dot_with(a, b, &mut Vec::new())
+}
+
+/// [`dot`] with `partials` (reused) for the per-chunk sums.
+fn dot_with(a: &[f64], b: &[f64], partials: &mut Vec<f64>) -> f64 {
+    a.par_chunks(CHUNK)
         .zip(b.par_chunks(CHUNK))
         .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>())
-        .collect();
-    partial.iter().sum()
+        .collect_into_vec(partials);
+    partials.iter().sum()
 }
 
 /// Preconditioner of the conjugate gradient.
@@ -162,6 +166,8 @@ pub struct CgWorkspace {
     partial_pq: SharedVector,
     partial_rr: SharedVector,
     partial_rz: SharedVector,
+    /// Per-chunk partial sums of bᵀb.
+    partial_bb: Vec<f64>,
     /// 1/d_i of the preconditioner (Jacobi: 1/a_ii).
     inverse_diagonal: Vec<f64>,
     multigrid: MultigridWorkspace,
@@ -314,7 +320,7 @@ pub fn conjugate_gradient(
 ) -> Result<SolveStats, String> {
     let n = system.len();
     let b = &system.rhs;
-    let norm_b = dot(b, b).sqrt();
+    let norm_b = dot_with(b, b, &mut work.partial_bb).sqrt();
     if n == 0 || norm_b == 0.0 {
         x.fill(0.0);
         return Ok(SolveStats {

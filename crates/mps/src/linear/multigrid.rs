@@ -497,11 +497,14 @@ fn group_members(aggregate: &[u32], count: usize, start: &mut Vec<u32>, members:
     }
     members.clear();
     members.resize(aggregate.len(), 0);
-    let mut next: Vec<u32> = start[..count].to_vec();
+    // `start[a]` serves as aggregate a's cursor, which ends where a + 1 starts; shifting the
+    // cursors up by one restores the starts.
     for (i, &a) in aggregate.iter().enumerate() {
-        members[next[a as usize] as usize] = i as u32;
-        next[a as usize] += 1;
+        members[start[a as usize] as usize] = i as u32;
+        start[a as usize] += 1;
     }
+    start.copy_within(..count, 1);
+    start[0] = 0;
 }
 
 /// Rows `rows` of A_c = Pᵀ A P for the piecewise-constant P of `level.aggregate` (`count` coarse
