@@ -1,5 +1,6 @@
 //! The semi-implicit MPS time step (Koshizuka & Oka 1996; DESIGN §2.3).
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -114,10 +115,8 @@ struct Workspace {
     clipped: Vec<f64>,
     /// Each assembly task's rows, kept so that their buffers are reused from step to step.
     row_blocks: Vec<RowBlock>,
-    /// Rows with a free-surface neighbour, and the flood's stack (see
-    /// [`regularise_floating_clusters`]).
-    grounded: Vec<bool>,
-    flood: Vec<u32>,
+    /// Rows connected to a free-surface particle (see [`regularise_floating_clusters`]).
+    reached: Vec<AtomicBool>,
     /// Entries of the pressure system before each assembly task's rows.
     entry_start: Vec<u32>,
     /// w(r_ij) for the number-density radius of each entry of the neighbour list, at the positions
@@ -138,6 +137,8 @@ struct RowBlock {
     rhs: Vec<f64>,
     /// The row has a free-surface neighbour.
     grounded: Vec<bool>,
+    /// The floating-cluster flood's stack for this block's rows.
+    stack: Vec<u32>,
 }
 
 impl RowBlock {
@@ -587,6 +588,7 @@ impl Simulation {
                     diagonal,
                     rhs,
                     grounded,
+                    ..
                 } = &mut block;
                 for &i in chunk {
                     let mut touches_surface = false;
@@ -639,10 +641,12 @@ impl Simulation {
             &work.row_blocks[..tasks],
             &mut work.entry_start,
             &mut work.system,
-            &mut work.grounded,
         );
-        let (system, grounded, flood) = (&mut work.system, &mut work.grounded, &mut work.flood);
-        parallel::serial(|| regularise_floating_clusters(system, grounded, flood));
+        regularise_floating_clusters(
+            &mut work.system,
+            &mut work.row_blocks[..tasks],
+            &mut work.reached,
+        );
     }
 
     /// Gathers the warm start and picks this step's solver (serial).
@@ -821,14 +825,9 @@ impl Simulation {
     }
 }
 
-/// Joins the assembly tasks' rows into `system` and `grounded` (in parallel: each task's rows and
-/// entries go to their own part of the arrays). `entry_start` receives the entries before each task.
-fn join_row_blocks(
-    blocks: &[RowBlock],
-    entry_start: &mut Vec<u32>,
-    system: &mut SparseSystem,
-    grounded: &mut Vec<bool>,
-) {
+/// Joins the assembly tasks' rows into `system` (in parallel: each task's rows and entries go to
+/// their own part of the arrays). `entry_start` receives the entries before each task.
+fn join_row_blocks(blocks: &[RowBlock], entry_start: &mut Vec<u32>, system: &mut SparseSystem) {
     use parallel::fill_pieces;
     entry_start.clear();
     entry_start.push(0);
@@ -872,38 +871,114 @@ fn join_row_blocks(
     fill_pieces(&mut system.rhs, blocks, &rows_of, &|_, b, piece| {
         piece.copy_from_slice(&b.rhs)
     });
-    grounded.resize(rows, false);
-    fill_pieces(grounded, blocks, &rows_of, &|_, b, piece| {
-        piece.copy_from_slice(&b.grounded)
-    });
 }
 
 /// Rows of a connected cluster of unknowns with no Dirichlet (free-surface) neighbour would make the
 /// matrix singular when α = 0 and nearly so otherwise; as in the Koshizuka textbook code, such a
-/// cluster's diagonal is doubled, which makes it strictly diagonally dominant. `grounded[k]`: row `k`
-/// has a free-surface neighbour.
+/// cluster's diagonal is doubled, which makes it strictly diagonally dominant. `blocks` are the
+/// assembly's row blocks of `MIN_TASK` rows (`grounded`: the row has a free-surface neighbour);
+/// `reached` receives the rows connected to a grounded one.
+///
+/// Each block floods the matrix graph from its own grounded rows, in parallel. A row is marked
+/// before it is pushed; two blocks may both see it unmarked and push it, which only repeats work.
+/// The marked rows end as exactly those connected to a grounded row, whatever the order, so the
+/// result does not depend on the thread count.
 fn regularise_floating_clusters(
     system: &mut SparseSystem,
-    reached: &mut [bool],
-    stack: &mut Vec<u32>,
+    blocks: &mut [RowBlock],
+    reached: &mut Vec<AtomicBool>,
 ) {
     let m = system.len();
-    // Flood from grounded rows along the matrix graph.
-    stack.clear();
-    stack.extend((0..m as u32).filter(|&k| reached[k as usize]));
-    while let Some(k) = stack.pop() {
-        let k = k as usize;
-        for e in system.row_offsets[k] as usize..system.row_offsets[k + 1] as usize {
-            let c = system.columns[e] as usize;
-            if !reached[c] {
-                reached[c] = true;
-                stack.push(c as u32);
+    reached.resize_with(m, || AtomicBool::new(false));
+    let rows_of = |b: &RowBlock| b.counts.len();
+    parallel::fill_pieces(&mut reached[..m], blocks, &rows_of, &|_, b, piece| {
+        for (r, &g) in piece.iter_mut().zip(&b.grounded) {
+            *r.get_mut() = g;
+        }
+    });
+    let reached = &reached[..m];
+    let (offsets, columns) = (&system.row_offsets, &system.columns);
+    blocks.par_iter_mut().enumerate().for_each(|(k, block)| {
+        let first = k * MIN_TASK;
+        let RowBlock {
+            grounded, stack, ..
+        } = block;
+        stack.clear();
+        stack.extend(
+            grounded
+                .iter()
+                .enumerate()
+                .filter(|&(_, &g)| g)
+                .map(|(r, _)| (first + r) as u32),
+        );
+        while let Some(row) = stack.pop() {
+            let row = row as usize;
+            for &c in &columns[offsets[row] as usize..offsets[row + 1] as usize] {
+                if !reached[c as usize].load(Ordering::Relaxed) {
+                    reached[c as usize].store(true, Ordering::Relaxed);
+                    stack.push(c);
+                }
             }
         }
-    }
-    for (diagonal, &reached) in system.diagonal.iter_mut().zip(reached.iter()) {
-        if !reached {
-            *diagonal *= 2.0;
+    });
+    system
+        .diagonal
+        .par_chunks_mut(MIN_TASK)
+        .zip(reached.par_chunks(MIN_TASK))
+        .for_each(|(diagonal, reached)| {
+            for (d, r) in diagonal.iter_mut().zip(reached) {
+                if !r.load(Ordering::Relaxed) {
+                    *d *= 2.0;
+                }
+            }
+        });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Rows 0, 2, 4, … form one chain and rows 1, 3, 5, … another (row i is coupled to i ± 2), across
+    /// three row blocks; only row 598 has a free-surface neighbour. The even chain is reached, the
+    /// odd one is a floating cluster and gets its diagonal doubled, on any number of threads.
+    #[test]
+    fn a_cluster_without_a_free_surface_neighbour_is_doubled_and_only_it() {
+        let m = 600;
+        let mut blocks: Vec<RowBlock> = Vec::new();
+        for first in (0..m).step_by(MIN_TASK) {
+            let mut block = RowBlock::default();
+            for i in first..(first + MIN_TASK).min(m) {
+                let neighbours: Vec<u32> = [i.wrapping_sub(2), i + 2]
+                    .into_iter()
+                    .filter(|&j| j < m)
+                    .map(|j| j as u32)
+                    .collect();
+                block.counts.push(neighbours.len() as u32);
+                block.values.extend(neighbours.iter().map(|_| -1.0));
+                block.columns.extend(neighbours);
+                block.diagonal.push(4.0);
+                block.rhs.push(0.0);
+                block.grounded.push(i == 598);
+            }
+            blocks.push(block);
+        }
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            let (mut system, mut starts, mut reached) = Default::default();
+            pool.install(|| {
+                join_row_blocks(&blocks, &mut starts, &mut system);
+                regularise_floating_clusters(&mut system, &mut blocks, &mut reached);
+            });
+            let system: SparseSystem = system;
+            for (i, &d) in system.diagonal.iter().enumerate() {
+                let expected = if i % 2 == 0 { 4.0 } else { 8.0 };
+                assert_eq!(d, expected, "row {i}, {threads} threads");
+            }
+            assert_eq!(system.len(), m);
+            assert_eq!(system.columns.len(), 2 * (m - 2));
         }
     }
 }
