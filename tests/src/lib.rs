@@ -33,6 +33,17 @@ pub fn overtop() -> Command {
     Command::new(overtop_binary())
 }
 
+/// Runs `overtop` with `args`, which must succeed, and parses its standard output as JSON.
+pub fn overtop_json(args: &[&str]) -> serde_json::Value {
+    let out = overtop().args(args).output().expect("overtop runs");
+    assert!(
+        out.status.success(),
+        "overtop {args:?} failed; stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("stdout is JSON")
+}
+
 /// A running `overtop serve` process, killed when dropped.
 #[derive(Debug)]
 pub struct Server {

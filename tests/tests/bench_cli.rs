@@ -1,29 +1,20 @@
 //! Runs the real `overtop bench`: its JSON carries each thread count's particle-steps per second
 //! and, for a run on several threads, as many independent one-thread runs beside it.
 
-use overtop_e2e::overtop;
+use overtop_e2e::overtop_json;
 
 #[test]
 fn bench_json_reports_each_run_and_the_independent_runs() {
-    let out = overtop()
-        .args([
-            "bench",
-            "--case",
-            "dam-break",
-            "--threads",
-            "2",
-            "--end-time",
-            "0.004",
-            "--json",
-        ])
-        .output()
-        .expect("overtop runs");
-    assert!(
-        out.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let reports: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON");
+    let reports = overtop_json(&[
+        "bench",
+        "--case",
+        "dam-break",
+        "--threads",
+        "2",
+        "--end-time",
+        "0.004",
+        "--json",
+    ]);
     println!("{}", serde_json::to_string(&reports).unwrap());
     let reports = reports.as_array().expect("an array of reports");
     assert_eq!(reports.len(), 2, "{reports:?}");

@@ -1,27 +1,18 @@
 //! Runs the real `overtop` binary: `validate still-water --json` must print the documented summary.
 
-use overtop_e2e::overtop;
+use overtop_e2e::{overtop, overtop_json};
 
 #[test]
 fn validate_still_water_prints_the_documented_json() {
-    let out = overtop()
-        .args([
-            "validate",
-            "still-water",
-            "--end-time",
-            "1.2",
-            "--threads",
-            "2",
-            "--json",
-        ])
-        .output()
-        .expect("overtop runs");
-    assert!(
-        out.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON");
+    let report = overtop_json(&[
+        "validate",
+        "still-water",
+        "--end-time",
+        "1.2",
+        "--threads",
+        "2",
+        "--json",
+    ]);
     for key in [
         "bottom_pressure_mean",
         "bottom_pressure_std",

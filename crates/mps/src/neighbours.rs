@@ -122,13 +122,7 @@ impl NeighbourList {
                 }
             },
         );
-        self.indices.resize(starts[tasks] as usize, 0);
-        crate::parallel::fill_pieces(
-            &mut self.indices,
-            blocks,
-            &|(_, found)| found.len(),
-            &|_, (_, found), piece| piece.copy_from_slice(found),
-        );
+        crate::parallel::join_parts(&mut self.indices, blocks, &|(_, found)| found);
     }
 }
 

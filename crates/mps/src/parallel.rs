@@ -98,6 +98,19 @@ pub fn fill_pieces<T: Send, B: Sync>(
     );
 }
 
+/// Joins the blocks' parts, `part(b)` of each block b in order, into `dest` (resized to hold them
+/// all), copying in parallel ([`fill_pieces`]).
+pub fn join_parts<T: Copy + Default + Send + Sync, B: Sync>(
+    dest: &mut Vec<T>,
+    blocks: &[B],
+    part: &(impl Fn(&B) -> &[T] + Sync),
+) {
+    dest.resize(blocks.iter().map(|b| part(b).len()).sum(), T::default());
+    fill_pieces(dest, blocks, &|b| part(b).len(), &|_, b, piece| {
+        piece.copy_from_slice(part(b))
+    });
+}
+
 /// Sets its flag when dropped.
 struct StopOnDrop<'a>(&'a AtomicBool);
 

@@ -838,9 +838,7 @@ fn join_row_blocks(blocks: &[RowBlock], entry_start: &mut Vec<u32>, system: &mut
         entry_start.push(start + block.columns.len() as u32);
     }
     let starts = &*entry_start;
-    let entries = starts.last().copied().unwrap_or(0) as usize;
     let rows_of = |b: &RowBlock| b.counts.len();
-    let entries_of = |b: &RowBlock| b.columns.len();
     system.row_offsets.resize(rows + 1, 0);
     system.row_offsets[0] = 0;
     fill_pieces(
@@ -855,22 +853,10 @@ fn join_row_blocks(blocks: &[RowBlock], entry_start: &mut Vec<u32>, system: &mut
             }
         },
     );
-    system.columns.resize(entries, 0);
-    fill_pieces(&mut system.columns, blocks, &entries_of, &|_, b, piece| {
-        piece.copy_from_slice(&b.columns)
-    });
-    system.values.resize(entries, 0.0);
-    fill_pieces(&mut system.values, blocks, &entries_of, &|_, b, piece| {
-        piece.copy_from_slice(&b.values)
-    });
-    system.diagonal.resize(rows, 0.0);
-    fill_pieces(&mut system.diagonal, blocks, &rows_of, &|_, b, piece| {
-        piece.copy_from_slice(&b.diagonal)
-    });
-    system.rhs.resize(rows, 0.0);
-    fill_pieces(&mut system.rhs, blocks, &rows_of, &|_, b, piece| {
-        piece.copy_from_slice(&b.rhs)
-    });
+    parallel::join_parts(&mut system.columns, blocks, &|b| &b.columns);
+    parallel::join_parts(&mut system.values, blocks, &|b| &b.values);
+    parallel::join_parts(&mut system.diagonal, blocks, &|b| &b.diagonal);
+    parallel::join_parts(&mut system.rhs, blocks, &|b| &b.rhs);
 }
 
 /// Rows of a connected cluster of unknowns with no Dirichlet (free-surface) neighbour would make the
