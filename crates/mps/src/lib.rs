@@ -43,7 +43,9 @@
 //! 2.4 ms for the multigrid conjugate gradient, so the whole 8 s experiment runs in 9–11 s on one
 //! thread and 7.5–9.5 s on two (this machine's speed varies that much from hour to hour). The
 //! step's short serial parts between its parallel loops run under [`parallel::serial`], which keeps
-//! rayon's other threads spinning so that the next loop does not wait 20–30 µs for one to wake.
+//! rayon's other threads spinning so that the next loop does not wait 20–30 µs for one to wake;
+//! the joins of per-task pieces (neighbour lists, PPE rows) and the floating-cluster flood run in
+//! parallel. A one-thread step allocates nothing once its buffers have grown.
 //!
 //! **Dam break.** The front runs ahead of Martin & Moyce by a constant ≈ 0.11 in T after the
 //! conventional gate-lag shift of 0.175: mean relative deviation 4.36 / 4.94 / 5.20 / 5.25 % at

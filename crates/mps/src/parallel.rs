@@ -1,12 +1,24 @@
-//! Keeping rayon's threads awake across the short serial parts of a step.
+//! Keeping rayon's threads awake across the short serial parts of a step, and filling one array
+//! from per-task pieces in parallel ([`for_each_block`], [`fill_pieces`], [`join_parts`]).
 //!
 //! An idle rayon thread spins for a few microseconds and then sleeps; waking it for the next
 //! parallel loop costs 20–30 µs on this project's (virtual) 2-core machine. Measured with
 //! `examples/ppe_solvers.rs`: a loop of two 20 µs tasks takes 21 µs straight after another loop or
 //! after 10 µs of serial work, but 40–50 µs after 30 µs to 1 ms of it — the caller does both tasks
 //! before the sleeper is up — and 22 µs again when that serial work runs in [`serial`]. A step has
-//! several serial parts of that length between its loops (the cell grid, joining the PPE's rows,
-//! the pressure's gather and scatter, the flume's gauges).
+//! several serial parts of that length between its loops (the cell grid's counting sort, the PPE's
+//! numbering, the pressure's gather and scatter, the flume's gauges).
+//!
+//! What used to be serial and is not any more: the cell grid's bounding box, cells and sorted
+//! positions, joining the neighbour lists and the PPE's rows (the tasks copy their own pieces),
+//! the floating-cluster flood and the collision guard's position update. Measured with a counter
+//! around each [`serial`] call on the dam-break benchmark (two threads): the serial parts took
+//! 285 µs per step before (grid 77, joining the neighbour lists 30, joining the rows and the flood
+//! 138), in a step of about 3.5 ms. Two sets of ten paired, alternating runs of the benchmark
+//! (medians of the ratios; single ratios scatter by ±15 %): the grid and the joins took the
+//! neighbour stage to 0.97 and the assembly to 0.96 of before; the flood, the collision update and
+//! dropping the step's allocations then took the explicit stage to 0.89, the assembly to 0.93 and
+//! the neighbours to 0.95.
 //!
 //! Not for long serial work: beside the flume's 0.7 ms envelope factorisation, a spinning thread
 //! slowed it by 2–10 % (more than the wake-up it saves), so only its substitutions run in
