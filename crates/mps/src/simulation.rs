@@ -875,6 +875,13 @@ fn regularise_floating_clusters(
     reached: &mut Vec<AtomicBool>,
 ) {
     let m = system.len();
+    debug_assert!(
+        blocks
+            .iter()
+            .rev()
+            .skip(1)
+            .all(|b| b.counts.len() == MIN_TASK)
+    );
     reached.resize_with(m, || AtomicBool::new(false));
     let rows_of = |b: &RowBlock| b.counts.len();
     parallel::fill_pieces(&mut reached[..m], blocks, &rows_of, &|_, b, piece| {
