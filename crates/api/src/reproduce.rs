@@ -276,19 +276,21 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
         if o.progress && done != shown {
             shown = done;
             let elapsed = started.elapsed().as_secs_f64();
-            let eta = if done > hits {
-                elapsed / (done - hits) as f64 * (total - done) as f64
+            // The remaining time, from the runs finished here (not those from the cache).
+            let eta = if done >= total {
+                String::new()
+            } else if done > hits {
+                let eta = elapsed / (done - hits) as f64 * (total - done) as f64;
+                format!(", ETA {eta:.0} s")
             } else {
-                f64::NAN
+                ", ETA unknown".to_string()
             };
             if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
                 eprint!(
-                    "\r  {done}/{total} runs finished ({failed} failed), {elapsed:.0} s, ETA {eta:.0} s   "
+                    "\r  {done}/{total} runs finished ({failed} failed), {elapsed:.0} s{eta}   "
                 );
             } else {
-                eprintln!(
-                    "  {done}/{total} runs finished ({failed} failed), {elapsed:.0} s, ETA {eta:.0} s"
-                );
+                eprintln!("  {done}/{total} runs finished ({failed} failed), {elapsed:.0} s{eta}");
             }
         }
         if done >= total {
