@@ -120,7 +120,9 @@ struct Workspace {
     /// Entries of the pressure system before each assembly task's rows.
     entry_start: Vec<u32>,
     /// w(r_ij) for the number-density radius of each entry of the neighbour list, at the positions
-    /// of the pressure stages (number density, PPE, correction), which reuse them.
+    /// of the pressure stages (number density, PPE, correction), which reuse them. (Storing w/r²
+    /// beside it, to save the divergence's and the gradient's divisions, was measured: the
+    /// assembly took 6–7 % less and the number density as much more, from the second store.)
     pair_weight: Vec<f64>,
     /// Each moving group's displacement and velocity over the step.
     moves: Vec<([f64; 2], [f64; 2])>,

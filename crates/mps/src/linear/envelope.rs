@@ -7,6 +7,12 @@
 //! at l0 = 0.02 m a fraction of one conjugate-gradient solve, and exact. The rows of L are stored
 //! contiguously from f_i to i, so every inner product runs over two contiguous slices. Serial and
 //! in a fixed order, so the result never depends on the thread count.
+//!
+//! The factorisation is a quarter of the flume's step on one thread (case 8: 0.43–0.53 ms of about
+//! 2.1 ms, Σb² ≈ 9.3·10⁵ over 2573 unknowns). Tried and dropped, on that matrix: building four rows
+//! together instead of two (750 against 450 µs), multiplying by stored reciprocal pivots instead of
+//! dividing (4 %, and the bits change), and ordering by columns of particles (x bucketed by
+//! 0.25–2 l0, then y) instead of by x (Σb² 9.4·10⁵ to 1.2·10⁶, no faster).
 
 use super::SparseSystem;
 

@@ -46,7 +46,13 @@
 //! pre-smoothed residual row by row of the coarse level without storing it (a cycle of 122 against
 //! 113 µs: the rows are then visited out of order), ordering the coarsest level by reverse
 //! Cuthill–McKee (its Σb² falls from 157 000 to 68 000 and its factor from 84 to 47 µs per step,
-//! but the ordering costs 23 µs and the cycle did not measurably change), and a K-cycle (Notay & Vassilevski 2008: two flexible-CG steps per coarse
+//! but the ordering costs 23 µs and the cycle did not measurably change), pairing the two halves
+//! of each level apart so that two members could pair at once (the same 14.03 iterations per
+//! benchmark step, but 10.43 against 10.26 in the dam-break validation, for at most the 60 µs
+//! of the first level's pairing on two threads), the finest matrix in a fixed-width (ELL, 12 per
+//! row) layout (a product of 22 against 24 µs) or in f32 (no faster: the products are bound by
+//! their loads, not by bytes), a build for x86-64-v3 (AVX2, FMA not contracted: the same speed),
+//! and a K-cycle (Notay & Vassilevski 2008: two flexible-CG steps per coarse
 //! level, with a flexible outer CG) — the same 15 iterations from zero as this W-cycle, at a
 //! dearer cycle (145 against 128 µs).
 
