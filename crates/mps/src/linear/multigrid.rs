@@ -52,7 +52,9 @@
 //! of the first level's pairing on two threads), the finest matrix in a fixed-width (ELL, 12 per
 //! row) layout (a product of 22 against 24 µs) or in f32 (no faster: the products are bound by
 //! their loads, not by bytes), a build for x86-64-v3 (AVX2, FMA not contracted: the same speed),
-//! and a K-cycle (Notay & Vassilevski 2008: two flexible-CG steps per coarse
+//! post-smoothing row by row from a separate iterate, x = y + ω D⁻¹ (b − A y), without storing
+//! the residual (one barrier less per visit on a team; a cycle of 125–126 against 113 µs on one
+//! thread), and a K-cycle (Notay & Vassilevski 2008: two flexible-CG steps per coarse
 //! level, with a flexible outer CG) — the same 15 iterations from zero as this W-cycle, at a
 //! dearer cycle (145 against 128 µs).
 
