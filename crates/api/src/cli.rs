@@ -680,7 +680,7 @@ fn bench(args: BenchArgs) -> Result<()> {
             runs.push(("flume case 8", threads));
         }
     }
-    // One-thread dam-break rate, for the ceiling of the many-thread runs.
+    // The one-thread dam-break rate, to set the many-thread and the independent runs against.
     let mut single_thread_rate = None;
     for (name, threads) in runs {
         let (report, dt) = if name == "dam break" {

@@ -107,9 +107,9 @@ pub fn run(case: &BenchCase, params: &SolverParams, threads: usize) -> Result<Be
 }
 
 /// What `copies` single-thread runs of the benchmark measured when they ran at the same time, each on
-/// its own core (as a sweep's local slots run their jobs): the most that `copies` threads of this
-/// machine deliver on this case when nothing is shared, and so the ceiling for one run on that many
-/// threads.
+/// its own thread (as a sweep's local slots run their jobs): what that many cores of this machine
+/// deliver on this case when the runs share nothing, to set one run on that many threads against.
+/// (Like every timing here it scatters: on the 2-core VM the pair made 1.6–2.25× one run alone.)
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct IndependentReport {
     /// Runs at the same time.

@@ -99,28 +99,13 @@ impl NeighbourList {
                 found.truncate(kept);
                 *block = (counts, found);
             });
-        // Join the tasks' lists: each task's first offset is the number of neighbours before it.
+        // Join the tasks' lists.
         let blocks = &self.blocks[..tasks];
-        self.block_start.clear();
-        self.block_start.push(0);
-        for (_, found) in blocks {
-            let start = self.block_start.last().copied().unwrap_or(0);
-            self.block_start.push(start + found.len() as u32);
-        }
-        let starts = &self.block_start;
-        self.offsets.resize(n + 1, 0);
-        self.offsets[0] = 0;
-        crate::parallel::fill_pieces(
-            &mut self.offsets[1..],
+        crate::parallel::join_offsets(
+            &mut self.offsets,
+            &mut self.block_start,
             blocks,
-            &|(counts, _)| counts.len(),
-            &|k, (counts, _), piece| {
-                let mut total = starts[k];
-                for (offset, &count) in piece.iter_mut().zip(counts) {
-                    total += count;
-                    *offset = total;
-                }
-            },
+            &|(counts, _)| counts,
         );
         crate::parallel::join_parts(&mut self.indices, blocks, &|(_, found)| found);
     }
@@ -193,29 +178,7 @@ impl CellGrid {
             });
         self.cell_of = cell_of;
         crate::parallel::serial(|| {
-            self.cell_start.clear();
-            self.cell_start.resize(cells + 1, 0);
-            for &c in &self.cell_of {
-                if c != u32::MAX {
-                    self.cell_start[c as usize + 1] += 1;
-                }
-            }
-            for c in 0..cells {
-                self.cell_start[c + 1] += self.cell_start[c];
-            }
-            self.sorted.clear();
-            self.sorted.resize(self.cell_start[cells] as usize, 0);
-            // `cell_start[c]` serves as cell c's cursor, which ends where c + 1 starts; shifting
-            // the cursors up by one restores the starts.
-            for (i, &c) in self.cell_of.iter().enumerate() {
-                if c != u32::MAX {
-                    let slot = &mut self.cell_start[c as usize];
-                    self.sorted[*slot as usize] = i as u32;
-                    *slot += 1;
-                }
-            }
-            self.cell_start.copy_within(..cells, 1);
-            self.cell_start[0] = 0;
+            counting_sort(&self.cell_of, cells, &mut self.cell_start, &mut self.sorted)
         });
         let sorted = &self.sorted;
         for (out, coordinate) in [(&mut self.sorted_x, x), (&mut self.sorted_y, y)] {
@@ -272,6 +235,40 @@ impl CellGrid {
     }
 }
 
+/// Stable counting sort of the indices i by `keys[i]` into `buckets` buckets (`u32::MAX`: i is
+/// left out): `sorted[start[b]..start[b + 1]]` receives, in increasing order, the indices with key
+/// b. Shared by the cell grid and the multigrid's grouping of aggregates.
+pub(crate) fn counting_sort(
+    keys: &[u32],
+    buckets: usize,
+    start: &mut Vec<u32>,
+    sorted: &mut Vec<u32>,
+) {
+    start.clear();
+    start.resize(buckets + 1, 0);
+    for &key in keys {
+        if key != u32::MAX {
+            start[key as usize + 1] += 1;
+        }
+    }
+    for b in 0..buckets {
+        start[b + 1] += start[b];
+    }
+    sorted.clear();
+    sorted.resize(start[buckets] as usize, 0);
+    // `start[b]` serves as bucket b's cursor, which ends where b + 1 starts; shifting the cursors
+    // up by one restores the starts.
+    for (i, &key) in keys.iter().enumerate() {
+        if key != u32::MAX {
+            let slot = &mut start[key as usize];
+            sorted[*slot as usize] = i as u32;
+            *slot += 1;
+        }
+    }
+    start.copy_within(..buckets, 1);
+    start[0] = 0;
+}
+
 /// The O(N²) oracle: for each active particle, every other active particle with 0 < r < radius,
 /// by increasing index.
 pub fn naive_neighbours(x: &[f64], y: &[f64], active: &[bool], radius: f64) -> Vec<Vec<u32>> {
@@ -290,4 +287,18 @@ pub fn naive_neighbours(x: &[f64], y: &[f64], active: &[bool], radius: f64) -> V
                 .collect()
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::counting_sort;
+
+    #[test]
+    fn counting_sort_is_stable_and_leaves_out_unkeyed_indices() {
+        let keys = [2, u32::MAX, 0, 2, 1, 0, u32::MAX, 2];
+        let (mut start, mut sorted) = (vec![7; 3], vec![7; 11]);
+        counting_sort(&keys, 4, &mut start, &mut sorted);
+        assert_eq!(start, [0, 2, 3, 6, 6]);
+        assert_eq!(sorted, [2, 5, 4, 0, 3, 7]);
+    }
 }

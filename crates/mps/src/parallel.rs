@@ -123,6 +123,40 @@ pub fn join_parts<T: Copy + Default + Send + Sync, B: Sync>(
     });
 }
 
+/// Joins the blocks' row counts, `counts(b)` of each block b in order, into compressed-row offsets:
+/// `offsets` becomes [0, c₀, c₀ + c₁, …] over all the rows (one more entry than rows), filled in
+/// parallel. `block_start` receives the entries before each block, and their total last.
+pub fn join_offsets<B: Sync>(
+    offsets: &mut Vec<u32>,
+    block_start: &mut Vec<u32>,
+    blocks: &[B],
+    counts: &(impl Fn(&B) -> &[u32] + Sync),
+) {
+    block_start.clear();
+    block_start.push(0);
+    let mut rows = 0;
+    for block in blocks {
+        rows += counts(block).len();
+        let start = block_start.last().copied().unwrap_or(0);
+        block_start.push(start + counts(block).iter().sum::<u32>());
+    }
+    let starts = &*block_start;
+    offsets.resize(rows + 1, 0);
+    offsets[0] = 0;
+    fill_pieces(
+        &mut offsets[1..],
+        blocks,
+        &|b| counts(b).len(),
+        &|k, b, piece| {
+            let mut total = starts[k];
+            for (offset, &count) in piece.iter_mut().zip(counts(b)) {
+                total += count;
+                *offset = total;
+            }
+        },
+    );
+}
+
 /// Sets its flag when dropped.
 struct StopOnDrop<'a>(&'a AtomicBool);
 
@@ -196,6 +230,19 @@ mod tests {
             &|b| b.len(),
             &|_, _, _| {},
         );
+    }
+
+    #[test]
+    fn offsets_join_the_blocks_row_counts() {
+        let blocks: Vec<Vec<u32>> = vec![vec![2, 0, 3], vec![], vec![1], vec![4, 4]];
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .expect("pool");
+        let (mut offsets, mut starts) = (vec![9; 20], Vec::new());
+        pool.install(|| join_offsets(&mut offsets, &mut starts, &blocks, &|b| b));
+        assert_eq!(offsets, [0, 2, 2, 5, 6, 10, 14]);
+        assert_eq!(starts, [0, 5, 5, 6, 14]);
     }
 
     #[test]

@@ -830,31 +830,7 @@ impl Simulation {
 /// Joins the assembly tasks' rows into `system` (in parallel: each task's rows and entries go to
 /// their own part of the arrays). `entry_start` receives the entries before each task.
 fn join_row_blocks(blocks: &[RowBlock], entry_start: &mut Vec<u32>, system: &mut SparseSystem) {
-    use parallel::fill_pieces;
-    entry_start.clear();
-    entry_start.push(0);
-    let mut rows = 0;
-    for block in blocks {
-        rows += block.counts.len();
-        let start = entry_start.last().copied().unwrap_or(0);
-        entry_start.push(start + block.columns.len() as u32);
-    }
-    let starts = &*entry_start;
-    let rows_of = |b: &RowBlock| b.counts.len();
-    system.row_offsets.resize(rows + 1, 0);
-    system.row_offsets[0] = 0;
-    fill_pieces(
-        &mut system.row_offsets[1..],
-        blocks,
-        &rows_of,
-        &|k, b, piece| {
-            let mut total = starts[k];
-            for (offset, &count) in piece.iter_mut().zip(&b.counts) {
-                total += count;
-                *offset = total;
-            }
-        },
-    );
+    parallel::join_offsets(&mut system.row_offsets, entry_start, blocks, &|b| &b.counts);
     parallel::join_parts(&mut system.columns, blocks, &|b| &b.columns);
     parallel::join_parts(&mut system.values, blocks, &|b| &b.values);
     parallel::join_parts(&mut system.diagonal, blocks, &|b| &b.diagonal);

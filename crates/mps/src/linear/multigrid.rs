@@ -134,7 +134,8 @@ impl Level {
 
     /// Groups the finer unknowns by `aggregate` (`count` aggregates).
     fn group(&mut self, count: usize) {
-        group_members(
+        // Stable, so the members of an aggregate are in increasing order.
+        crate::neighbours::counting_sort(
             &self.aggregate,
             count,
             &mut self.member_start,
@@ -491,28 +492,6 @@ fn pair(matrix: &SparseSystem, aggregate: &mut Vec<u32>) -> usize {
         count += 1;
     }
     count as usize
-}
-
-/// Counting sort of the finer unknowns by aggregate (stable, so members are in increasing order).
-fn group_members(aggregate: &[u32], count: usize, start: &mut Vec<u32>, members: &mut Vec<u32>) {
-    start.clear();
-    start.resize(count + 1, 0);
-    for &a in aggregate {
-        start[a as usize + 1] += 1;
-    }
-    for c in 0..count {
-        start[c + 1] += start[c];
-    }
-    members.clear();
-    members.resize(aggregate.len(), 0);
-    // `start[a]` serves as aggregate a's cursor, which ends where a + 1 starts; shifting the
-    // cursors up by one restores the starts.
-    for (i, &a) in aggregate.iter().enumerate() {
-        members[start[a as usize] as usize] = i as u32;
-        start[a as usize] += 1;
-    }
-    start.copy_within(..count, 1);
-    start[0] = 0;
 }
 
 /// Rows `rows` of A_c = Pᵀ A P for the piecewise-constant P of `level.aggregate` (`count` coarse
