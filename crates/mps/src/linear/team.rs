@@ -216,6 +216,15 @@ pub fn run<R>(wanted: usize, work: impl Fn(Member<'_>) -> R + Sync) -> R
 where
     R: Send,
 {
+    run_within(wanted, JOIN_WINDOW, work)
+}
+
+/// [`run`] with the time the caller waits for helpers given: tests lengthen it, so that a loaded
+/// machine still forms a whole team.
+fn run_within<R>(wanted: usize, window: Duration, work: impl Fn(Member<'_>) -> R + Sync) -> R
+where
+    R: Send,
+{
     if wanted <= 1 {
         return work(Member::solo());
     }
@@ -246,7 +255,7 @@ where
             });
         }
         let started = Instant::now();
-        while joined.load(Ordering::Relaxed) + 1 < wanted && started.elapsed() < JOIN_WINDOW {
+        while joined.load(Ordering::Relaxed) + 1 < wanted && started.elapsed() < window {
             std::hint::spin_loop();
         }
         let size = {
@@ -317,13 +326,11 @@ mod tests {
             }
             (total, m.size())
         };
-        // Helpers join only within the join window: retry until a team of more than one formed,
-        // so that the test checks a real team.
-        let (team_result, size) = (0..20)
-            .map(|_| pool.install(|| run(3, sums)))
-            .find(|&(_, size)| size > 1)
-            .expect("no helper joined in 20 tries");
+        // Helpers join only within the join window. Solves use 200 µs, which a loaded machine (the
+        // tests run side by side) can miss; a window of seconds makes sure this checks a whole team.
+        let (team_result, size) = pool.install(|| run_within(3, Duration::from_secs(30), sums));
         println!("team of {size}");
+        assert_eq!(size, 3, "both helpers should join within 30 s");
         let expected: f64 = (0..50)
             .map(|round| {
                 (0..n)
