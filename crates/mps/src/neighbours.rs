@@ -46,7 +46,22 @@ impl NeighbourList {
     /// Rebuilds the list for the particles at (`x`, `y`) for which `active[i]` is true; inactive
     /// particles get an empty list and appear in no other list.
     pub fn rebuild(&mut self, x: &[f64], y: &[f64], active: &[bool], radius: f64) {
+        self.rebuild_for(x, y, active, active, radius);
+    }
+
+    /// [`Self::rebuild`] that lists the neighbours only of the active particles for which
+    /// `listed[i]` is true: the others get an empty list but still appear in the lists of their
+    /// neighbours. Every listed particle's list is the same as [`Self::rebuild`]'s.
+    pub fn rebuild_for(
+        &mut self,
+        x: &[f64],
+        y: &[f64],
+        active: &[bool],
+        listed: &[bool],
+        radius: f64,
+    ) {
         debug_assert!(radius > 0.0);
+        debug_assert_eq!(listed.len(), active.len());
         self.radius = radius;
         self.grid.rebuild(x, y, active, radius);
         let grid = &self.grid;
@@ -70,7 +85,7 @@ impl NeighbourList {
                 let mut kept = 0;
                 for i in start..end {
                     let before = kept;
-                    if active[i] {
+                    if active[i] && listed[i] {
                         let (xi, yi) = (x[i], y[i]);
                         // Room for every candidate, so that the filter can write each one and
                         // keep those within reach without a branch.

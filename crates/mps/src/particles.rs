@@ -25,6 +25,12 @@ impl ParticleKind {
     pub fn is_active(self) -> bool {
         !matches!(self, Self::Outside)
     }
+    /// Particles whose own neighbour sums are ever taken (fluid and wall): a dummy only fills the
+    /// kernel support of others, so it gets no neighbour list and no number density of its own.
+    #[inline(always)]
+    pub fn has_neighbour_list(self) -> bool {
+        matches!(self, Self::Fluid | Self::Wall)
+    }
 }
 
 /// Identifier of a rigid boundary motion; [`STATIC`] for walls that never move.
@@ -46,7 +52,8 @@ pub struct Particles {
     pub vy: Vec<f64>,
     /// Pressure (Pa) of the last step.
     pub pressure: Vec<f64>,
-    /// Particle number density of the last step (dimensionless).
+    /// Particle number density of the last step (dimensionless); 0 for dummy particles, which
+    /// need none.
     pub number_density: Vec<f64>,
     /// Kind of each particle.
     pub kind: Vec<ParticleKind>,

@@ -95,7 +95,11 @@ pub struct Simulation {
 /// per step, rayon's boxes for the jobs that the team and [`parallel::serial`] spawn.
 #[derive(Debug, Default)]
 struct Workspace {
+    /// Particles in the neighbour search (all but those outside).
     active: Vec<bool>,
+    /// Particles whose own neighbours are listed: the active ones but dummies, which only ever
+    /// appear as the neighbours of others (a quarter of the dam break's particles).
+    listed: Vec<bool>,
     surface: Vec<bool>,
     new_vx: Vec<f64>,
     new_vy: Vec<f64>,
@@ -306,12 +310,18 @@ impl Simulation {
     fn rebuild_neighbours(&mut self) {
         let started = Instant::now();
         let p = &self.particles;
-        self.work.active.clear();
-        self.work
-            .active
-            .extend(p.kind.iter().map(|k| k.is_active()));
-        self.neighbours
-            .rebuild(&p.x, &p.y, &self.work.active, self.params.re_max());
+        let work = &mut self.work;
+        work.active.clear();
+        work.active.extend(p.kind.iter().map(|k| k.is_active()));
+        work.listed.clear();
+        work.listed.extend(p.kind.iter().map(|&k| k.has_neighbour_list()));
+        self.neighbours.rebuild_for(
+            &p.x,
+            &p.y,
+            &work.active,
+            &work.listed,
+            self.params.re_max(),
+        );
         self.stats.stage_seconds.neighbours += started.elapsed().as_secs_f64();
     }
 
@@ -530,7 +540,7 @@ impl Simulation {
                 let base = entry(task);
                 for (i, (n, s)) in (first..).zip(densities.iter_mut().zip(flags)) {
                     let own = list.offsets[i] as usize - base..list.offsets[i + 1] as usize - base;
-                    let (sum, count) = if kind[i].is_active() {
+                    let (sum, count) = if kind[i].has_neighbour_list() {
                         let at = Positions { x, y };
                         number_density_and_weights(at, i, list.of(i), &nd, &mut piece[own])
                     } else {
