@@ -67,6 +67,32 @@ fn assert_same_as_naive(x: &[f64], y: &[f64], active: &[bool], radius: f64) {
     assert!(pairs > 0);
 }
 
+/// Particles that are searched for but not listed (the solver's dummies) get an empty list and still
+/// appear in their neighbours' lists, which are exactly the full search's, in the same order.
+#[test]
+fn unlisted_particles_get_no_list_and_stay_in_the_others() {
+    let mut state = 11;
+    let n = 2000;
+    let x: Vec<f64> = (0..n).map(|_| uniform(&mut state)).collect();
+    let y: Vec<f64> = (0..n).map(|_| uniform(&mut state) * 0.5).collect();
+    let active: Vec<bool> = (0..n).map(|i| i % 13 != 0).collect();
+    let listed: Vec<bool> = (0..n).map(|i| i % 3 != 0).collect();
+    let (mut all, mut some) = (NeighbourList::default(), NeighbourList::default());
+    all.rebuild(&x, &y, &active, 0.05);
+    some.rebuild_for(&x, &y, &active, &listed, 0.05);
+    let mut unlisted_seen = 0;
+    for i in 0..n {
+        if listed[i] {
+            assert_eq!(some.of(i), all.of(i), "list of particle {i}");
+            unlisted_seen += some.of(i).iter().filter(|&&j| !listed[j as usize]).count();
+        } else {
+            assert!(some.of(i).is_empty(), "unlisted particle {i} has a list");
+        }
+    }
+    println!("{} pairs, {unlisted_seen} of them with an unlisted neighbour", some.indices.len());
+    assert!(unlisted_seen > 0);
+}
+
 #[test]
 fn grid_search_equals_naive_on_random_points() {
     let mut state = 7;
