@@ -60,6 +60,25 @@ fn time_envelope(label: &str, sim: &Simulation) {
         1e6 * analyse,
         1e6 * factor
     );
+    let mut split = linear::SplitEnvelopeWorkspace::default();
+    let analyse = fastest(20, || work = split.analyse(system, &key_x, &key_y));
+    let mut y = vec![0.0; system.len()];
+    let factor = fastest(20, || split.factor(system).expect("factor"));
+    let solve = fastest(20, || split.solve(system, &mut y));
+    let scale = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let difference = x
+        .iter()
+        .zip(&y)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    println!(
+        "{label}: two slabs and a border of {:?} unknowns, work {work:.3e}: analyse {:.1} µs, factor {:.1} µs, \
+         solve {:.1} µs; largest difference from the single envelope {:.1e} of the largest |x|",
+        split.sizes(),
+        1e6 * analyse,
+        1e6 * factor,
+        1e6 * solve,
+        difference / scale
+    );
 }
 
 fn measure(time: f64) {

@@ -110,7 +110,7 @@ struct Workspace {
     system: SparseSystem,
     solution: Vec<f64>,
     cg: CgWorkspace,
-    envelope: linear::EnvelopeWorkspace,
+    envelope: linear::SplitEnvelopeWorkspace,
     /// The choice of [`PressureSolver::Auto`] and the step it was made at.
     auto_choice: Option<(PressureSolver, u64)>,
     key_x: Vec<f64>,
@@ -314,14 +314,10 @@ impl Simulation {
         work.active.clear();
         work.active.extend(p.kind.iter().map(|k| k.is_active()));
         work.listed.clear();
-        work.listed.extend(p.kind.iter().map(|&k| k.has_neighbour_list()));
-        self.neighbours.rebuild_for(
-            &p.x,
-            &p.y,
-            &work.active,
-            &work.listed,
-            self.params.re_max(),
-        );
+        work.listed
+            .extend(p.kind.iter().map(|&k| k.has_neighbour_list()));
+        self.neighbours
+            .rebuild_for(&p.x, &p.y, &work.active, &work.listed, self.params.re_max());
         self.stats.stage_seconds.neighbours += started.elapsed().as_secs_f64();
     }
 
@@ -661,14 +657,16 @@ impl Simulation {
         );
     }
 
-    /// Gathers the warm start and picks this step's solver (serial).
+    /// Gathers the warm start and picks this step's solver.
     fn prepare_pressure_solve(&mut self) -> PressureSolver {
         let work = &mut self.work;
         let p = &self.particles;
         let step = self.stats.steps;
-        work.solution.clear();
-        work.solution
-            .extend(work.particle_of.iter().map(|&i| p.pressure[i as usize]));
+        parallel::serial(|| {
+            work.solution.clear();
+            work.solution
+                .extend(work.particle_of.iter().map(|&i| p.pressure[i as usize]));
+        });
         // `auto` weighs the two solvers every AUTO_RECHECK_STEPS steps (the flow changes slowly)
         // and keeps its choice in between, so a conjugate-gradient step never pays for the
         // envelope's ordering.
@@ -682,12 +680,14 @@ impl Simulation {
         if !matches!(solver, PressureSolver::Auto | PressureSolver::Envelope) {
             return solver;
         }
-        work.key_x.clear();
-        work.key_x
-            .extend(work.particle_of.iter().map(|&i| p.x[i as usize]));
-        work.key_y.clear();
-        work.key_y
-            .extend(work.particle_of.iter().map(|&i| p.y[i as usize]));
+        parallel::serial(|| {
+            work.key_x.clear();
+            work.key_x
+                .extend(work.particle_of.iter().map(|&i| p.x[i as usize]));
+            work.key_y.clear();
+            work.key_y
+                .extend(work.particle_of.iter().map(|&i| p.y[i as usize]));
+        });
         let envelope_work = work
             .envelope
             .analyse(&work.system, &work.key_x, &work.key_y);
@@ -706,20 +706,16 @@ impl Simulation {
     }
 
     fn solve_pressure(&mut self) -> Result<()> {
-        // The serial parts (gathering the warm start, weighing the solvers, the envelope's
-        // substitutions, scattering the pressure) keep rayon's other threads awake for the loops
-        // that follow.
-        let solver = parallel::serial(|| self.prepare_pressure_solve());
+        // The serial parts (gathering the warm start and the envelope's keys, scattering the
+        // pressure) keep rayon's other threads awake for the loops that follow.
+        let solver = self.prepare_pressure_solve();
         let work = &mut self.work;
         let p = &mut self.particles;
         let m = work.particle_of.len();
         let params = &self.params;
         let outcome = match solver {
             PressureSolver::Envelope => work.envelope.factor(&work.system).map(|()| {
-                // Only the substitutions (a tenth of the work or less) keep the other threads
-                // awake: a thread spinning beside the factorisation slows it by more than the
-                // wake-up it saves.
-                parallel::serial(|| work.envelope.solve(&work.system, &mut work.solution));
+                work.envelope.solve(&work.system, &mut work.solution);
                 linear::SolveStats {
                     iterations: 0,
                     relative_residual: 0.0,

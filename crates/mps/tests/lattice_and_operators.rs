@@ -89,7 +89,10 @@ fn unlisted_particles_get_no_list_and_stay_in_the_others() {
             assert!(some.of(i).is_empty(), "unlisted particle {i} has a list");
         }
     }
-    println!("{} pairs, {unlisted_seen} of them with an unlisted neighbour", some.indices.len());
+    println!(
+        "{} pairs, {unlisted_seen} of them with an unlisted neighbour",
+        some.indices.len()
+    );
     assert!(unlisted_seen > 0);
 }
 

@@ -39,20 +39,8 @@ impl EnvelopeWorkspace {
     /// Orders the unknowns by `(key_x, key_y)` and sizes the envelope; returns Σ b_i², the
     /// factorisation's work, so a caller can compare it with an iterative solve before factoring.
     pub fn analyse(&mut self, system: &SparseSystem, key_x: &[f64], key_y: &[f64]) -> f64 {
-        let n = system.len();
-        // Sorting (x, y, index) as integers gives the order of `f64::total_cmp` on x, then y, then
-        // the index, without an indirection per comparison.
-        self.keys.clear();
-        self.keys.extend((0..n).map(|i| {
-            (
-                total_order_key(key_x[i]),
-                total_order_key(key_y[i]),
-                i as u32,
-            )
-        }));
-        self.keys.sort_unstable();
-        self.order.clear();
-        self.order.extend(self.keys.iter().map(|k| k.2));
+        spatial_order(key_x, key_y, &mut self.keys, &mut self.order);
+        debug_assert_eq!(self.order.len(), system.len());
         self.size_envelope(system)
     }
 
@@ -63,10 +51,24 @@ impl EnvelopeWorkspace {
         self.size_envelope(system)
     }
 
+    /// As [`EnvelopeWorkspace::analyse`], over the unknowns of `order` alone (in that order): the
+    /// factor is that of the submatrix of A on those rows and columns.
+    pub(super) fn analyse_subset(
+        &mut self,
+        system: &SparseSystem,
+        order: impl Iterator<Item = u32>,
+    ) -> f64 {
+        self.order.clear();
+        self.order.extend(order);
+        self.size_envelope(system)
+    }
+
     /// Sizes the envelope of `system` in the order `self.order`; returns Σ b_i².
     fn size_envelope(&mut self, system: &SparseSystem) -> f64 {
-        let n = system.len();
-        self.position.resize(n, 0);
+        // Unknowns outside the order (a slab's neighbours) have no position: their couplings are
+        // left out of the envelope and of the factor.
+        self.position.clear();
+        self.position.resize(system.len(), u32::MAX);
         for (new, &old) in self.order.iter().enumerate() {
             self.position[old as usize] = new as u32;
         }
@@ -107,7 +109,7 @@ impl EnvelopeWorkspace {
     /// Factors the system analysed last. Errors when a pivot is not positive (the matrix is not
     /// positive definite).
     pub fn factor(&mut self, system: &SparseSystem) -> Result<(), String> {
-        let n = system.len();
+        let n = self.order.len();
         let total = self.start[n];
         self.values.clear();
         self.values.resize(total, 0.0);
@@ -181,27 +183,61 @@ impl EnvelopeWorkspace {
         mut x: impl FnMut(usize, f64),
         scratch: &mut Vec<f64>,
     ) {
-        let n = self.order.len();
         scratch.clear();
         scratch.extend(self.order.iter().map(|&old| b(old as usize)));
-        // L y = b, then Lᵀ x = y.
-        for i in 0..n {
-            let (fi, row) = (self.first[i] as usize, self.start[i]);
-            let s = dot_unrolled(&self.values[row..row + i - fi], &scratch[fi..i]);
-            scratch[i] = (scratch[i] - s) / self.values[row + i - fi];
-        }
-        for i in (0..n).rev() {
-            let (fi, row) = (self.first[i] as usize, self.start[i]);
-            let xi = scratch[i] / self.values[row + i - fi];
-            scratch[i] = xi;
-            let (lower, _) = scratch.split_at_mut(i);
-            for (r, &l) in lower[fi..].iter_mut().zip(&self.values[row..row + i - fi]) {
-                *r -= l * xi;
-            }
-        }
+        self.forward(scratch);
+        self.backward(scratch);
         for (new, &old) in self.order.iter().enumerate() {
             x(old as usize, scratch[new]);
         }
+    }
+
+    /// y = L⁻¹ y in place (the factor's order).
+    pub(super) fn forward(&self, y: &mut [f64]) {
+        for i in 0..self.order.len() {
+            let (fi, row) = (self.first[i] as usize, self.start[i]);
+            let s = dot_unrolled(&self.values[row..row + i - fi], &y[fi..i]);
+            y[i] = (y[i] - s) / self.values[row + i - fi];
+        }
+    }
+
+    /// y = L⁻ᵀ y in place (the factor's order).
+    pub(super) fn backward(&self, y: &mut [f64]) {
+        for i in (0..self.order.len()).rev() {
+            let (fi, row) = (self.first[i] as usize, self.start[i]);
+            let yi = y[i] / self.values[row + i - fi];
+            y[i] = yi;
+            let (lower, _) = y.split_at_mut(i);
+            for (r, &l) in lower[fi..].iter_mut().zip(&self.values[row..row + i - fi]) {
+                *r -= l * yi;
+            }
+        }
+    }
+
+    /// Rows of the factor's order.
+    pub(super) fn len(&self) -> usize {
+        self.order.len()
+    }
+
+    /// The unknowns in the factor's order.
+    pub(super) fn order(&self) -> &[u32] {
+        &self.order
+    }
+
+    /// Position of `unknown` in the factor's order, if it is one of its rows.
+    #[inline(always)]
+    pub(super) fn position(&self, unknown: u32) -> Option<usize> {
+        let p = self.position[unknown as usize];
+        (p != u32::MAX).then_some(p as usize)
+    }
+
+    /// Row k of L: its first column and its entries, columns first ..= k.
+    #[inline(always)]
+    pub(super) fn row(&self, k: usize) -> (usize, &[f64]) {
+        (
+            self.first[k] as usize,
+            &self.values[self.start[k]..self.start[k + 1]],
+        )
     }
 }
 
@@ -230,6 +266,28 @@ fn finish_pivot(row: &mut [f64], first: usize, i: usize) -> Result<(), String> {
     Ok(())
 }
 
+/// The unknowns sorted by x, then y, then index, into `order` (`keys` is scratch).
+pub(super) fn spatial_order(
+    key_x: &[f64],
+    key_y: &[f64],
+    keys: &mut Vec<(u64, u64, u32)>,
+    order: &mut Vec<u32>,
+) {
+    // Sorting (x, y, index) as integers gives the order of `f64::total_cmp` on x, then y, then
+    // the index, without an indirection per comparison.
+    keys.clear();
+    keys.extend((0..key_x.len()).map(|i| {
+        (
+            total_order_key(key_x[i]),
+            total_order_key(key_y[i]),
+            i as u32,
+        )
+    }));
+    keys.sort_unstable();
+    order.clear();
+    order.extend(keys.iter().map(|k| k.2));
+}
+
 /// An integer whose unsigned order is the order of [`f64::total_cmp`].
 #[inline(always)]
 fn total_order_key(value: f64) -> u64 {
@@ -242,7 +300,7 @@ fn total_order_key(value: f64) -> u64 {
 
 /// Dot product with four accumulators (fixed order, so deterministic).
 #[inline(always)]
-fn dot_unrolled(a: &[f64], b: &[f64]) -> f64 {
+pub(super) fn dot_unrolled(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
     let mut acc = [0.0; 4];

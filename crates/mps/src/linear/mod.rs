@@ -9,9 +9,11 @@ use rayon::prelude::*;
 
 pub mod envelope;
 pub mod multigrid;
+pub mod split_envelope;
 pub mod team;
 pub use envelope::EnvelopeWorkspace;
 pub use multigrid::MultigridWorkspace;
+pub use split_envelope::SplitEnvelopeWorkspace;
 use team::{Entries, Member, SharedVector, block_rows};
 
 /// Rows per parallel task in vector kernels. Fixed, so that every partial sum — and so every result —
@@ -724,6 +726,90 @@ mod tests {
         let mut x2 = vec![0.0; s2.len()];
         env.factor_and_solve(&s2, &mut x2).unwrap();
         assert!(residual(&s2, &x2) < 1e-12 * dot(&s2.rhs, &s2.rhs).sqrt());
+    }
+
+    #[test]
+    fn split_envelope_solves_exactly_in_two_slabs_and_a_border() {
+        let (s, kx, ky) = laplacian_2d(300, 12);
+        let mut split = SplitEnvelopeWorkspace::default();
+        let work = split.analyse(&s, &kx, &ky);
+        let mut env = EnvelopeWorkspace::default();
+        let whole = env.analyse(&s, &kx, &ky);
+        // Cut at x = 150: the border is the column of 12 unknowns there.
+        println!(
+            "sizes {:?}, work {work} against {whole} whole",
+            split.sizes()
+        );
+        assert_eq!(split.sizes(), [1800, 1788, 12]);
+        assert!(work < 1.1 * whole, "split work {work} against {whole}");
+        let mut x_split = vec![0.0; s.len()];
+        split.factor(&s).unwrap();
+        split.solve(&s, &mut x_split);
+        let norm_b = dot(&s.rhs, &s.rhs).sqrt();
+        assert!(residual(&s, &x_split) < 1e-12 * norm_b);
+        let mut x_env = vec![0.0; s.len()];
+        env.factor_and_solve(&s, &mut x_env).unwrap();
+        let max_diff = x_split
+            .iter()
+            .zip(&x_env)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(max_diff < 1e-10, "max difference {max_diff:e}");
+        // Reusable, and a small system is one slab with no border.
+        let (s2, kx2, ky2) = laplacian_2d(7, 5);
+        split.analyse(&s2, &kx2, &ky2);
+        assert_eq!(split.sizes(), [35, 0, 0]);
+        let mut x2 = vec![0.0; s2.len()];
+        split.factor(&s2).unwrap();
+        split.solve(&s2, &mut x2);
+        assert!(residual(&s2, &x2) < 1e-12 * dot(&s2.rhs, &s2.rhs).sqrt());
+    }
+
+    #[test]
+    fn split_envelope_gives_the_same_bits_on_any_pool() {
+        let (s, kx, ky) = laplacian_2d(120, 20);
+        let solutions: Vec<Vec<f64>> = (1..=3)
+            .map(|threads| {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let mut split = SplitEnvelopeWorkspace::default();
+                let mut x = vec![0.0; s.len()];
+                pool.install(|| {
+                    split.analyse(&s, &kx, &ky);
+                    split.factor(&s).unwrap();
+                    split.solve(&s, &mut x);
+                });
+                x
+            })
+            .collect();
+        for x in &solutions[1..] {
+            assert!(
+                x.iter()
+                    .zip(&solutions[0])
+                    .all(|(a, b)| a.to_bits() == b.to_bits())
+            );
+        }
+    }
+
+    #[test]
+    fn split_envelope_refuses_an_indefinite_slab_or_border() {
+        let (s, kx, ky) = laplacian_2d(40, 8);
+        // Unknown k = j·40 + i: i = 5 lies in the left slab, i = 20 (the cut) in the border.
+        for (k, part) in [(3 * 40 + 5, "slab"), (3 * 40 + 20, "border")] {
+            let mut bad = s.clone();
+            bad.diagonal[k] = -3.0;
+            let mut split = SplitEnvelopeWorkspace::default();
+            split.analyse(&bad, &kx, &ky);
+            let err = split.factor(&bad).unwrap_err();
+            assert!(err.contains("not positive definite"), "{part}: {err}");
+            assert_eq!(
+                err.contains("border row"),
+                part == "border",
+                "{part}: {err}"
+            );
+        }
     }
 
     #[test]
