@@ -17,11 +17,13 @@
 //!
 //! | source | bottom p mean vs ρgh | gauge p std | one-particle p std | surface (strip) | dam-break deviation |
 //! |---|---|---|---|---|---|
-//! | `pnd` (γ = 0.2) | +5.51 % | 127.7 Pa | 143.6 Pa | 1.20 l0 | 5.83 % (at Δt ≤ 1 ms, CG) |
-//! | `mixed` (γ = 0.01) | +2.02 % | 299.0 Pa | 337.5 Pa | 0.80 l0 | 4.94 % (5.03 % with the multigrid solver) |
+//! | `pnd` (γ = 0.2) | +5.76 % | 122.1 Pa | 142.6 Pa | 1.20 l0 | 5.83 % (at Δt ≤ 1 ms, CG) |
+//! | `mixed` (γ = 0.01) | +2.24 % | 305.9 Pa | 345.4 Pa | 0.80 l0 | 4.94 % (5.03 % with the multigrid solver) |
 //!
 //! `mixed` has the right mean pressure and the flatter surface, so it is the default; `pnd` is
-//! quieter at a point but 5.5 % off hydrostatic. Both show the MPS "thermal" particle jitter at rest
+//! quieter at a point but 5.8 % off hydrostatic. (With `numerics.3`, whose envelope solve differed
+//! only by round-off, the still-water figures were +5.51 % / 127.7 Pa and +2.02 % / 299.0 Pa: the
+//! particles' jitter at rest carries round-off into these means.) Both show the MPS "thermal" particle jitter at rest
 //! (RMS velocity ≈ 0.08 m/s after 2 s at l0 = 0.02 m, whatever Δt between 0.2 and 4 ms).
 //!
 //! **Time step.** Δt = min(C l0/|u|max, Δt_max) with C = 0.2 and Δt_max = 2 ms. Δt_max = 1 ms

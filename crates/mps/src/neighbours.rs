@@ -252,7 +252,7 @@ impl CellGrid {
 
 /// Stable counting sort of the indices i by `keys[i]` into `buckets` buckets (`u32::MAX`: i is
 /// left out): `sorted[start[b]..start[b + 1]]` receives, in increasing order, the indices with key
-/// b. Shared by the cell grid and the multigrid's grouping of aggregates.
+/// b. Shared by the cell grid, the multigrid's grouping of aggregates and the envelope's ordering.
 pub(crate) fn counting_sort(
     keys: &[u32],
     buckets: usize,

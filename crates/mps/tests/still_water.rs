@@ -54,7 +54,7 @@ fn still_water_pnd_source_loses_nothing() {
 }
 
 #[test]
-#[ignore = "pnd source misses the bound: bottom pressure +5.4 % over ρgh at l0 = 0.02 m (bound 5 %), \
+#[ignore = "pnd source misses the bound: bottom pressure +5.8 % over ρgh at l0 = 0.02 m (bound 5 %), \
             strip surface deviation 1.2 l0 (bound 1 l0); the default `mixed` source passes"]
 fn still_water_pnd_source_is_hydrostatic() {
     check(&run(SourceTerm::Pnd));

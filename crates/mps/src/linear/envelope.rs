@@ -31,15 +31,15 @@ pub struct EnvelopeWorkspace {
     values: Vec<f64>,
     /// Right-hand side, then solution, in the new order.
     rhs: Vec<f64>,
-    /// Sort keys of the ordering.
-    keys: Vec<(u64, u64, u32)>,
+    /// Buffers of the ordering.
+    sorter: SpatialOrder,
 }
 
 impl EnvelopeWorkspace {
     /// Orders the unknowns by `(key_x, key_y)` and sizes the envelope; returns Σ b_i², the
     /// factorisation's work, so a caller can compare it with an iterative solve before factoring.
     pub fn analyse(&mut self, system: &SparseSystem, key_x: &[f64], key_y: &[f64]) -> f64 {
-        spatial_order(key_x, key_y, &mut self.keys, &mut self.order);
+        self.sorter.sort(key_x, key_y, &mut self.order);
         debug_assert_eq!(self.order.len(), system.len());
         self.size_envelope(system)
     }
@@ -266,26 +266,70 @@ fn finish_pivot(row: &mut [f64], first: usize, i: usize) -> Result<(), String> {
     Ok(())
 }
 
-/// The unknowns sorted by x, then y, then index, into `order` (`keys` is scratch).
-pub(super) fn spatial_order(
-    key_x: &[f64],
-    key_y: &[f64],
-    keys: &mut Vec<(u64, u64, u32)>,
-    order: &mut Vec<u32>,
-) {
-    // Sorting (x, y, index) as integers gives the order of `f64::total_cmp` on x, then y, then
-    // the index, without an indirection per comparison.
-    keys.clear();
-    keys.extend((0..key_x.len()).map(|i| {
-        (
-            total_order_key(key_x[i]),
-            total_order_key(key_y[i]),
-            i as u32,
-        )
-    }));
-    keys.sort_unstable();
-    order.clear();
-    order.extend(keys.iter().map(|k| k.2));
+/// Sorts the unknowns by x, then y, then index (the order of [`f64::total_cmp`]), with reusable
+/// buffers.
+#[derive(Debug, Clone, Default)]
+pub(super) struct SpatialOrder {
+    keys: Vec<(u64, u64, u32)>,
+    bucketed: Vec<(u64, u64, u32)>,
+    bucket_of: Vec<u32>,
+    bucket_start: Vec<u32>,
+}
+
+/// Unknowns per bucket of x, on average, in [`SpatialOrder::sort`].
+const PER_BUCKET: usize = 8;
+
+impl SpatialOrder {
+    /// The unknowns at (`key_x`, `key_y`) in order, into `order`.
+    ///
+    /// The keys go first into buckets of equal width in x (a counting sort; a bucket's x range
+    /// lies wholly below the next one's, so this is already the order of x up to each bucket),
+    /// then each bucket is sorted on its own: the same order as one sort of all keys, in about a
+    /// third of the time on the flume.
+    pub(super) fn sort(&mut self, key_x: &[f64], key_y: &[f64], order: &mut Vec<u32>) {
+        let n = key_x.len();
+        // Sorting (x, y, index) as integers gives the order of `f64::total_cmp` on x, then y,
+        // then the index, without an indirection per comparison.
+        self.keys.clear();
+        self.keys.extend((0..n).map(|i| {
+            (
+                total_order_key(key_x[i]),
+                total_order_key(key_y[i]),
+                i as u32,
+            )
+        }));
+        let (low, high) = key_x
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+                (l.min(x), h.max(x))
+            });
+        let finite = key_x.iter().all(|x| x.is_finite());
+        let buckets = n / PER_BUCKET;
+        order.clear();
+        if buckets < 2 || !finite || high <= low {
+            self.keys.sort_unstable();
+            order.extend(self.keys.iter().map(|k| k.2));
+            return;
+        }
+        // Monotone in x: (x − low) and the product round monotonically, and so does the cast.
+        let scale = buckets as f64 / (high - low);
+        self.bucket_of.clear();
+        self.bucket_of.extend(
+            key_x
+                .iter()
+                .map(|&x| (((x - low) * scale) as usize).min(buckets - 1) as u32),
+        );
+        crate::neighbours::counting_sort(&self.bucket_of, buckets, &mut self.bucket_start, order);
+        self.bucketed.clear();
+        self.bucketed
+            .extend(order.iter().map(|&i| self.keys[i as usize]));
+        for b in 0..buckets {
+            let range = self.bucket_start[b] as usize..self.bucket_start[b + 1] as usize;
+            self.bucketed[range].sort_unstable();
+        }
+        order.clear();
+        order.extend(self.bucketed.iter().map(|k| k.2));
+    }
 }
 
 /// An integer whose unsigned order is the order of [`f64::total_cmp`].
@@ -317,7 +361,50 @@ pub(super) fn dot_unrolled(a: &[f64], b: &[f64]) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use super::total_order_key;
+    use super::{SpatialOrder, total_order_key};
+
+    #[test]
+    fn bucketed_order_is_the_order_of_one_sort() {
+        let mut state = 3u64;
+        let mut next = move || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut sorter = SpatialOrder::default();
+        let mut order = Vec::new();
+        for (n, spread) in [(5, 1.0), (300, 1.0), (3000, 6.0), (3000, 1e-9)] {
+            // Clustered x (a flume's columns), repeated values, a negative zero and negatives.
+            let mut x: Vec<f64> = (0..n)
+                .map(|i| {
+                    ((next() * spread * 50.0).floor() / 50.0) - 0.3 * (i % 7 == 0) as u8 as f64
+                })
+                .collect();
+            let y: Vec<f64> = (0..n).map(|_| (next() * 10.0).floor()).collect();
+            x[0] = -0.0;
+            if n > 1 {
+                x[1] = 0.0;
+            }
+            for with_infinity in [false, true] {
+                if with_infinity {
+                    x[n / 2] = f64::INFINITY;
+                }
+                sorter.sort(&x, &y, &mut order);
+                let mut expected: Vec<u32> = (0..n as u32).collect();
+                expected.sort_by(|&a, &b| {
+                    let (a, b) = (a as usize, b as usize);
+                    x[a].total_cmp(&x[b])
+                        .then(y[a].total_cmp(&y[b]))
+                        .then(a.cmp(&b))
+                });
+                assert_eq!(
+                    order, expected,
+                    "n {n}, spread {spread}, infinity {with_infinity}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn integer_keys_order_as_total_cmp() {

@@ -23,7 +23,7 @@
 //! envelope's (whose round-off it does not reproduce bit for bit).
 
 use super::SparseSystem;
-use super::envelope::{EnvelopeWorkspace, dot_unrolled, spatial_order};
+use super::envelope::{EnvelopeWorkspace, SpatialOrder, dot_unrolled};
 
 /// Systems with fewer unknowns are factored as one slab (the cut would cost more than it saves).
 const MIN_SPLIT_UNKNOWNS: usize = 256;
@@ -41,8 +41,8 @@ pub struct SplitEnvelopeWorkspace {
     schur: Vec<f64>,
     /// The border's part of the solution vector.
     border_vector: Vec<f64>,
-    /// Sort keys and the sorted unknowns.
-    keys: Vec<(u64, u64, u32)>,
+    /// The unknowns in spatial order, and the buffers that sort them.
+    sorter: SpatialOrder,
     sorted: Vec<u32>,
     /// Position of each unknown in `sorted`.
     rank: Vec<u32>,
@@ -72,7 +72,7 @@ impl SplitEnvelopeWorkspace {
         // The sort and the cut are serial; the other threads spin through them (see
         // `parallel::serial`), so that they are awake for the slabs' sizing.
         let split = crate::parallel::serial(|| {
-            spatial_order(key_x, key_y, &mut self.keys, &mut self.sorted);
+            self.sorter.sort(key_x, key_y, &mut self.sorted);
             self.border.clear();
             self.border_index.clear();
             self.border_index.resize(n, u32::MAX);
