@@ -154,7 +154,7 @@ enum Solver {
     Auto,
     /// Preconditioned conjugate gradient (see --preconditioner; default multigrid).
     Cg,
-    /// Envelope (skyline) Cholesky over the x-ordered unknowns.
+    /// Envelope (skyline) Cholesky over the x-ordered unknowns, in two slabs factored side by side.
     Envelope,
     /// faer's sparse Cholesky.
     Cholesky,

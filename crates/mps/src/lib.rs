@@ -41,9 +41,13 @@
 //! and numeric factorisation every step, as the pattern changes) about 9 ms, and the envelope, wide
 //! in a square tank, 9.5 ms. The conjugate gradient runs on a [`linear::team`] of threads (one fork
 //! per solve, spin barriers between its loops): 2.0–2.6 ms per solve on two threads. In the long,
-//! shallow flume the envelope is narrow and wins: case 8 (3926 particles) 0.66 ms per solve against
-//! 2.4 ms for the multigrid conjugate gradient, so the whole 8 s experiment runs in 9–11 s on one
-//! thread and 7.5–9.5 s on two (this machine's speed varies that much from hour to hour). The
+//! shallow flume the envelope is narrow and wins: case 8 (3926 particles) 0.67 ms per solve against
+//! 2.4 ms for the multigrid conjugate gradient. Its factor is cut into two slabs and a border
+//! ([`linear::split_envelope`]) that two threads factor at once: on two threads the solve takes
+//! 0.41–0.42 ms per step instead of 0.67–0.69 (three interleaved pairs of `bench --case flume`), a
+//! step 1.20–1.25 ms instead of 1.59–1.73, and the second thread gives 1.6× instead of 1.25×. The
+//! whole 8 s experiment runs in 8–9.5 s on one thread and 5–6.5 s on two (this machine's speed
+//! varies that much from hour to hour). The
 //! step's short serial parts between its parallel loops run under [`parallel::serial`], which keeps
 //! rayon's other threads spinning so that the next loop does not wait 20–30 µs for one to wake;
 //! the joins of per-task pieces (neighbour lists, PPE rows) and the floating-cluster flood run in

@@ -20,9 +20,10 @@
 //! dropping the step's allocations then took the explicit stage to 0.89, the assembly to 0.93 and
 //! the neighbours to 0.95.
 //!
-//! Not for long serial work: beside the flume's 0.7 ms envelope factorisation, a spinning thread
-//! slowed it by 2–10 % (more than the wake-up it saves), so only its substitutions run in
-//! [`serial`]. On the dam-break benchmark (two threads, six interleaved pairs of runs) a step took
+//! Not for long serial work: beside the flume's 0.7 ms envelope factorisation (when it was one
+//! serial factor), a spinning thread slowed it by 2–10 % (more than the wake-up it saves). It now
+//! runs in two slabs side by side ([`crate::linear::split_envelope`]), and only the sort and cut of
+//! its ordering run in [`serial`]. On the dam-break benchmark (two threads, six interleaved pairs of runs) a step took
 //! 0–13 % less (median 5 %); on the flume, case 8, 8 % less in two pairs of three and 2 % more in
 //! the third.
 

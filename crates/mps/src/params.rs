@@ -41,7 +41,8 @@ pub enum PressureSolver {
     Auto,
     /// Preconditioned conjugate gradient, warm-started from the last pressure.
     ConjugateGradient,
-    /// Envelope (skyline) Cholesky over the unknowns ordered by x: exact, serial.
+    /// Envelope (skyline) Cholesky over the unknowns ordered by x, cut into two slabs that two
+    /// threads factor at once (with a dense factor of their border's Schur complement): exact.
     Envelope,
     /// Sparse Cholesky factorisation (faer, AMD ordering), refactorised every step.
     Cholesky,

@@ -6,13 +6,17 @@
 //! envelope, so the factorisation costs Σ b_i² / 2 multiply-adds and the solves 2 Σ b_i — for a flume
 //! at l0 = 0.02 m a fraction of one conjugate-gradient solve, and exact. The rows of L are stored
 //! contiguously from f_i to i, so every inner product runs over two contiguous slices. Serial and
-//! in a fixed order, so the result never depends on the thread count.
+//! in a fixed order, so the result never depends on the thread count. The pressure solve uses it
+//! through [`super::split_envelope`], which cuts the unknowns into two slabs that two threads
+//! factor at once; the multigrid's coarsest level uses it whole, in its own order.
 //!
 //! The factorisation is a quarter of the flume's step on one thread (case 8: 0.43–0.53 ms of about
 //! 2.1 ms, Σb² ≈ 9.3·10⁵ over 2573 unknowns). Tried and dropped, on that matrix: building four rows
 //! together instead of two (750 against 450 µs), multiplying by stored reciprocal pivots instead of
 //! dividing (4 %, and the bits change), and ordering by columns of particles (x bucketed by
-//! 0.25–2 l0, then y) instead of by x (Σb² 9.4·10⁵ to 1.2·10⁶, no faster).
+//! 0.25–2 l0, then y) instead of by x (Σb² 9.4·10⁵ to 1.2·10⁶, no faster). The ordering sorts
+//! the keys in buckets of x (`SpatialOrder`): 45–57 µs instead of 65–90 for one sort of the
+//! flume's 2583 keys, the same order.
 
 use super::SparseSystem;
 
