@@ -139,6 +139,9 @@ struct Point {
     h: f64,
     l: f64,
     c: f64,
+    /// Whether H and C were measured (false: the theory's values, as the result says).
+    h_measured: bool,
+    c_measured: bool,
     steepness: f64,
     tan_theta: f64,
     wall: f64,
@@ -353,6 +356,7 @@ async fn fetch_points(
 fn point(f: &Figure, r: &Value) -> Point {
     let res = &r["result"];
     let num = |p: &str| res.pointer(p).and_then(Value::as_f64).unwrap_or(f64::NAN);
+    let flag = |p: &str| res.pointer(p).and_then(Value::as_bool).unwrap_or(true);
     let case = r["parameters"]["wave.case"]
         .as_u64()
         .map_or(f.cases[0], |c| c as u8);
@@ -374,6 +378,8 @@ fn point(f: &Figure, r: &Value) -> Point {
         h,
         l,
         c: num("/waves/C"),
+        h_measured: flag("/waves/h_measured"),
+        c_measured: flag("/waves/c_measured"),
         steepness: num("/waves/steepness"),
         tan_theta,
         wall: num("/run/wall_seconds"),
@@ -809,13 +815,15 @@ fn report(
         for p in points {
             let _ = writeln!(
                 s,
-                "| {} | {} | {:.3} | {:.4} | {:.4} | {:.3} | {} | {} | {:.4} | {:.4} | {:.4} |",
+                "| {} | {} | {:.3} | {:.4} | {:.4}{} | {:.3}{} | {} | {} | {:.4} | {:.4} | {:.4} |",
                 p.case,
                 p.toe_depth,
                 p.tan_theta,
                 p.steepness,
                 p.h,
+                if p.h_measured { "" } else { " (theory)" },
                 p.l,
+                if p.c_measured { "" } else { " (theory)" },
                 p.b,
                 p.d,
                 p.q_hl,
@@ -833,7 +841,7 @@ fn report(
     );
     let _ = writeln!(
         s,
-        "* H and L come from gauges at 1 m and 2 m, in the window before the structure's reflection returns (see `overtop_mps::flume`); with a one-period ramp and T = 3 s the measured wave is the first full crest after the ramp."
+        "* H and L come from gauges at 1 m and 2 m, in the window before the structure's reflection returns (see `overtop_mps::flume`); with a one-period ramp and T = 3 s the measured wave is the first full crest after the ramp. \"(theory)\" marks a value the gauges could not measure (no full wave in the windows for H; for L, no crest that travelled from one gauge to the other at a plausible speed), replaced by the piston or linear theory's."
     );
     let _ = writeln!(
         s,

@@ -145,6 +145,28 @@ pub fn crests(times: &[f64], eta: &[f64], threshold: f64) -> Vec<Crest> {
     out
 }
 
+/// Wave celerity (m/s) from the travel of crest maxima over `distance` (m) from one gauge's
+/// crests to the next one's, matched by order; `None` without a plausible pair.
+///
+/// A pair is plausible if its speed lies within `speeds` = (lowest, highest): a long, low wave's
+/// crest is broad, and the time of its smoothed maximum can shift by a good part of the travel
+/// time (case 7 of the study, T = 3 s: 0.39 s over 1 m, 2.6 m/s, where no wave in 0.2 m of water
+/// exceeds √(1.78 g h) = 1.9 m/s). Such pairs are left out rather than averaged in.
+pub fn crest_celerity(
+    first: &[Crest],
+    second: &[Crest],
+    distance: f64,
+    (lowest, highest): (f64, f64),
+) -> Option<f64> {
+    let travel: Vec<f64> = first
+        .iter()
+        .zip(second)
+        .map(|(c1, c2)| c2.time - c1.time)
+        .filter(|&dt| dt > 0.0 && distance / dt >= lowest && distance / dt <= highest)
+        .collect();
+    (!travel.is_empty()).then(|| distance / (travel.iter().sum::<f64>() / travel.len() as f64))
+}
+
 /// Tracks which fluid particles have entered the reservoir region and when.
 #[derive(Debug, Clone)]
 pub struct OvertoppingCounter {
@@ -203,6 +225,34 @@ impl OvertoppingCounter {
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    #[test]
+    fn celerity_leaves_out_implausible_crest_pairs() {
+        let crest = |time: f64| Crest {
+            arrival: time,
+            time,
+            elevation: 0.05,
+            trough_before: -0.05,
+            trough_time: time - 1.0,
+            has_trough: true,
+        };
+        let bounds = (0.7, 1.9);
+        // Two pairs at 1.5 and 1.6 m/s over 1 m: the mean travel time gives the celerity.
+        let g1 = [crest(2.0), crest(5.0)];
+        let g2 = [crest(2.0 + 1.0 / 1.5), crest(5.0 + 1.0 / 1.6)];
+        let c = crest_celerity(&g1, &g2, 1.0, bounds).unwrap();
+        let expected = 1.0 / ((1.0 / 1.5 + 1.0 / 1.6) / 2.0);
+        assert!((c - expected).abs() < 1e-12, "{c} against {expected}");
+        // A pair at 2.6 m/s (a broad crest's maximum shifted) is left out; the other decides.
+        let g2 = [crest(2.0 + 1.0 / 2.6), crest(5.0 + 1.0 / 1.6)];
+        let c = crest_celerity(&g1, &g2, 1.0, bounds).unwrap();
+        assert!((c - 1.6).abs() < 1e-12, "{c}");
+        // Only implausible pairs (too fast, too slow, backwards) or none: no measured celerity.
+        let g2 = [crest(2.0 + 1.0 / 2.6), crest(5.0 + 1.0 / 0.5)];
+        assert_eq!(crest_celerity(&g1, &g2, 1.0, bounds), None);
+        assert_eq!(crest_celerity(&g1, &[crest(1.0)], 1.0, bounds), None);
+        assert_eq!(crest_celerity(&g1, &[], 1.0, bounds), None);
+    }
 
     fn sine(periods: f64, amplitude: f64, period: f64, dt: f64) -> (Vec<f64>, Vec<f64>) {
         let n = (periods * period / dt).round() as usize;

@@ -16,7 +16,8 @@
 //! * **H** is the mean crest-to-trough height of the crests in the wave gauges' windows that have a
 //!   trough before them, taking only those whose trough left the paddle after the ramp when there
 //!   are any. **C** is the gauge distance over the mean travel time of the same crests' maxima
-//!   (matched by order) from g1 to g2, and L = C T. (Zero up-crossings were tried first: they move
+//!   (matched by order) from g1 to g2, leaving out pairs whose speed lies outside
+//!   [C_linear / 2, c_max] ([`gauges::crest_celerity`]), and L = C T. (Zero up-crossings were tried first: they move
 //!   with the slow drift of the mean level at a gauge and gave L 15 % long on the gentle-wave test.)
 //!   Where no such wave exists the theory's value is used and the result says so (`h_measured`,
 //!   `c_measured`).
@@ -44,7 +45,9 @@ use crate::error::Result;
 use crate::particles::ParticleKind;
 use crate::scenario::Scenario;
 use crate::simulation::Simulation;
-use gauges::{OvertoppingCounter, crests, smooth, strip_elevations, top_particle_elevation};
+use gauges::{
+    OvertoppingCounter, crest_celerity, crests, smooth, strip_elevations, top_particle_elevation,
+};
 use result::{GaugeReport, Overtopping, ParticleReport, RunReport, Structure, Waves};
 
 /// Interval of the gauge series (s).
@@ -301,20 +304,15 @@ impl FlumeRun {
         } else {
             h_piston
         };
-        // C from the crests' travel between g1 and g2.
-        let travel: Vec<f64> = reports[0]
-            .crests
-            .iter()
-            .zip(&reports[1].crests)
-            .map(|(c1, c2)| c2.time - c1.time)
-            .filter(|&dt| dt > 0.0)
-            .collect();
-        let c_measured = !travel.is_empty();
-        let celerity = if c_measured {
-            (reports[1].x - reports[0].x) / (travel.iter().sum::<f64>() / travel.len() as f64)
-        } else {
-            c_linear
-        };
+        // C from the crests' travel between g1 and g2, at plausible speeds only.
+        let measured = crest_celerity(
+            &reports[0].crests,
+            &reports[1].crests,
+            reports[1].x - reports[0].x,
+            (0.5 * c_linear, c_max),
+        );
+        let c_measured = measured.is_some();
+        let celerity = measured.unwrap_or(c_linear);
         let wave_l = celerity * t;
         let toe = &reports[2];
         let d = toe.crests.len();

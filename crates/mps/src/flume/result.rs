@@ -77,7 +77,8 @@ pub struct Waves {
     /// True when H was measured; false when no full crest-to-trough wave fell in the windows and H
     /// is the piston theory's.
     pub h_measured: bool,
-    /// True when C was measured; false when L and C are linear theory's.
+    /// True when C was measured; false when no crest pair travelled from g1 to g2 at a plausible
+    /// speed, and L and C are linear theory's.
     pub c_measured: bool,
     /// Crest-to-trough heights that make up H (m).
     pub heights: Vec<f64>,
