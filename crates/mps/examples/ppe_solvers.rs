@@ -71,9 +71,12 @@ fn time_envelope(label: &str, sim: &Simulation) {
         .zip(&y)
         .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
     println!(
-        "{label}: two slabs and a border of {:?} unknowns, work {work:.3e}: analyse {:.1} µs, factor {:.1} µs, \
-         solve {:.1} µs; largest difference from the single envelope {:.1e} of the largest |x|",
+        "{label}: two slabs and a border of {:?} unknowns (slabs' Σb² {:.3e}, {:.3e}), work {work:.3e}: analyse \
+         {:.1} µs, factor {:.1} µs, solve {:.1} µs; largest difference from the single envelope {:.1e} of the \
+         largest |x|",
         split.sizes(),
+        split.slab_work()[0],
+        split.slab_work()[1],
         1e6 * analyse,
         1e6 * factor,
         1e6 * solve,

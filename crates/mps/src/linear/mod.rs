@@ -755,14 +755,17 @@ mod tests {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         assert!(max_diff < 1e-10, "max difference {max_diff:e}");
-        // Reusable, and a small system is one slab with no border.
-        let (s2, kx2, ky2) = laplacian_2d(7, 5);
-        split.analyse(&s2, &kx2, &ky2);
-        assert_eq!(split.sizes(), [35, 0, 0]);
-        let mut x2 = vec![0.0; s2.len()];
-        split.factor(&s2).unwrap();
-        split.solve(&s2, &mut x2);
-        assert!(residual(&s2, &x2) < 1e-12 * dot(&s2.rhs, &s2.rhs).sqrt());
+        // Reusable; a small system, and a tall column whose cut by x would put half of it in the
+        // border, are one slab with no border.
+        for (nx, ny) in [(7, 5), (2, 600)] {
+            let (s2, kx2, ky2) = laplacian_2d(nx, ny);
+            split.analyse(&s2, &kx2, &ky2);
+            assert_eq!(split.sizes(), [nx * ny, 0, 0], "{nx} × {ny}");
+            let mut x2 = vec![0.0; s2.len()];
+            split.factor(&s2).unwrap();
+            split.solve(&s2, &mut x2);
+            assert!(residual(&s2, &x2) < 1e-12 * dot(&s2.rhs, &s2.rhs).sqrt());
+        }
     }
 
     #[test]

@@ -28,6 +28,11 @@ use super::envelope::{EnvelopeWorkspace, SpatialOrder, dot_unrolled};
 /// Systems with fewer unknowns are factored as one slab (the cut would cost more than it saves).
 const MIN_SPLIT_UNKNOWNS: usize = 256;
 
+/// A cut whose border has more unknowns than this (or more than an eighth of all) is not made:
+/// the border's dense Schur complement grows with its square and its factor with its cube (a tall,
+/// narrow column of water cut by x would put half its unknowns in the border).
+const MAX_BORDER_UNKNOWNS: usize = 400;
+
 /// Reusable buffers of the two-slab envelope factorisation.
 #[derive(Debug, Clone, Default)]
 pub struct SplitEnvelopeWorkspace {
@@ -46,6 +51,8 @@ pub struct SplitEnvelopeWorkspace {
     sorted: Vec<u32>,
     /// Position of each unknown in `sorted`.
     rank: Vec<u32>,
+    /// Each slab's Σ b², from the last analysis.
+    slab_work: [f64; 2],
 }
 
 /// One slab: its envelope factor, its rows of the border's L_S·, and its part of the solve.
@@ -96,6 +103,13 @@ impl SplitEnvelopeWorkspace {
                     self.border.push(u as u32);
                 }
             }
+            if self.border.len() > MAX_BORDER_UNKNOWNS.min(n / 8) {
+                for &u in &self.border {
+                    self.border_index[u as usize] = u32::MAX;
+                }
+                self.border.clear();
+                return n;
+            }
             half
         });
         let (border, border_index, sorted) = (&self.border, &self.border_index, &self.sorted);
@@ -112,6 +126,7 @@ impl SplitEnvelopeWorkspace {
                 )
             },
         );
+        self.slab_work = [a.0, b.0];
         let m = border.len() as f64;
         // Both slabs' Σ b², the border rows' forward substitutions (each about its length
         // squared), their products for the Schur complement (m of about their mean length per
@@ -190,6 +205,11 @@ impl SplitEnvelopeWorkspace {
         for (&u, &v) in self.border.iter().zip(y) {
             x[u as usize] = v;
         }
+    }
+
+    /// Each slab's factorisation work Σ b² (left, right), from the last analysis.
+    pub fn slab_work(&self) -> [f64; 2] {
+        self.slab_work
     }
 
     /// Unknowns in the left slab, the right slab and the border (for the benchmarks' reports).
