@@ -20,7 +20,16 @@
 //!
 //! The cut, the orders and every sum are fixed by the matrix and the positions alone, so the result
 //! is the same for any number of threads; it is the exact solution up to round-off, like the single
-//! envelope's (whose round-off it does not reproduce bit for bit).
+//! envelope's (whose round-off it does not reproduce bit for bit: 2·10⁻¹⁵ of the largest |x| on
+//! the flume's and the dam break's matrices). Like every solver here it relies on A being
+//! symmetric, pattern included: that no row of A couples to B follows from no row of B coupling
+//! to A. Systems under [`MIN_SPLIT_UNKNOWNS`], and cuts whose border would be large, are factored
+//! as one slab.
+//!
+//! Measured on the flume, case 8 (2583 unknowns: slabs of 1291 and 1272, Σb² 4.5·10⁵ and 4.8·10⁵,
+//! a border of 20): on two threads the factor takes 170–270 µs against 430–460 µs for the single
+//! envelope, and the solve 0.41 ms per step against 0.67; on one thread both are the same within
+//! noise.
 
 use super::SparseSystem;
 use super::envelope::{EnvelopeWorkspace, SpatialOrder, dot_unrolled};
