@@ -23,7 +23,7 @@
 //! envelope's (whose round-off it does not reproduce bit for bit: 2·10⁻¹⁵ of the largest |x| on
 //! the flume's and the dam break's matrices). Like every solver here it relies on A being
 //! symmetric, pattern included: that no row of A couples to B follows from no row of B coupling
-//! to A. Systems under [`MIN_SPLIT_UNKNOWNS`], and cuts whose border would be large, are factored
+//! to A. Systems under 256 unknowns, and cuts whose border would be large, are factored
 //! as one slab.
 //!
 //! Measured on the flume, case 8 (2583 unknowns: slabs of 1291 and 1272, Σb² 4.5·10⁵ and 4.8·10⁵,
