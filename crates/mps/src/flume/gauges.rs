@@ -148,7 +148,7 @@ pub fn crests(times: &[f64], eta: &[f64], threshold: f64) -> Vec<Crest> {
 /// Wave celerity (m/s) from the travel of crest maxima over `distance` (m) from one gauge's
 /// crests to the next one's, matched by order; `None` without a plausible pair.
 ///
-/// A pair is plausible if its speed lies within `speeds` = (lowest, highest): a long, low wave's
+/// A pair is plausible if its speed lies within (`lowest`, `highest`): a long, low wave's
 /// crest is broad, and the time of its smoothed maximum can shift by a good part of the travel
 /// time (case 7 of the study, T = 3 s: 0.39 s over 1 m, 2.6 m/s, where no wave in 0.2 m of water
 /// exceeds √(1.78 g h) = 1.9 m/s). Such pairs are left out rather than averaged in.

@@ -17,8 +17,9 @@
 //!   trough before them, taking only those whose trough left the paddle after the ramp when there
 //!   are any. **C** is the gauge distance over the mean travel time of the same crests' maxima
 //!   (matched by order) from g1 to g2, leaving out pairs whose speed lies outside
-//!   [C_linear / 2, c_max] ([`gauges::crest_celerity`]), and L = C T. (Zero up-crossings were tried first: they move
-//!   with the slow drift of the mean level at a gauge and gave L 15 % long on the gentle-wave test.)
+//!   [C_linear / 2, c_max] ([`gauges::crest_celerity`]), and L = C T. (Zero up-crossings were
+//!   tried first: they move with the slow drift of the mean level at a gauge and gave L 15 % long
+//!   on the gentle-wave test.)
 //!   Where no such wave exists the theory's value is used and the result says so (`h_measured`,
 //!   `c_measured`).
 //! * **d** is the number of crests at the toe gauge over the whole run (definition in

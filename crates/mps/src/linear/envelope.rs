@@ -247,7 +247,7 @@ impl EnvelopeWorkspace {
 
 /// L_ij of row i (columns `first`..=i in `row`) from the finished row j (columns `first_j`..=j).
 #[inline(always)]
-fn eliminate(row: &mut [f64], first: usize, j: usize, row_j: &[f64], first_j: usize) {
+pub(super) fn eliminate(row: &mut [f64], first: usize, j: usize, row_j: &[f64], first_j: usize) {
     let k0 = first.max(first_j);
     let s = dot_unrolled(
         &row[k0 - first..j - first],
@@ -258,7 +258,7 @@ fn eliminate(row: &mut [f64], first: usize, j: usize, row_j: &[f64], first_j: us
 
 /// L_ii of row i once its other entries are final. Errors when the pivot is not positive.
 #[inline(always)]
-fn finish_pivot(row: &mut [f64], first: usize, i: usize) -> Result<(), String> {
+pub(super) fn finish_pivot(row: &mut [f64], first: usize, i: usize) -> Result<(), String> {
     let diagonal = i - first;
     let d = row[diagonal] - dot_unrolled(&row[..diagonal], &row[..diagonal]);
     if d.is_nan() || d <= 0.0 || !d.is_finite() {
@@ -302,12 +302,10 @@ impl SpatialOrder {
                 i as u32,
             )
         }));
-        let (low, high) = key_x
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
-                (l.min(x), h.max(x))
-            });
-        let finite = key_x.iter().all(|x| x.is_finite());
+        let (low, high, finite) = key_x.iter().fold(
+            (f64::INFINITY, f64::NEG_INFINITY, true),
+            |(l, h, finite), &x| (l.min(x), h.max(x), finite && x.is_finite()),
+        );
         let buckets = n / PER_BUCKET;
         order.clear();
         if buckets < 2 || !finite || high <= low {

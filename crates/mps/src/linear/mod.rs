@@ -665,12 +665,16 @@ mod tests {
         cholesky(&s, &mut x_ch).unwrap();
         let norm_b = dot(&s.rhs, &s.rhs).sqrt();
         assert!(residual(&s, &x_ch) < 1e-10 * norm_b);
-        let max_diff = x_cg
-            .iter()
-            .zip(&x_ch)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        let max_diff = max_difference(&x_cg, &x_ch);
         assert!(max_diff < 1e-9, "max difference {max_diff:e}");
+    }
+
+    /// Largest |a_i − b_i|.
+    fn max_difference(a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
     }
 
     /// A 2D five-point Laplacian on an nx × ny grid, numbered row by row, with a Dirichlet shift.
@@ -714,11 +718,7 @@ mod tests {
         assert!(residual(&s, &x_env) < 1e-12 * norm_b);
         let mut x_ch = vec![0.0; s.len()];
         cholesky(&s, &mut x_ch).unwrap();
-        let max_diff = x_env
-            .iter()
-            .zip(&x_ch)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        let max_diff = max_difference(&x_env, &x_ch);
         assert!(max_diff < 1e-10, "max difference {max_diff:e}");
         // The workspace is reusable: a second, different system in the same buffers.
         let (s2, kx2, ky2) = laplacian_2d(7, 5);
@@ -749,11 +749,7 @@ mod tests {
         assert!(residual(&s, &x_split) < 1e-12 * norm_b);
         let mut x_env = vec![0.0; s.len()];
         env.factor_and_solve(&s, &mut x_env).unwrap();
-        let max_diff = x_split
-            .iter()
-            .zip(&x_env)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        let max_diff = max_difference(&x_split, &x_env);
         assert!(max_diff < 1e-10, "max difference {max_diff:e}");
         // Reusable; a small system, and a tall column whose cut by x would put half of it in the
         // border, are one slab with no border.
@@ -807,11 +803,7 @@ mod tests {
             split.analyse(&bad, &kx, &ky);
             let err = split.factor(&bad).unwrap_err();
             assert!(err.contains("not positive definite"), "{part}: {err}");
-            assert_eq!(
-                err.contains("border row"),
-                part == "border",
-                "{part}: {err}"
-            );
+            assert_eq!(err.contains("border"), part == "border", "{part}: {err}");
         }
     }
 

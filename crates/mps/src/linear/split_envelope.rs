@@ -32,7 +32,7 @@
 //! noise.
 
 use super::SparseSystem;
-use super::envelope::{EnvelopeWorkspace, SpatialOrder, dot_unrolled};
+use super::envelope::{EnvelopeWorkspace, SpatialOrder, dot_unrolled, eliminate, finish_pivot};
 
 /// Systems with fewer unknowns are factored as one slab (the cut would cost more than it saves).
 const MIN_SPLIT_UNKNOWNS: usize = 256;
@@ -335,24 +335,17 @@ impl Slab {
     }
 }
 
-/// Dense Cholesky in place of the m × m lower triangle of `a` (row-major). Errors when a pivot
-/// is not positive.
+/// Dense Cholesky in place of the m × m lower triangle of `a` (row-major): the envelope's row
+/// steps with every row starting at column 0. Errors when a pivot is not positive.
 fn dense_cholesky(a: &mut [f64], m: usize) -> Result<(), String> {
     for i in 0..m {
         let (done, rest) = a.split_at_mut(i * m);
-        let row_i = &mut rest[..m];
+        let row_i = &mut rest[..=i];
         for j in 0..i {
-            let row_j = &done[j * m..j * m + m];
-            let s = dot_unrolled(&row_i[..j], &row_j[..j]);
-            row_i[j] = (row_i[j] - s) / row_j[j];
+            eliminate(row_i, 0, j, &done[j * m..=j * m + j], 0);
         }
-        let d = row_i[i] - dot_unrolled(&row_i[..i], &row_i[..i]);
-        if d.is_nan() || d <= 0.0 || !d.is_finite() {
-            return Err(format!(
-                "envelope Cholesky: pivot {d:e} at border row {i}: the matrix is not positive definite"
-            ));
-        }
-        row_i[i] = d.sqrt();
+        finish_pivot(row_i, 0, i)
+            .map_err(|e| format!("{e} (the border of the two-slab factor)"))?;
     }
     Ok(())
 }
