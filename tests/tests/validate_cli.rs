@@ -34,4 +34,36 @@ fn bad_flags_fail_with_a_message_naming_the_field() {
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("particle_spacing"), "{stderr}");
+    // The fields the command line sets are named, with the bound, where a check joins two fields.
+    for (args, names) in [
+        (&["still-water", "--width", "0.05"][..], "`width`"),
+        (&["still-water", "--end-time", "0.5"][..], "`end_time`"),
+        (&["dam-break", "--divisions", "0"][..], "--divisions"),
+    ] {
+        let out = overtop()
+            .arg("validate")
+            .args(args)
+            .output()
+            .expect("overtop runs");
+        assert!(!out.status.success(), "{args:?} succeeded");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(names), "{args:?}: {stderr}");
+    }
+}
+
+#[test]
+fn a_dam_break_too_short_for_the_comparison_says_so() {
+    let report = overtop_json(&["validate", "dam-break", "--end-time", "0.05", "--json"]);
+    assert!(report["mean_relative_deviation"].is_null(), "{report}");
+    assert!(report["fitted_time_shift"].is_null(), "{report}");
+    let out = overtop()
+        .args(["validate", "dam-break", "--end-time", "0.05"])
+        .output()
+        .expect("overtop runs");
+    assert!(out.status.success());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("not measured") && stdout.contains("--end-time 0.242"),
+        "{stdout}"
+    );
 }

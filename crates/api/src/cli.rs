@@ -563,6 +563,13 @@ fn dam_break(args: DamBreakArgs) -> Result<()> {
         end_time: args.end_time,
         ..Default::default()
     };
+    if args.solver.spacing.is_none() {
+        anyhow::ensure!(
+            args.divisions.is_finite() && args.divisions >= 1.0,
+            "--divisions must be a finite number of at least 1 (l0 = a / divisions), got {}",
+            args.divisions
+        );
+    }
     let params = args.solver.params(a / args.divisions);
     let run = |progress: &mut dyn FnMut(f64)| case.run(&params, progress);
     if let Some(report) = run_case(&args.solver, case.end_time, run)? {
@@ -577,16 +584,27 @@ fn dam_break(args: DamBreakArgs) -> Result<()> {
                 c.t_star, c.z_experiment, c.z_simulation
             );
         }
-        println!(
-            "  mean relative deviation over 1 <= T <= 3: {:.2} % (numerical T shifted by {})",
-            100.0 * report.mean_relative_deviation,
-            report.time_shift
-        );
-        println!(
-            "  best-fitting shift {:.3}: deviation {:.2} % (how much a pure time offset explains)",
-            report.fitted_time_shift,
-            100.0 * report.deviation_at_fitted_shift
-        );
+        if report.mean_relative_deviation.is_finite() {
+            println!(
+                "  mean relative deviation over 1 <= T <= 3: {:.2} % (numerical T shifted by {})",
+                100.0 * report.mean_relative_deviation,
+                report.time_shift
+            );
+        } else {
+            let (t, t_star) = report.front.last().map_or((0.0, 0.0), |s| (s.t, s.t_star));
+            println!(
+                "  mean relative deviation over 1 <= T <= 3: not measured: the run ends at T = {t_star:.2} \
+                 (t = {t:.3} s); the comparison needs --end-time {:.3} or more",
+                case.comparison_end_time(params.gravity)
+            );
+        }
+        if report.fitted_time_shift.is_finite() {
+            println!(
+                "  best-fitting shift {:.3}: deviation {:.2} % (how much a pure time offset explains)",
+                report.fitted_time_shift,
+                100.0 * report.deviation_at_fitted_shift
+            );
+        }
         println!(
             "  particles lost {}, steps {}, wall {:.2} s",
             report.particles_lost, report.stats.steps, report.wall_seconds
@@ -637,6 +655,7 @@ fn bench(args: BenchArgs) -> Result<()> {
         .map(|n| n.get())
         .unwrap_or(1);
     let thread_counts = match args.threads {
+        Some(0) => anyhow::bail!("--threads must be at least 1"),
         Some(n) => vec![n],
         None if cores > 1 => vec![1, cores],
         None => vec![1],

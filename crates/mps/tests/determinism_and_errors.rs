@@ -4,6 +4,7 @@
 use overtop_mps::linear::Preconditioner;
 use overtop_mps::scenario::{Domain, LatticeSampler, Scenario};
 use overtop_mps::validation::dam_break::DamBreakCase;
+use overtop_mps::validation::still_water::StillWaterCase;
 use overtop_mps::{MpsError, ParticleKind, Particles, PressureSolver, Simulation, SolverParams};
 
 fn dam_break_state(threads: usize, solver: PressureSolver) -> Particles {
@@ -185,6 +186,74 @@ fn bad_parameters_are_typed_errors_that_name_the_field() {
         Simulation::new(empty, SolverParams::default()),
         Err(MpsError::InvalidScenario(_))
     ));
+}
+
+/// The validation cases refuse what they could not measure, naming the field the command line sets
+/// and the bound, instead of running into an internal field or a missing gauge.
+#[test]
+fn the_validation_cases_refuse_what_they_cannot_measure_naming_the_field() {
+    let expect = |outcome: overtop_mps::Result<Scenario>, field: &str, mentions: &str| match outcome
+    {
+        Err(MpsError::InvalidParameter { name, message }) => {
+            println!("{name}: {message}");
+            assert_eq!(name, field);
+            assert!(message.contains(mentions), "{message}");
+        }
+        other => panic!(
+            "expected an error naming {field}, got {:?}",
+            other.map(|s| s.particles.len())
+        ),
+    };
+    let params = SolverParams::default();
+    let narrow = StillWaterCase {
+        width: 0.05,
+        ..Default::default()
+    };
+    expect(
+        narrow.scenario(&params),
+        "width",
+        "surface_strip_width = 0.1",
+    );
+    let short = StillWaterCase {
+        end_time: 0.5,
+        ..Default::default()
+    };
+    expect(short.scenario(&params), "end_time", "sample_after = 1");
+    // Three columns of 0.3 m: fluid, but no wall particle under the bottom gauge.
+    let coarse = SolverParams {
+        particle_spacing: 0.3,
+        ..Default::default()
+    };
+    expect(
+        StillWaterCase::default().scenario(&coarse),
+        "particle_spacing",
+        "gives 3 × 1",
+    );
+    // Four columns are enough for the gauges: the case runs.
+    let four = SolverParams {
+        particle_spacing: 0.2,
+        ..Default::default()
+    };
+    let report = StillWaterCase {
+        end_time: 1.1,
+        ..Default::default()
+    }
+    .run(&four, |_| {})
+    .expect("four columns measure");
+    assert!(report.bottom_pressure_mean.is_finite());
+    let flat = DamBreakCase {
+        column_height: 0.001,
+        ..Default::default()
+    };
+    let spacing = SolverParams {
+        particle_spacing: flat.column_width / 45.0,
+        ..Default::default()
+    };
+    expect(
+        flat.scenario(&spacing),
+        "particle_spacing",
+        "0.146 m × 0.001 m",
+    );
 }
 
 /// A closed box brim-full of water has no free surface: without compressibility the PPE would be

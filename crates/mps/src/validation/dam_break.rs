@@ -24,6 +24,9 @@ pub fn martin_moyce_n2() -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// The dimensionless times T of the experimental points that the comparison uses.
+pub const COMPARED_T: std::ops::RangeInclusive<f64> = 1.0..=3.0;
+
 /// The dam-break case. Lengths in m, times in s.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -93,14 +96,16 @@ pub struct DamBreakReport {
     pub front: Vec<FrontSample>,
     /// Comparison points, 1 ≤ T ≤ 3.
     pub comparison: Vec<FrontComparison>,
-    /// Mean of |Z_sim − Z_exp| / Z_exp over the comparison points.
+    /// Mean of |Z_sim − Z_exp| / Z_exp over the comparison points; NaN (null in JSON) when the run
+    /// ends before the last of them ([`DamBreakCase::comparison_end_time`]).
     pub mean_relative_deviation: f64,
     /// The time shift used.
     pub time_shift: f64,
     /// The shift of T in [0, 1] (steps of 0.001) that minimises the mean relative deviation: the
     /// experiment's gate-release lag is not known, and this says how much of the deviation a pure
     /// time offset explains. A measurement, not the comparison: `mean_relative_deviation` uses the
-    /// fixed `time_shift`.
+    /// fixed `time_shift`. Only shifts at which the front series covers every comparison point
+    /// count; NaN when none does.
     pub fitted_time_shift: f64,
     /// The mean relative deviation at `fitted_time_shift`.
     pub deviation_at_fitted_shift: f64,
@@ -119,6 +124,17 @@ pub struct DamBreakReport {
 }
 
 impl DamBreakCase {
+    /// The simulated time (s) that `mean_relative_deviation` needs: the front series must reach the
+    /// last experimental T of [`COMPARED_T`], less `time_shift`. (`gravity` in m/s².)
+    pub fn comparison_end_time(&self, gravity: f64) -> f64 {
+        let last = martin_moyce_n2()
+            .into_iter()
+            .map(|(t, _)| t)
+            .filter(|t| COMPARED_T.contains(t))
+            .fold(f64::NAN, f64::max);
+        (last - self.time_shift) / (2.0 * gravity / self.column_width).sqrt()
+    }
+
     /// Checks the case's own fields.
     pub fn validate(&self) -> Result<()> {
         check_range("column_width", self.column_width, 0.0, 10.0, true)?;
@@ -150,7 +166,11 @@ impl DamBreakCase {
         if (self.column_width / l0) < 1.0 || (self.column_height / l0) < 1.0 {
             return Err(MpsError::parameter(
                 "particle_spacing",
-                "too coarse: the column holds no fluid",
+                format!(
+                    "too coarse: the column of {} m × {} m holds no fluid at l0 = {l0:.5} m (l0 must not \
+                     exceed the column's smaller side)",
+                    self.column_width, self.column_height
+                ),
             ));
         }
         let sampler = LatticeSampler {
@@ -257,8 +277,9 @@ impl DamBreakCase {
 }
 
 /// The `experiment`'s points (T, Z) with 1 ≤ T ≤ 3 beside the simulated front (T, Z) = (`ts`, `zs`) read at
-/// T − `shift`, and the mean of |Z_sim − Z_exp| / Z_exp over them (NaN when the front series does not
-/// cover any).
+/// T − `shift`, and the mean of |Z_sim − Z_exp| / Z_exp over them. The points are those the front
+/// series covers; the mean is NaN unless it covers all of them (a run that ends before T = 3 − shift
+/// would otherwise be judged on its first points alone).
 fn compare(
     experiment: &[(f64, f64)],
     ts: &[f64],
@@ -267,7 +288,7 @@ fn compare(
 ) -> (Vec<FrontComparison>, f64) {
     let comparison: Vec<FrontComparison> = experiment
         .iter()
-        .filter(|(t, _)| (1.0..=3.0).contains(t))
+        .filter(|(t, _)| COMPARED_T.contains(t))
         .filter_map(|&(t, z)| {
             interpolate(ts, zs, t - shift).map(|z_sim| FrontComparison {
                 t_star: t,
@@ -276,7 +297,11 @@ fn compare(
             })
         })
         .collect();
-    let deviation = if comparison.is_empty() {
+    let points = experiment
+        .iter()
+        .filter(|(t, _)| COMPARED_T.contains(t))
+        .count();
+    let deviation = if comparison.is_empty() || comparison.len() < points {
         f64::NAN
     } else {
         comparison
@@ -300,6 +325,28 @@ mod tests {
         assert_eq!(comparison.len(), 11);
         assert!(deviation < 1e-12, "{deviation}");
         assert!(super::compare(&points, &ts, &zs, 0.175).1 > 0.02);
+    }
+
+    #[test]
+    fn a_front_series_that_ends_early_gives_no_deviation() {
+        // The experiment itself as the front, cut off at T = 2.5: the points up to there are
+        // listed, but a mean over them alone would pass for the comparison over 1 ≤ T ≤ 3.
+        let points = super::martin_moyce_n2();
+        let (ts, zs): (Vec<f64>, Vec<f64>) = points.iter().filter(|p| p.0 <= 2.5).copied().unzip();
+        let (comparison, deviation) = super::compare(&points, &ts, &zs, 0.0);
+        assert!(
+            !comparison.is_empty() && comparison.len() < 11,
+            "{comparison:?}"
+        );
+        assert!(deviation.is_nan(), "{deviation}");
+        let case = super::DamBreakCase::default();
+        // T = 2.98 (the last point) − 0.175, at √(2g/a) = 11.59 /s.
+        let needed = case.comparison_end_time(9.81);
+        assert!(
+            (needed - 2.805 / (2.0 * 9.81 / 0.146f64).sqrt()).abs() < 1e-12,
+            "{needed}"
+        );
+        assert!(needed < case.end_time);
     }
 
     #[test]

@@ -79,14 +79,34 @@ impl StillWaterCase {
         check_range("width", self.width, 0.0, 100.0, true)?;
         check_range("depth", self.depth, 0.0, 10.0, true)?;
         check_range("end_time", self.end_time, 0.0, 1000.0, true)?;
-        check_range("sample_after", self.sample_after, 0.0, self.end_time, false)?;
+        check_range("sample_after", self.sample_after, 0.0, 1000.0, false)?;
         check_range(
             "surface_strip_width",
             self.surface_strip_width,
             0.0,
-            self.width,
+            100.0,
             true,
-        )
+        )?;
+        // The bounds that join two fields name the one the command line sets, and the other.
+        if self.end_time <= self.sample_after {
+            return Err(MpsError::parameter(
+                "end_time",
+                format!(
+                    "must be greater than sample_after = {} s, where the time means start; got {}",
+                    self.sample_after, self.end_time
+                ),
+            ));
+        }
+        if self.width < self.surface_strip_width {
+            return Err(MpsError::parameter(
+                "width",
+                format!(
+                    "must be at least surface_strip_width = {} m, the surface gauges' strip; got {}",
+                    self.surface_strip_width, self.width
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// Tank of the case: walls at x = 0 and x = width, bottom at y = 0, walls 2 h high; water on the
@@ -102,10 +122,16 @@ impl StillWaterCase {
         let layers = (params.re_max() / l0).ceil() as i64;
         let columns = (self.width / l0).round() as i64;
         let rows = (self.depth / l0).round() as i64;
-        if rows < 1 || columns < 2 {
+        // The bottom gauge spans the middle quarter of the width: four columns put a wall particle
+        // in it.
+        if rows < 1 || columns < 4 {
             return Err(MpsError::parameter(
                 "particle_spacing",
-                "too coarse: the tank holds no fluid",
+                format!(
+                    "too coarse: the tank of {} m × {} m needs at least 4 particles across (the bottom \
+                     gauge spans its middle quarter) and 1 deep; l0 = {l0} m gives {columns} × {rows}",
+                    self.width, self.depth
+                ),
             ));
         }
         let width = columns as f64 * l0;
