@@ -67,3 +67,16 @@ fn quick_reproduction_writes_every_file_and_decides_every_finding() {
     let stderr = String::from_utf8_lossy(&second.stderr);
     assert!(stderr.contains("(15 from the cache)"), "{stderr}");
 }
+
+#[test]
+fn reproduction_without_workers_is_refused_instead_of_waiting_forever() {
+    let out = scratch("reproduce_no_slots");
+    let result = overtop()
+        .args(["reproduce", "--slots", "0", "--out"])
+        .arg(&out)
+        .output()
+        .expect("overtop runs");
+    assert!(!result.status.success());
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(stderr.contains("--slots must be at least 1"), "{stderr}");
+}

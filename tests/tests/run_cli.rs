@@ -77,6 +77,7 @@ fn run_refuses_bad_input_naming_the_field() {
             "breakwater.crest_height",
         ),
         (vec!["--case", "9"], "wave.case"),
+        (vec!["--case", "8", "--threads", "0"], "--threads"),
     ] {
         let out = overtop().arg("run").args(&args).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);

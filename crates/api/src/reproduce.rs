@@ -215,6 +215,12 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
                 .database
                 .clone()
                 .unwrap_or_else(|| o.out.join("reproduce.db"));
+            // The embedded server's slots are the only workers: with none, no run would finish.
+            anyhow::ensure!(
+                o.slots != Some(0),
+                "--slots must be at least 1 with the embedded server (0 only with --server URL, \
+                 whose workers run the jobs)"
+            );
             config.server.local_slots = o.slots;
             config.validate()?;
             let (addr_tx, addr_rx) = tokio::sync::oneshot::channel();

@@ -116,6 +116,7 @@ impl RunArgs {
 
 /// Runs the experiment and writes its folder.
 pub fn run(args: RunArgs) -> Result<()> {
+    anyhow::ensure!(args.threads != Some(0), "--threads must be at least 1");
     let spec = args.spec()?;
     let out = args
         .out
