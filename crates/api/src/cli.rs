@@ -271,7 +271,8 @@ struct DamBreakArgs {
     /// Tank width (m); default 4a.
     #[arg(long)]
     width: Option<f64>,
-    /// Simulated time (s).
+    /// Simulated time (s). The comparison over 1 ≤ T ≤ 3 needs the front up to T = 2.98 less the
+    /// shift of 0.175: 0.242 s at a = 0.146 m (it scales with √a).
     #[arg(long, default_value_t = 0.3)]
     end_time: f64,
     /// Particle spacing as a fraction of a: l0 = a / divisions (ignored when --spacing is given).
