@@ -28,10 +28,10 @@
 //! **What limits two threads: every stage, and the solve most.** Even the explicit stage, five
 //! parallel loops with next to nothing serial between them, gains only 1.58 / 1.65 / 1.72× where
 //! two independent runs gain 1.9× (the other stages outside the solve 1.4–1.7×); the solve gains
-//! 1.42 / 1.56 / 1.50×. Its team loses the multigrid setup's
-//! serial part (pairing, grouping and the coarsest factor: about 270 µs per step) and the
-//! coarsest level's solves, which run on one member (150–200 µs per step). A barrier costs about
-//! 80 ns, so synchronisation itself is not the loss.
+//! 1.42 / 1.56 / 1.50×. Its team loses the multigrid setup's serial part (pairing, grouping and
+//! the coarsest factor: about 270 µs per step) and the coarsest level's solves, which run on one
+//! member (150–200 µs per step). A barrier costs about 80 ns, so synchronisation itself is not the
+//! loss.
 //!
 //! A sweep uses the cores best with one thread per local slot (the default): two independent runs
 //! make about twice one run's particle-steps.

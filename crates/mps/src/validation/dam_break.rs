@@ -278,8 +278,8 @@ impl DamBreakCase {
 
 /// The `experiment`'s points (T, Z) with 1 ≤ T ≤ 3 beside the simulated front (T, Z) = (`ts`, `zs`) read at
 /// T − `shift`, and the mean of |Z_sim − Z_exp| / Z_exp over them. The points are those the front
-/// series covers; the mean is NaN unless it covers all of them (a run that ends before T = 3 − shift
-/// would otherwise be judged on its first points alone).
+/// series covers; the mean is NaN unless it covers all of them (a run that ends before the last
+/// point's T − shift would otherwise be judged on its first points alone).
 fn compare(
     experiment: &[(f64, f64)],
     ts: &[f64],
