@@ -120,7 +120,7 @@ impl NeighbourList {
             &mut self.offsets,
             &mut self.block_start,
             blocks,
-            &|(counts, _)| counts,
+            &|(counts, found)| (counts, found.len()),
         );
         crate::parallel::join_parts(&mut self.indices, blocks, &|(_, found)| found);
     }

@@ -124,33 +124,36 @@ pub fn join_parts<T: Copy + Default + Send + Sync, B: Sync>(
     });
 }
 
-/// Joins the blocks' row counts, `counts(b)` of each block b in order, into compressed-row offsets:
+/// Joins the blocks' row counts into compressed-row offsets: `rows(b)` gives block b's row counts
+/// and their total (the length of the block's entries, which the block already knows), and
 /// `offsets` becomes [0, c₀, c₀ + c₁, …] over all the rows (one more entry than rows), filled in
 /// parallel. `block_start` receives the entries before each block, and their total last.
 pub fn join_offsets<B: Sync>(
     offsets: &mut Vec<u32>,
     block_start: &mut Vec<u32>,
     blocks: &[B],
-    counts: &(impl Fn(&B) -> &[u32] + Sync),
+    rows: &(impl Fn(&B) -> (&[u32], usize) + Sync),
 ) {
     block_start.clear();
     block_start.push(0);
-    let mut rows = 0;
+    let mut row_count = 0;
     for block in blocks {
-        rows += counts(block).len();
+        let (counts, entries) = rows(block);
+        debug_assert_eq!(counts.iter().sum::<u32>() as usize, entries);
+        row_count += counts.len();
         let start = block_start.last().copied().unwrap_or(0);
-        block_start.push(start + counts(block).iter().sum::<u32>());
+        block_start.push(start + entries as u32);
     }
     let starts = &*block_start;
-    offsets.resize(rows + 1, 0);
+    offsets.resize(row_count + 1, 0);
     offsets[0] = 0;
     fill_pieces(
         &mut offsets[1..],
         blocks,
-        &|b| counts(b).len(),
+        &|b| rows(b).0.len(),
         &|k, b, piece| {
             let mut total = starts[k];
-            for (offset, &count) in piece.iter_mut().zip(counts(b)) {
+            for (offset, &count) in piece.iter_mut().zip(rows(b).0) {
                 total += count;
                 *offset = total;
             }
@@ -241,7 +244,11 @@ mod tests {
             .build()
             .expect("pool");
         let (mut offsets, mut starts) = (vec![9; 20], Vec::new());
-        pool.install(|| join_offsets(&mut offsets, &mut starts, &blocks, &|b| b));
+        pool.install(|| {
+            join_offsets(&mut offsets, &mut starts, &blocks, &|b| {
+                (b, b.iter().sum::<u32>() as usize)
+            })
+        });
         assert_eq!(offsets, [0, 2, 2, 5, 6, 10, 14]);
         assert_eq!(starts, [0, 5, 5, 6, 14]);
     }

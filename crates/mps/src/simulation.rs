@@ -836,7 +836,9 @@ impl Simulation {
 /// Joins the assembly tasks' rows into `system` (in parallel: each task's rows and entries go to
 /// their own part of the arrays). `entry_start` receives the entries before each task.
 fn join_row_blocks(blocks: &[RowBlock], entry_start: &mut Vec<u32>, system: &mut SparseSystem) {
-    parallel::join_offsets(&mut system.row_offsets, entry_start, blocks, &|b| &b.counts);
+    parallel::join_offsets(&mut system.row_offsets, entry_start, blocks, &|b| {
+        (&b.counts, b.columns.len())
+    });
     parallel::join_parts(&mut system.columns, blocks, &|b| &b.columns);
     parallel::join_parts(&mut system.values, blocks, &|b| &b.values);
     parallel::join_parts(&mut system.diagonal, blocks, &|b| &b.diagonal);

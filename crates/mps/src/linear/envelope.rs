@@ -201,24 +201,12 @@ impl EnvelopeWorkspace {
 
     /// y = L⁻¹ y in place (the factor's order).
     pub(super) fn forward(&self, y: &mut [f64]) {
-        for i in 0..self.order.len() {
-            let (fi, row) = (self.first[i] as usize, self.start[i]);
-            let s = dot_unrolled(&self.values[row..row + i - fi], &y[fi..i]);
-            y[i] = (y[i] - s) / self.values[row + i - fi];
-        }
+        forward_rows(y, |i| self.row(i));
     }
 
     /// y = L⁻ᵀ y in place (the factor's order).
     pub(super) fn backward(&self, y: &mut [f64]) {
-        for i in (0..self.order.len()).rev() {
-            let (fi, row) = (self.first[i] as usize, self.start[i]);
-            let yi = y[i] / self.values[row + i - fi];
-            y[i] = yi;
-            let (lower, _) = y.split_at_mut(i);
-            for (r, &l) in lower[fi..].iter_mut().zip(&self.values[row..row + i - fi]) {
-                *r -= l * yi;
-            }
-        }
+        backward_rows(y, |i| self.row(i));
     }
 
     /// Rows of the factor's order.
@@ -245,6 +233,31 @@ impl EnvelopeWorkspace {
             self.first[k] as usize,
             &self.values[self.start[k]..self.start[k + 1]],
         )
+    }
+}
+
+/// y = L⁻¹ y in place, for the lower-triangular L whose row i is `row(i)`: its first column and
+/// its entries, columns first ..= i (the envelope's rows, or a dense factor's with first = 0).
+#[inline(always)]
+pub(super) fn forward_rows<'a>(y: &mut [f64], row: impl Fn(usize) -> (usize, &'a [f64])) {
+    for i in 0..y.len() {
+        let (fi, l) = row(i);
+        let s = dot_unrolled(&l[..i - fi], &y[fi..i]);
+        y[i] = (y[i] - s) / l[i - fi];
+    }
+}
+
+/// y = L⁻ᵀ y in place, L as in [`forward_rows`].
+#[inline(always)]
+pub(super) fn backward_rows<'a>(y: &mut [f64], row: impl Fn(usize) -> (usize, &'a [f64])) {
+    for i in (0..y.len()).rev() {
+        let (fi, l) = row(i);
+        let yi = y[i] / l[i - fi];
+        y[i] = yi;
+        let (lower, _) = y.split_at_mut(i);
+        for (r, &v) in lower[fi..].iter_mut().zip(&l[..i - fi]) {
+            *r -= v * yi;
+        }
     }
 }
 

@@ -32,7 +32,10 @@
 //! noise.
 
 use super::SparseSystem;
-use super::envelope::{EnvelopeWorkspace, SpatialOrder, dot_unrolled, eliminate, finish_pivot};
+use super::envelope::{
+    EnvelopeWorkspace, SpatialOrder, backward_rows, dot_unrolled, eliminate, finish_pivot,
+    forward_rows,
+};
 
 /// Systems with fewer unknowns are factored as one slab (the cut would cost more than it saves).
 const MIN_SPLIT_UNKNOWNS: usize = 256;
@@ -193,17 +196,9 @@ impl SplitEnvelopeWorkspace {
                 .map(|(s, &u)| (b[u as usize] - left.border_product(s)) - right.border_product(s)),
         );
         let l = &self.schur;
-        for s in 0..m {
-            let row = &l[s * m..s * m + s];
-            y[s] = (y[s] - dot_unrolled(row, &y[..s])) / l[s * m + s];
-        }
-        for s in (0..m).rev() {
-            let ys = y[s] / l[s * m + s];
-            y[s] = ys;
-            for (t, r) in y[..s].iter_mut().enumerate() {
-                *r -= l[s * m + t] * ys;
-            }
-        }
+        let row = |s: usize| (0, &l[s * m..=s * m + s]);
+        forward_rows(y, row);
+        backward_rows(y, row);
         let y = &*y;
         rayon::join(|| left.backward(y), || right.backward(y));
         for slab in [&*left, &*right] {
