@@ -31,6 +31,8 @@ enum Command {
     },
     /// Run one flume experiment (a RunSpec file and/or flags) and write its output folder.
     Run(crate::run::RunArgs),
+    /// Sample a spec's flume without running it: particle counts, the geometry audit, a PNG.
+    Geometry(crate::geometry::GeometryArgs),
     /// Serve the API over the SQLite queue, with local worker slots.
     Serve(ServeArgs),
     /// Join a server as a worker: lease jobs over HTTP and run them.
@@ -376,6 +378,7 @@ fn run(cli: Cli) -> Result<()> {
             case: ValidateCase::DamBreak(args),
         } => dam_break(args),
         Command::Run(args) => crate::run::run(args),
+        Command::Geometry(args) => crate::geometry::geometry(args),
         Command::Serve(args) => serve(args),
         Command::Worker(args) => worker(args),
         Command::Reproduce(args) => reproduce(args),

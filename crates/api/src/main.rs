@@ -1,6 +1,7 @@
 //! The `overtop` command: parses arguments and wires the library crates together.
 
 mod cli;
+mod geometry;
 mod run;
 
 fn main() -> std::process::ExitCode {

@@ -9,9 +9,10 @@ use serde_json::{Value, json};
 use overtop_runner::spec::set_path;
 use overtop_runner::{RunSpec, execute};
 
-/// Arguments of `overtop run`. Flags override the fields of the spec file.
+/// The spec of one experiment: a RunSpec file and/or flags for its common fields (shared by
+/// `overtop run` and `overtop geometry`). Flags override the fields of the file.
 #[derive(Debug, Args)]
-pub struct RunArgs {
+pub struct SpecArgs {
     /// RunSpec JSON file (DESIGN §4); flags below override its fields.
     spec: Option<PathBuf>,
     /// Wave case 1–8 of the study (wave.case).
@@ -41,6 +42,72 @@ pub struct RunArgs {
     /// Simulated time in s (solver.end_time).
     #[arg(long)]
     end_time: Option<f64>,
+}
+
+impl SpecArgs {
+    /// The spec as JSON: the file (or `{}`), then every flag set on top.
+    fn value(&self) -> Result<Value> {
+        let mut value: Value = match &self.spec {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("reading {}", path.display()))?;
+                serde_json::from_str(&text)
+                    .with_context(|| format!("{} is not valid JSON", path.display()))?
+            }
+            None => json!({}),
+        };
+        if !value.is_object() {
+            bail!("the spec must be a JSON object");
+        }
+        let flags: [(&str, Option<Value>); 9] = [
+            ("wave.case", self.case.map(|v| json!(v))),
+            ("wave.amplitude", self.amplitude.map(|v| json!(v))),
+            ("wave.period", self.period.map(|v| json!(v))),
+            (
+                "breakwater.kind",
+                self.breakwater.clone().map(Value::String),
+            ),
+            (
+                "breakwater.slope_length",
+                self.slope_length.map(|v| json!(v)),
+            ),
+            ("breakwater.toe_depth", self.toe_depth.map(|v| json!(v))),
+            (
+                "breakwater.crest_height",
+                self.crest_height.map(|v| json!(v)),
+            ),
+            ("solver.particle_spacing", self.spacing.map(|v| json!(v))),
+            ("solver.end_time", self.end_time.map(|v| json!(v))),
+        ];
+        for (path, v) in flags {
+            if let Some(v) = v {
+                set_path(&mut value, path, v)?;
+            }
+        }
+        Ok(value)
+    }
+
+    /// The checked spec (file and flags, nothing else).
+    pub fn spec(&self) -> Result<RunSpec> {
+        finish(self.value()?)
+    }
+}
+
+/// Parses and checks a spec's JSON; a spec without a wave is refused with what to pass.
+fn finish(value: Value) -> Result<RunSpec> {
+    if value.pointer("/wave").is_none() {
+        bail!("no wave given: pass a spec file, --case N, or --amplitude A --period T");
+    }
+    let spec = RunSpec::from_value(value)?;
+    spec.validate()?;
+    Ok(spec)
+}
+
+/// Arguments of `overtop run`. Flags override the fields of the spec file.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    spec: SpecArgs,
     /// Interval of ParaView frames in s (outputs.frame_interval); 0 for none.
     #[arg(long)]
     frame_interval: Option<f64>,
@@ -61,56 +128,14 @@ pub struct RunArgs {
 impl RunArgs {
     /// The spec: the file (or `{}`), then every flag set on top.
     pub fn spec(&self) -> Result<RunSpec> {
-        let mut value: Value = match &self.spec {
-            Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .with_context(|| format!("reading {}", path.display()))?;
-                serde_json::from_str(&text)
-                    .with_context(|| format!("{} is not valid JSON", path.display()))?
-            }
-            None => json!({}),
-        };
-        if !value.is_object() {
-            bail!("the spec must be a JSON object");
-        }
-        let flags: [(&str, Option<Value>); 10] = [
-            ("wave.case", self.case.map(|v| json!(v))),
-            ("wave.amplitude", self.amplitude.map(|v| json!(v))),
-            ("wave.period", self.period.map(|v| json!(v))),
-            (
-                "breakwater.kind",
-                self.breakwater.clone().map(Value::String),
-            ),
-            (
-                "breakwater.slope_length",
-                self.slope_length.map(|v| json!(v)),
-            ),
-            ("breakwater.toe_depth", self.toe_depth.map(|v| json!(v))),
-            (
-                "breakwater.crest_height",
-                self.crest_height.map(|v| json!(v)),
-            ),
-            ("solver.particle_spacing", self.spacing.map(|v| json!(v))),
-            ("solver.end_time", self.end_time.map(|v| json!(v))),
-            (
-                "outputs.frame_interval",
-                self.frame_interval.map(|v| json!(v)),
-            ),
-        ];
-        for (path, v) in flags {
-            if let Some(v) = v {
-                set_path(&mut value, path, v)?;
-            }
+        let mut value = self.spec.value()?;
+        if let Some(v) = self.frame_interval {
+            set_path(&mut value, "outputs.frame_interval", json!(v))?;
         }
         if !self.snapshots.is_empty() {
             set_path(&mut value, "outputs.snapshot_times", json!(self.snapshots))?;
         }
-        if value.pointer("/wave").is_none() {
-            bail!("no wave given: pass a spec file, --case N, or --amplitude A --period T");
-        }
-        let spec = RunSpec::from_value(value)?;
-        spec.validate()?;
-        Ok(spec)
+        finish(value)
     }
 }
 
@@ -180,6 +205,24 @@ pub fn run(args: RunArgs) -> Result<()> {
         w.c,
         w.steepness
     );
+    match (w.h_harmonic, w.harmonic_residual_rms) {
+        (Some(h), Some(noise)) => println!(
+            "  harmonic fit at the wave gauges: H = {h:.4} m, residual (gauge noise) {noise:.4} m rms"
+        ),
+        _ => println!("  harmonic fit at the wave gauges: no window of a whole post-ramp period"),
+    }
+    for d in &r.particles.departures {
+        println!(
+            "  particle {} left the domain at t = {:.3} s at ({:.3}, {:.3}) m, moving ({:.2}, {:.2}) m/s",
+            d.id, d.time, d.x, d.y, d.vx, d.vy
+        );
+    }
+    let early: usize = w.gauges.iter().map(|g| g.early_crests.len()).sum();
+    if early > 0 {
+        println!(
+            "  {early} crest(s) arrived faster than any wave of the paddle can travel: left out as start-up disturbances"
+        );
+    }
     println!(
         "  overtopping: B = {}, d = {}, Q = {:.6} m²/wave, Q/HL = {:.5} (one particle = {:.5}){}",
         o.b,

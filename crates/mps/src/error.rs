@@ -17,6 +17,10 @@ pub enum MpsError {
     /// The scenario produced a particle set the solver cannot run (no fluid, too many particles).
     #[error("invalid scenario: {0}")]
     InvalidScenario(String),
+    /// The sampled geometry failed its audit (a wetted surface without full wall and dummy
+    /// support): the message names the first holes and what needs them.
+    #[error("invalid geometry: {0}")]
+    Geometry(String),
     /// The pressure Poisson solve failed (non-convergence within the iteration cap, or a factorisation error).
     #[error("pressure solve failed at step {step}: {message}")]
     PressureSolve {

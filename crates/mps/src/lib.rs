@@ -78,8 +78,14 @@ pub use error::{MpsError, Result};
 pub use params::{PressureSolver, SolverParams, SourceTerm};
 pub use particles::{ParticleCounts, ParticleKind, Particles};
 pub use scenario::{BoundaryMotion, Domain, Scenario};
-pub use simulation::{RunStats, Simulation, StageTimes};
+pub use simulation::{Departure, RunStats, Simulation, StageTimes};
 
 /// Version of the solver's numerics. Part of every result and of the spec hash: bump it whenever a
 /// change can alter results.
-pub const SOLVER_VERSION: &str = concat!("overtop-mps ", env!("CARGO_PKG_VERSION"), "+numerics.4");
+///
+/// `numerics.5`: every wall particle of the flume gets its full dummy support (before, the wall
+/// particles at concave corners — the paddle's bottom corner, the end wall, the reflective front
+/// face's foot — lacked one or two dummies, and under the transmissive plate's foot several); the
+/// toe gauge's counter starts when the first wave of the paddle can arrive, so a start-up
+/// disturbance no longer counts in d. Flume results change; the dam break and still water do not.
+pub const SOLVER_VERSION: &str = concat!("overtop-mps ", env!("CARGO_PKG_VERSION"), "+numerics.5");

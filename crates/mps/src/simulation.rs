@@ -67,6 +67,27 @@ pub struct RunStats {
     pub stage_seconds: StageTimes,
 }
 
+/// A fluid particle that left the domain: who, when, where and how fast (after the explicit
+/// stage of the step that took it out, before it was stopped).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Departure {
+    /// Stable particle id.
+    pub id: u32,
+    /// Simulated time (s) at the end of the step.
+    pub time: f64,
+    /// Position (m).
+    pub x: f64,
+    /// Position (m).
+    pub y: f64,
+    /// Velocity (m/s).
+    pub vx: f64,
+    /// Velocity (m/s).
+    pub vy: f64,
+}
+
+/// Most departures a simulation keeps (the count of [`ParticleKind::Outside`] has them all).
+pub const MAX_DEPARTURES: usize = 100;
+
 /// The three operator constants, one per effective radius.
 #[derive(Debug, Clone, Copy)]
 struct Radii {
@@ -85,6 +106,7 @@ pub struct Simulation {
     radii: Radii,
     time: f64,
     stats: RunStats,
+    departures: Vec<Departure>,
     neighbours: NeighbourList,
     work: Workspace,
 }
@@ -205,10 +227,11 @@ impl Simulation {
                 dt_min: f64::INFINITY,
                 ..Default::default()
             },
+            departures: Vec::new(),
             neighbours: NeighbourList::default(),
             work: Workspace::default(),
         };
-        sim.mark_outside();
+        sim.mark_outside(0.0);
         sim.rebuild_neighbours();
         Ok(sim)
     }
@@ -233,7 +256,12 @@ impl Simulation {
         self.time
     }
 
-    /// Counters so far.
+    /// Fluid particles that left the domain so far (the first [`MAX_DEPARTURES`]).
+    pub fn departures(&self) -> &[Departure] {
+        &self.departures
+    }
+
+    /// Counters of the run so far.
     pub fn stats(&self) -> RunStats {
         self.stats
     }
@@ -321,12 +349,23 @@ impl Simulation {
         self.stats.stage_seconds.neighbours += started.elapsed().as_secs_f64();
     }
 
-    /// Fluid outside the domain becomes [`ParticleKind::Outside`], at rest, without pressure.
-    fn mark_outside(&mut self) {
-        let (p, domain) = (&mut self.particles, &self.domain);
+    /// Fluid outside the domain becomes [`ParticleKind::Outside`], at rest, without pressure;
+    /// the first [`MAX_DEPARTURES`] are recorded ([`Simulation::departures`]).
+    fn mark_outside(&mut self, time: f64) {
+        let (p, domain, departures) = (&mut self.particles, &self.domain, &mut self.departures);
         parallel::serial(|| {
             for i in 0..p.len() {
                 if p.kind[i] == ParticleKind::Fluid && !domain.contains(p.x[i], p.y[i]) {
+                    if departures.len() < MAX_DEPARTURES {
+                        departures.push(Departure {
+                            id: p.id[i],
+                            time,
+                            x: p.x[i],
+                            y: p.y[i],
+                            vx: p.vx[i],
+                            vy: p.vy[i],
+                        });
+                    }
                     p.kind[i] = ParticleKind::Outside;
                     p.vx[i] = 0.0;
                     p.vy[i] = 0.0;
@@ -342,7 +381,7 @@ impl Simulation {
         let t1 = t0 + dt;
         let started = Instant::now();
         self.explicit_stage(t0, t1, dt);
-        self.mark_outside();
+        self.mark_outside(t1);
         self.stats.stage_seconds.explicit += started.elapsed().as_secs_f64();
 
         self.rebuild_neighbours();

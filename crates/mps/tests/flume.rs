@@ -1,6 +1,6 @@
 //! The wave flume: geometry, wave maker, waves against theory, and the study's case 8.
 
-use overtop_mps::flume::{FlumeCase, FlumeRun, geometry, wavemaker};
+use overtop_mps::flume::{FlumeCase, FlumeRun, gauges, geometry, wavemaker};
 use overtop_mps::{ParticleKind, Particles};
 
 fn case(json: &str) -> FlumeCase {
@@ -269,4 +269,207 @@ fn study_case_8_reflective_overtops() {
     }
     assert_eq!(json.pointer("/structure/kind").unwrap(), "reflective");
     assert!(json.pointer("/run/solver_version").unwrap().is_string());
+}
+
+/// Regression: in an empty flume (A = 0.01 m, T = 1.5 s, l0 = 0.01 m) the toe gauge at 4.9 m
+/// counted a 6 mm bump at 1.62 s as the first wave (d = 1): it would have travelled 3 m/s, twice
+/// as fast as any wave in 0.2 m of water. The recorded gauges of that run, through the flume's
+/// crest rule: the bump is early, and no counted crest arrives before x / √(g (h + H)).
+#[test]
+fn start_up_disturbance_is_not_a_wave() {
+    let text = include_str!("data/empty_flume_a0.01_t1.5_l0_0.01_gauges.csv");
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("time"))
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    let time: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+    let (g, h, period, amplitude, l0) = (9.81, 0.2, 1.5, 0.01, 0.01);
+    let h_piston = wavemaker::piston_wave_height(amplitude, period, h, g);
+    let c_linear = wavemaker::linear_wavelength(period, h, g) / period;
+    let rule = gauges::CrestRule::for_wave(period, h_piston, h, l0, (g, c_linear, 0.01));
+    // What the counter alone made of the toe gauge (the old d).
+    let toe: Vec<f64> = rows.iter().map(|r| r[3]).collect();
+    let unfiltered = gauges::crests(&time, &gauges::smooth(&toe, rule.window), rule.threshold);
+    let (kept, early) = rule.crests(&time, &toe, 4.9);
+    let show = |c: &[gauges::Crest]| -> Vec<(f64, f64)> {
+        c.iter().map(|c| (c.arrival, c.elevation)).collect()
+    };
+    println!(
+        "toe gauge: counter alone {:?}; early {:?}; counted {:?}; first possible arrival {:.2} s",
+        show(&unfiltered),
+        show(&early),
+        show(&kept),
+        4.9 / rule.c_fast
+    );
+    assert!(
+        unfiltered
+            .first()
+            .is_some_and(|c| (c.arrival - 1.6).abs() < 0.1 && c.elevation > 0.005),
+        "the recorded bump: {unfiltered:?}"
+    );
+    assert!(
+        early.iter().any(|c| (c.arrival - 1.6).abs() < 0.1),
+        "{early:?}"
+    );
+    assert!(kept.iter().all(|c| c.arrival > 3.0), "{kept:?}");
+    // The wave gauges at 1 and 2 m see the wave train itself: the rule leaves all of it.
+    // (Only 4 and 2 crests in 8 s of a 1.5 s wave: the wave decays and the smoothed surface
+    // often stays above still water between crests, so the counter does not re-arm — the
+    // damping and the gauge noise of issues 15 and 22.4.)
+    for (k, x) in [(1, 1.0), (2, 2.0)] {
+        let eta: Vec<f64> = rows.iter().map(|r| r[k]).collect();
+        let (kept, early) = rule.crests(&time, &eta, x);
+        println!("g{k}: counted {:?}; early {:?}", show(&kept), show(&early));
+        assert!(early.is_empty() && !kept.is_empty(), "g{k}: {early:?}");
+    }
+}
+
+/// Still water 0.2 m deep on the lattice of spacing `l0` for x in [x0, x1] (a particle at the
+/// centre of each cell), moved by a progressive linear wave of amplitude `amplitude` (m), wave
+/// number `k` (1/m) and phase `phase` = ω t: each particle is displaced by the wave's orbit,
+/// ξ = −a cosh(k y)/sinh(k h) sin(k x − ω t), ζ = a sinh(k y)/sinh(k h) cos(k x − ω t), so the
+/// surface is η = a cos(k x − ω t) and the water conserves its area to first order, as the
+/// solver's particles do; then jittered by up to `jitter` l0 in x and y (particles at rest are
+/// never on their lattice).
+fn water_in_a_wave(
+    (x0, x1): (f64, f64),
+    l0: f64,
+    jitter: f64,
+    (amplitude, k, phase): (f64, f64, f64),
+) -> Particles {
+    let depth = 0.2;
+    let mut p = Particles::new();
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = || {
+        state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0 * jitter * l0
+    };
+    let columns = ((x1 - x0) / l0).round() as i64;
+    let rows = (depth / l0).round() as i64;
+    let sinh_kh = (k * depth).sinh();
+    for i in 0..=columns {
+        let x = x0 + i as f64 * l0;
+        let (s, c) = (k * x - phase).sin_cos();
+        for j in 0..rows {
+            let y = (j as f64 + 0.5) * l0;
+            let xi = -amplitude * (k * y).cosh() / sinh_kh * s;
+            let zeta = amplitude * (k * y).sinh() / sinh_kh * c;
+            let (dx, dy) = (next(), next());
+            p.push(x + xi + dx, y + zeta + dy, ParticleKind::Fluid, 0);
+        }
+    }
+    p
+}
+
+/// The strip gauges against a known surface: still water with a lattice jitter, and a prescribed
+/// progressive wave (H = 16 mm, L = 1.9 m, T = 1.5 s, carried by the particles' orbits) read over
+/// four periods, through the crest counter and the harmonic fit, by the box (|x − x_g| < w/2, the
+/// gauge of `numerics.4`) and the hat (weight 1 − |x − x_g|/w, the flume's gauge from
+/// `numerics.5`), w = 5 l0. Prints each one's noise floor per l0, the error that comes from the
+/// particles alone:
+///
+/// | l0 | box: still / residual / crest-to-trough | hat: still / residual / fit H |
+/// |---|---|---|
+/// | 0.02 | 2.71 / 5.69 / 20.1 mm | 0.38 / 0.22 / 15.75 mm |
+/// | 0.01 | 3.76 / 6.23 / 20.8 mm | 0.60 / 0.21 / 15.89 mm |
+/// | 0.005 | 1.72 / 5.93 / 18.4 mm | 0.22 / 0.24 / 15.99 mm |
+#[test]
+fn strip_gauge_reads_a_known_surface() {
+    let (x_gauge, period, amplitude) = (1.0, 1.5, 0.008);
+    for l0 in [0.02, 0.01, 0.005] {
+        let width = 5.0 * l0;
+        let area = l0 * l0;
+        let mut out = Vec::new();
+        // Still water, jittered by ±0.2 l0, the lattice at 50 offsets from the gauge: the reading
+        // is the depth to within one particle.
+        let mut errors = Vec::new();
+        let mut hat_errors = Vec::new();
+        for k in 0..50 {
+            let shift = (0.137 * k as f64).fract() * l0;
+            let still = (0.0, 1.0, 0.0);
+            let p = water_in_a_wave((x_gauge - 0.2 + shift, x_gauge + 0.3), l0, 0.2, still);
+            gauges::strip_elevations(&p, &[x_gauge], width, area, 0.2, &mut out);
+            errors.push(out[0]);
+            gauges::hat_elevations(&p, &[x_gauge], width, area, 0.2, &mut out);
+            hat_errors.push(out[0]);
+        }
+        let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+        // A wave of length 1.9 m travelling past the gauge, sampled every 0.01 s for 4 periods.
+        let k = 2.0 * std::f64::consts::PI / 1.9;
+        let omega = 2.0 * std::f64::consts::PI / period;
+        let times: Vec<f64> = (0..600).map(|n| n as f64 * 0.01).collect();
+        let mut hat = Vec::new();
+        let eta: Vec<f64> = times
+            .iter()
+            .map(|&t| {
+                let wave = (amplitude, k, omega * t);
+                let p = water_in_a_wave((x_gauge - 0.3, x_gauge + 0.3), l0, 0.2, wave);
+                gauges::hat_elevations(&p, &[x_gauge], width, area, 0.2, &mut out);
+                hat.push(out[0]);
+                gauges::strip_elevations(&p, &[x_gauge], width, area, 0.2, &mut out);
+                out[0]
+            })
+            .collect();
+        let hat_fit = gauges::harmonic_fit(&times, &hat, period, 0.0, 6.0).unwrap();
+        let hat_rms = (hat_errors.iter().map(|e| e * e).sum::<f64>() / 50.0).sqrt();
+        println!(
+            "l0 = {l0} hat: still water rms {:.2} mm; fit {:.2} mm (residual {:.2} mm rms, 2nd harmonic {:.2})",
+            hat_rms * 1e3,
+            hat_fit.height * 1e3,
+            hat_fit.residual_rms * 1e3,
+            hat_fit.second_harmonic_ratio
+        );
+        let fit = gauges::harmonic_fit(&times, &eta, period, 0.0, 6.0).unwrap();
+        // The strip averages the surface over its width: the wave it sees is a sinc(k w / 2)
+        // smaller (0.1 % at 0.1 m width).
+        let seen = 2.0 * amplitude * (k * width / 2.0).sin() / (k * width / 2.0);
+        let ctt: Vec<f64> = gauges::crests(&times, &gauges::smooth(&eta, 19), 0.5 * amplitude)
+            .iter()
+            .filter(|c| c.has_trough)
+            .map(|c| c.elevation - c.trough_before)
+            .collect();
+        let mean_ctt = ctt.iter().sum::<f64>() / ctt.len() as f64;
+        println!(
+            "l0 = {l0}: still water rms {:.2} mm ({:.2} l0); wave H = {:.1} mm: fit {:.2} mm \
+             (residual {:.2} mm rms, 2nd harmonic {:.2}), crest-to-trough {:.2} mm ({} waves)",
+            rms * 1e3,
+            rms / l0,
+            seen * 1e3,
+            fit.height * 1e3,
+            fit.residual_rms * 1e3,
+            fit.second_harmonic_ratio,
+            mean_ctt * 1e3,
+            ctt.len()
+        );
+        // One particle in the strip is l0² / w = l0 / 5 of elevation: the still-water reading is
+        // within about one of them.
+        // Box: within about half a particle column of still water; the hat, a tenth of l0.
+        assert!(rms < 0.5 * l0, "l0 = {l0}: box still-water rms {rms}");
+        assert!(
+            hat_rms < 0.1 * l0,
+            "l0 = {l0}: hat still-water rms {hat_rms}"
+        );
+        // The hat reads the wave's height to 3 % and leaves a residual under a tenth of its
+        // amplitude at every l0; the box leaves ten times more, whatever l0, and its
+        // crest-to-trough height reads its noise peaks as crests (over 10 % high).
+        assert!(
+            (hat_fit.height - seen).abs() < 0.03 * seen,
+            "l0 = {l0}: {hat_fit:?}"
+        );
+        assert!(
+            hat_fit.residual_rms < 0.1 * amplitude,
+            "l0 = {l0}: {hat_fit:?}"
+        );
+        assert!(
+            fit.residual_rms > 10.0 * hat_fit.residual_rms,
+            "l0 = {l0}: {fit:?}"
+        );
+        assert!(
+            ctt.len() >= 3 && mean_ctt > 1.1 * seen,
+            "l0 = {l0}: {ctt:?}"
+        );
+    }
 }

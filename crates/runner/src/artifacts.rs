@@ -6,7 +6,8 @@ use std::fs;
 use std::io;
 use std::path::Path;
 
-use overtop_mps::flume::{FlumeResult, FlumeRun};
+use overtop_mps::flume::audit::Hole;
+use overtop_mps::flume::{FlumeCase, FlumeResult, FlumeRun};
 use overtop_mps::{ParticleKind, Particles};
 
 /// `series.csv`: time, paddle position, the strip and top-particle elevation of every gauge, B(t).
@@ -171,6 +172,76 @@ pub fn render(p: &Particles, view: View, l0: f64, p_max: f64) -> (usize, usize, 
         }
     }
     (w, h, img)
+}
+
+/// The two views of a run's snapshots: the whole flume (200 px/m) and the structure close up
+/// (600 px/m, 1 m either side of the slope).
+pub fn flume_views(case: &FlumeCase) -> [View; 2] {
+    let crest_x = case.flume.breakwater_x + case.breakwater.slope_length;
+    let full = View {
+        x0: -0.3,
+        x1: case.flume.length + 0.1,
+        y0: -0.1,
+        y1: case.flume.wall_height.min(case.flume.depth * 2.5) + 0.05,
+        scale: 200.0,
+    };
+    let close = View {
+        x0: (case.flume.breakwater_x - 1.0).max(-0.3),
+        x1: (crest_x + 1.0).min(case.flume.length + 0.1),
+        y0: -0.05,
+        y1: case.flume.depth + case.breakwater.crest_height + 0.2,
+        scale: 600.0,
+    };
+    [full, close]
+}
+
+/// `overtop geometry --png`: the views stacked top to bottom, particles by kind (fluid blue, wall
+/// grey, dummy dark grey) and every audit hole ringed in red, as one PNG.
+pub fn geometry_png(p: &Particles, holes: &[Hole], views: &[View], l0: f64) -> Vec<u8> {
+    let gap = 10;
+    let images: Vec<(usize, usize, Vec<u8>)> = views
+        .iter()
+        .map(|&view| {
+            // Pressure 0 everywhere at rest: every fluid particle gets the scale's first colour.
+            let (w, h, mut rgb) = render(p, view, l0, 1.0);
+            for hole in holes {
+                ring(&mut rgb, w, h, view, [hole.x, hole.y], 1.5 * l0);
+            }
+            (w, h, rgb)
+        })
+        .collect();
+    let width = images.iter().map(|i| i.0).max().unwrap_or(1);
+    let height = images.iter().map(|i| i.1 + gap).sum::<usize>().max(1);
+    let mut out = vec![255u8; width * height * 3];
+    let mut top = 0;
+    for (w, h, rgb) in &images {
+        for row in 0..*h {
+            let o = ((top + row) * width) * 3;
+            out[o..o + w * 3].copy_from_slice(&rgb[row * w * 3..(row + 1) * w * 3]);
+        }
+        top += h + gap;
+    }
+    png(width, height, &out)
+}
+
+/// A red ring of `radius` (m) around `centre` (m), two pixels wide, at least 4 px across.
+fn ring(rgb: &mut [u8], w: usize, h: usize, view: View, centre: [f64; 2], radius: f64) {
+    let (cx, cy) = (
+        (centre[0] - view.x0) * view.scale,
+        (view.y1 - centre[1]) * view.scale,
+    );
+    let r = (radius * view.scale).max(4.0);
+    let n = (r + 2.0).ceil() as i64;
+    for dy in -n..=n {
+        for dx in -n..=n {
+            let d = ((dx * dx + dy * dy) as f64).sqrt();
+            let (x, y) = (cx as i64 + dx, cy as i64 + dy);
+            if (d - r).abs() <= 1.0 && x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
+                let o = (y as usize * w + x as usize) * 3;
+                rgb[o..o + 3].copy_from_slice(&[230, 20, 20]);
+            }
+        }
+    }
 }
 
 /// Encodes an RGB image as PNG, compressed with [`deflate`] (no dependency).

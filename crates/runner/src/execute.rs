@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use crate::artifacts::{self, View};
+use crate::artifacts;
 use crate::spec::RunSpec;
 use overtop_mps::MpsError;
 use overtop_mps::flume::{FlumeResult, FlumeRun};
@@ -62,9 +62,9 @@ impl RunError {
 impl From<MpsError> for RunError {
     fn from(e: MpsError) -> Self {
         match e {
-            MpsError::InvalidParameter { .. } | MpsError::InvalidScenario(_) => {
-                Self::Invalid(e.into())
-            }
+            MpsError::InvalidParameter { .. }
+            | MpsError::InvalidScenario(_)
+            | MpsError::Geometry(_) => Self::Invalid(e.into()),
             MpsError::Cancelled { time } => Self::Stopped { time },
             other => Self::Solver(other),
         }
@@ -124,21 +124,7 @@ fn execute_in_pool(
         std::fs::create_dir_all(dir)?;
     }
     let p_max = case.solver.params.density * case.solver.params.gravity * case.flume.depth * 1.5;
-    let crest_x = case.flume.breakwater_x + case.breakwater.slope_length;
-    let full = View {
-        x0: -0.3,
-        x1: case.flume.length + 0.1,
-        y0: -0.1,
-        y1: case.flume.wall_height.min(case.flume.depth * 2.5) + 0.05,
-        scale: 200.0,
-    };
-    let close = View {
-        x0: (case.flume.breakwater_x - 1.0).max(-0.3),
-        x1: (crest_x + 1.0).min(case.flume.length + 0.1),
-        y0: -0.05,
-        y1: case.flume.depth + case.breakwater.crest_height + 0.2,
-        scale: 600.0,
-    };
+    let [full, close] = artifacts::flume_views(&case);
     let mut write_outputs = |run: &FlumeRun, force_frame: bool| -> std::io::Result<()> {
         let Some(dir) = output_dir else {
             return Ok(());

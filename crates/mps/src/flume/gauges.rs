@@ -36,6 +36,41 @@ pub fn strip_elevations(
     );
 }
 
+/// Surface elevations η (m) at every `x` of `gauges` by the hat-weighted strip gauge: each fluid
+/// particle's area counts with the weight max(0, 1 − |x_i − x| / w), over w (the weight's
+/// integral), minus the still-water depth. Written into `out`.
+///
+/// The box of [`strip_elevations`] jumps by a particle's area over w whenever a particle crosses
+/// one of its edges, and a wave's orbital motion moves whole columns of h / l0 particles across
+/// them, so its noise does not shrink with l0 (about 6.6 mm rms for a 16 mm wave at both
+/// l0 = 0.02 and 0.01 m with w = 5 l0). Under the hat a particle's weight changes in proportion
+/// to its displacement, and the reading follows the water's motion smoothly.
+pub fn hat_elevations(
+    particles: &Particles,
+    gauges: &[f64],
+    half_width: f64,
+    area_per_particle: f64,
+    depth: f64,
+    out: &mut Vec<f64>,
+) {
+    let mut sums = vec![0.0f64; gauges.len()];
+    for (&xi, &k) in particles.x.iter().zip(&particles.kind) {
+        if k == ParticleKind::Fluid {
+            for (sum, &g) in sums.iter_mut().zip(gauges) {
+                let d = (xi - g).abs();
+                if d < half_width {
+                    *sum += 1.0 - d / half_width;
+                }
+            }
+        }
+    }
+    out.clear();
+    out.extend(
+        sums.iter()
+            .map(|&s| s * area_per_particle / half_width - depth),
+    );
+}
+
 /// Surface elevation η (m) at `x` by the top-particle gauge: the highest fluid particle centre in
 /// |x_i − x| < l0/2 minus the still-water level (the top row starts at y = depth); −depth when the
 /// column is dry.
@@ -145,6 +180,71 @@ pub fn crests(times: &[f64], eta: &[f64], threshold: f64) -> Vec<Crest> {
     out
 }
 
+/// The fastest a crest of height up to `height` (m) can travel in water of `depth` (m): the
+/// solitary wave's √(g (h + H)) (the amplitude-corrected long-wave speed, above every shallow-water
+/// crest's), or the linear phase speed `c_linear` (m/s) where that is larger (deeper water).
+pub fn fastest_crest_speed(depth: f64, height: f64, gravity: f64, c_linear: f64) -> f64 {
+    (gravity * (depth + height)).sqrt().max(c_linear)
+}
+
+/// How a gauge's elevation series becomes crests: smoothing, the crest counter and the
+/// plausibility of each crest's arrival. One rule for every gauge of a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrestRule {
+    /// Samples of the centred moving average (odd).
+    pub window: usize,
+    /// Threshold θ of [`crests`] (m).
+    pub threshold: f64,
+    /// The fastest a crest of the paddle's wave travels (m/s), [`fastest_crest_speed`].
+    pub c_fast: f64,
+    /// Allowance (s) for the smoothing, which can move an up-crossing earlier by half its window.
+    pub slack: f64,
+}
+
+impl CrestRule {
+    /// The rule of the flume for a wave of period `period` (s) and piston-theory height
+    /// `height` (m) in water of `depth` (m) at spacing `l0` (m), sampled every `interval` (s):
+    /// smoothing over T/8, θ = max(H/4, l0/2), c_fast for that height.
+    pub fn for_wave(
+        period: f64,
+        height: f64,
+        depth: f64,
+        l0: f64,
+        (gravity, c_linear, interval): (f64, f64, f64),
+    ) -> Self {
+        let window = (period / 8.0 / interval).round() as usize | 1;
+        Self {
+            window,
+            threshold: (0.25 * height).max(0.5 * l0),
+            c_fast: fastest_crest_speed(depth, height, gravity, c_linear),
+            slack: (window / 2) as f64 * interval,
+        }
+    }
+
+    /// The crests of `eta` (m) at `times` (s) seen by a gauge at distance `x` (m) from the
+    /// paddle, split into those that can have come from the paddle and those that arrived too
+    /// early to be a wave of it.
+    ///
+    /// The paddle starts at t = 0, so a crest's zero up-crossing cannot reach x before
+    /// t_first = x / c_fast − slack. The counter of [`crests`] therefore starts at t_first, and
+    /// what it would have counted before is listed apart: a start-up disturbance of the particles
+    /// (in an empty flume at l0 = 0.01 m, A = 0.01 m, T = 1.5 s: a 6 mm bump at x = 4.9 m at
+    /// 1.62 s, 3 m/s, where √(g (h + H)) = 1.46 m/s), reported, never counted. Starting the
+    /// counter there, rather than dropping early crests afterwards, keeps a disturbance that
+    /// never falls below still water from swallowing the first real crest. A surface already
+    /// above θ at t_first belongs to what came before: that crest is early too.
+    pub fn crests(&self, times: &[f64], eta: &[f64], x: f64) -> (Vec<Crest>, Vec<Crest>) {
+        let smoothed = smooth(eta, self.window);
+        let first = times.partition_point(|&t| t < x / self.c_fast - self.slack);
+        let mut early = crests(&times[..first], &smoothed[..first], self.threshold);
+        let mut kept = crests(&times[first..], &smoothed[first..], self.threshold);
+        if smoothed.get(first).is_some_and(|&e| e >= self.threshold) && !kept.is_empty() {
+            early.push(kept.remove(0));
+        }
+        (kept, early)
+    }
+}
+
 /// Wave celerity (m/s) from the travel of crest maxima over `distance` (m) from one gauge's
 /// crests to the next one's, matched by order; `None` without a plausible pair.
 ///
@@ -165,6 +265,121 @@ pub fn crest_celerity(
         .filter(|&dt| dt > 0.0 && distance / dt >= lowest && distance / dt <= highest)
         .collect();
     (!travel.is_empty()).then(|| distance / (travel.iter().sum::<f64>() / travel.len() as f64))
+}
+
+/// A least-squares fit of a gauge's elevation at the forcing frequency and its second harmonic:
+/// η(t) ≈ η̄ + a₁ cos ωt + b₁ sin ωt + a₂ cos 2ωt + b₂ sin 2ωt over a window, ω = 2π/T.
+///
+/// Beside the crest-to-trough height it gives a height that the gauge's noise hardly moves (the
+/// noise spreads over all frequencies, the fit keeps one), the noise itself (the residual) and the
+/// wave's nonlinearity (the second harmonic).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HarmonicFit {
+    /// Start of the window (s).
+    pub from: f64,
+    /// End of the window (s).
+    pub to: f64,
+    /// Samples in the window.
+    pub samples: usize,
+    /// Mean level η̄ (m).
+    pub mean: f64,
+    /// Height of the first harmonic, 2 √(a₁² + b₁²) (m).
+    pub height: f64,
+    /// Amplitude of the second harmonic over that of the first, √(a₂² + b₂²) / √(a₁² + b₁²).
+    pub second_harmonic_ratio: f64,
+    /// RMS of what the fit leaves (m): the gauge's noise and any other frequency.
+    pub residual_rms: f64,
+}
+
+/// Fits [`HarmonicFit`] to the samples of `eta` (m) at `times` (s) within [`from`, `to`] for the
+/// period `period` (s); `None` when the window is shorter than one period (too little to tell a
+/// wave from the mean) or holds fewer than 10 samples.
+pub fn harmonic_fit(
+    times: &[f64],
+    eta: &[f64],
+    period: f64,
+    from: f64,
+    to: f64,
+) -> Option<HarmonicFit> {
+    if to - from < period - 1e-9 {
+        return None;
+    }
+    let omega = 2.0 * std::f64::consts::PI / period;
+    let basis = |t: f64| {
+        let (s1, c1) = (omega * t).sin_cos();
+        let (s2, c2) = (2.0 * omega * t).sin_cos();
+        [1.0, c1, s1, c2, s2]
+    };
+    let mut normal = [[0.0f64; 5]; 5];
+    let mut rhs = [0.0f64; 5];
+    let mut samples = 0usize;
+    for (&t, &e) in times.iter().zip(eta) {
+        if t < from - 1e-9 || t > to + 1e-9 {
+            continue;
+        }
+        let f = basis(t);
+        for r in 0..5 {
+            rhs[r] += f[r] * e;
+            for c in 0..5 {
+                normal[r][c] += f[r] * f[c];
+            }
+        }
+        samples += 1;
+    }
+    if samples < 10 {
+        return None;
+    }
+    let x = solve_small(normal, rhs)?;
+    let mut residual = 0.0;
+    for (&t, &e) in times.iter().zip(eta) {
+        if t < from - 1e-9 || t > to + 1e-9 {
+            continue;
+        }
+        let f = basis(t);
+        let fitted: f64 = f.iter().zip(&x).map(|(a, b)| a * b).sum();
+        residual += (e - fitted).powi(2);
+    }
+    let first = x[1].hypot(x[2]);
+    Some(HarmonicFit {
+        from,
+        to,
+        samples,
+        mean: x[0],
+        height: 2.0 * first,
+        second_harmonic_ratio: if first > 0.0 {
+            x[3].hypot(x[4]) / first
+        } else {
+            0.0
+        },
+        residual_rms: (residual / samples as f64).sqrt(),
+    })
+}
+
+/// Solves a small symmetric positive definite system by Gaussian elimination with partial
+/// pivoting; `None` if it is singular.
+fn solve_small<const N: usize>(mut a: [[f64; N]; N], mut b: [f64; N]) -> Option<[f64; N]> {
+    for k in 0..N {
+        let pivot = (k..N).max_by(|&i, &j| a[i][k].abs().total_cmp(&a[j][k].abs()))?;
+        if a[pivot][k].abs() < 1e-12 * a[k][k].abs().max(1e-300) || a[pivot][k] == 0.0 {
+            return None;
+        }
+        a.swap(k, pivot);
+        b.swap(k, pivot);
+        let (pivot_row, pivot_b) = (a[k], b[k]);
+        for (row, bi) in a.iter_mut().zip(b.iter_mut()).skip(k + 1) {
+            let f = row[k] / pivot_row[k];
+            for (aij, akj) in row[k..].iter_mut().zip(&pivot_row[k..]) {
+                *aij -= f * akj;
+            }
+            *bi -= f * pivot_b;
+        }
+    }
+    let mut x = [0.0; N];
+    for k in (0..N).rev() {
+        let s: f64 = (k + 1..N).map(|j| a[k][j] * x[j]).sum();
+        x[k] = (b[k] - s) / a[k][k];
+    }
+    Some(x)
 }
 
 /// Tracks which fluid particles have entered the reservoir region and when.
@@ -262,6 +477,86 @@ mod tests {
             .map(|&t| amplitude * (2.0 * PI * t / period).sin())
             .collect();
         (t, e)
+    }
+
+    #[test]
+    fn harmonic_fit_recovers_a_known_wave_under_noise() {
+        // A Stokes-like wave of height 20 mm, second harmonic 10 % of the first, mean +1 mm,
+        // plus a deterministic pseudo-noise of ±3 mm at no particular frequency.
+        let (period, a1, a2) = (1.5, 0.010, 0.001);
+        let omega = 2.0 * PI / period;
+        let t: Vec<f64> = (0..800).map(|k| k as f64 * 0.01).collect();
+        let mut state = 12345u64;
+        let eta: Vec<f64> = t
+            .iter()
+            .map(|&t| {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let noise = ((state >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.006;
+                0.001 + a1 * (omega * t - 0.3).cos() + a2 * (2.0 * omega * t + 0.2).cos() + noise
+            })
+            .collect();
+        let fit = harmonic_fit(&t, &eta, period, 1.0, 7.0).unwrap();
+        assert!((fit.height - 0.020).abs() < 0.0005, "{fit:?}");
+        assert!((fit.second_harmonic_ratio - 0.1).abs() < 0.03, "{fit:?}");
+        assert!((fit.mean - 0.001).abs() < 0.0003, "{fit:?}");
+        // The residual is the noise: uniform on ±3 mm has an rms of 3/√3 = 1.73 mm.
+        assert!(
+            (fit.residual_rms - 0.003 / 3f64.sqrt()).abs() < 0.0002,
+            "{fit:?}"
+        );
+        assert_eq!(fit.samples, 601);
+        // Crest to trough reads the noise too: more than the wave's 2 (a1 + a2) = 22 mm.
+        let c = crests(&t, &eta, 0.005);
+        let ctt = c
+            .iter()
+            .filter(|c| c.has_trough)
+            .map(|c| c.elevation - c.trough_before);
+        assert!(ctt.fold(0.0, f64::max) > 0.023);
+        // Less than one period is no fit.
+        assert!(harmonic_fit(&t, &eta, period, 1.0, 2.0).is_none());
+    }
+
+    #[test]
+    fn crests_faster_than_any_wave_are_early() {
+        // The empty-flume case of the regression: 0.2 m deep, H = 16 mm, T = 1.5 s, l0 = 0.01 m.
+        let rule = CrestRule::for_wave(1.5, 0.016, 0.2, 0.01, (9.81, 1.27, 0.01));
+        assert!((rule.c_fast - (9.81f64 * 0.216).sqrt()).abs() < 1e-12 && rule.c_fast < 1.46);
+        assert_eq!((rule.window, rule.threshold), (19, 0.005));
+        // At x = 4.9 m a bump of 8 mm at 1.6 s (3 m/s: no wave of the paddle), then the wave
+        // train arriving at 3.6 s (1.36 m/s).
+        let t: Vec<f64> = (0..800).map(|k| k as f64 * 0.01).collect();
+        let eta: Vec<f64> = t
+            .iter()
+            .map(|&t| {
+                let bump = 0.008 * (-((t - 1.6) / 0.1).powi(2)).exp();
+                let wave = if t > 3.6 {
+                    0.008 * (2.0 * PI * (t - 3.6) / 1.5).sin()
+                } else {
+                    0.0
+                };
+                bump + wave
+            })
+            .collect();
+        let (kept, early) = rule.crests(&t, &eta, 4.9);
+        assert_eq!(early.len(), 1, "{early:?}");
+        assert!((early[0].time - 1.6).abs() < 0.02, "{early:?}");
+        assert_eq!(kept.len(), 3, "{kept:?}");
+        assert!(kept[0].arrival >= 4.9 / rule.c_fast - rule.slack);
+        // The same wave seen at 1 m: nothing is early there once the bump is gone.
+        let wave_only: Vec<f64> = t
+            .iter()
+            .map(|&t| {
+                if t > 0.8 {
+                    0.008 * (2.0 * PI * (t - 0.8) / 1.5).sin()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let (kept, early) = rule.crests(&t, &wave_only, 1.0);
+        assert!(early.is_empty() && kept.len() == 5, "{kept:?} {early:?}");
     }
 
     #[test]

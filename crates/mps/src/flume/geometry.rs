@@ -13,6 +13,7 @@
 //! apart (one wall column and its dummy columns, moving as motion group 1) and the static walls
 //! leave the region it sweeps free.
 
+use super::audit::GeometryAudit;
 use super::spec::{BreakwaterKind, FlumeCase};
 use crate::error::{MpsError, Result};
 use crate::params::MAX_PARTICLES;
@@ -34,6 +35,15 @@ impl Polygon {
     /// True inside or within `eps` of the boundary.
     pub fn contains(&self, x: f64, y: f64, eps: f64) -> bool {
         let v = &self.0;
+        // Outside the bounding box (widened by eps) nothing below can be true: the quick answer
+        // for most of the flume.
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for &[vx, vy] in v {
+            (x0, x1, y0, y1) = (x0.min(vx), x1.max(vx), y0.min(vy), y1.max(vy));
+        }
+        if x < x0 - eps || x > x1 + eps || y < y0 - eps || y > y1 + eps {
+            return false;
+        }
         let mut inside = false;
         for k in 0..v.len() {
             let [ax, ay] = v[k];
@@ -97,6 +107,8 @@ pub struct FlumeGeometry {
     pub fluid_particles: usize,
     /// Spacing l0 (m).
     pub spacing: f64,
+    /// The audit of the sampled particles ([`super::audit`]).
+    pub audit: GeometryAudit,
 }
 
 impl FlumeGeometry {
@@ -106,18 +118,30 @@ impl FlumeGeometry {
     }
 }
 
+/// What one lattice point holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Class {
+    Empty,
+    Fluid,
+    Wall,
+    Dummy,
+}
+
 /// The pieces of a flume before sampling.
-struct Layout {
-    l0: f64,
+#[derive(Debug)]
+pub(super) struct Layout {
+    pub(super) l0: f64,
     depth: f64,
-    length: f64,
+    pub(super) length: f64,
+    /// Paddle amplitude A (m): the paddle's face travels over [−A, A].
+    pub(super) amplitude: f64,
     /// Farthest paddle retreat (m, ≤ 0) minus one l0: the wettable region starts right of it.
-    x_left: f64,
+    pub(super) x_left: f64,
     bodies: Vec<Polygon>,
 }
 
 impl Layout {
-    fn new(case: &FlumeCase) -> Result<Self> {
+    pub(super) fn new(case: &FlumeCase) -> Result<Self> {
         let l0 = case.solver.params.particle_spacing;
         let (amplitude, _) = case.amplitude_period()?;
         let f = &case.flume;
@@ -155,18 +179,25 @@ impl Layout {
             l0,
             depth: h,
             length: f.length,
+            amplitude,
             x_left: -amplitude - l0,
             bodies,
         })
     }
 
     /// The wettable region F (open tank minus the closed bodies).
-    fn wettable(&self, x: f64, y: f64) -> bool {
+    pub(super) fn wettable(&self, x: f64, y: f64) -> bool {
         let eps = 1e-6 * self.l0;
         x > self.x_left + eps
             && x < self.length - eps
             && y > eps
             && !self.bodies.iter().any(|b| b.contains(x, y, eps))
+    }
+
+    /// The paddle's columns and the space behind them, above the bottom: sampled by the paddle
+    /// alone, never by the static walls.
+    pub(super) fn in_paddle_block(&self, x: f64, y: f64) -> bool {
+        x < 0.5 * self.l0 && y > 0.5 * self.l0
     }
 
     /// Initial water: F, right of the paddle's rest face, at or below still water.
@@ -176,8 +207,31 @@ impl Layout {
     }
 }
 
-/// Samples `case` (which must have passed [`FlumeCase::validate`]).
+/// Samples `case` (which must have passed [`FlumeCase::validate`]) and audits the particles
+/// ([`super::audit`]): a failed audit is an [`MpsError::Geometry`] error naming the first holes.
 pub fn build(case: &FlumeCase) -> Result<FlumeGeometry> {
+    let geometry = sample(case)?;
+    if !geometry.audit.passed() {
+        return Err(MpsError::Geometry(geometry.audit.summary()));
+    }
+    Ok(geometry)
+}
+
+/// Audits `particles` (a flume at rest, as sampled) against `case`'s layout ([`super::audit`]).
+pub fn audit(case: &FlumeCase, particles: &Particles) -> Result<GeometryAudit> {
+    let layout = Layout::new(case)?;
+    let re_max = case.solver.params.re_max();
+    Ok(super::audit::audit(
+        &layout,
+        particles,
+        re_max,
+        case.flume.wall_height,
+    ))
+}
+
+/// Samples `case` (which must have passed [`FlumeCase::validate`]) and audits it, but returns the
+/// geometry whatever the audit found (for `overtop geometry`, which draws the holes).
+pub fn sample(case: &FlumeCase) -> Result<FlumeGeometry> {
     let layout = Layout::new(case)?;
     let params = &case.solver.params;
     let l0 = layout.l0;
@@ -227,28 +281,78 @@ pub fn build(case: &FlumeCase) -> Result<FlumeGeometry> {
         }
         best
     };
-    let mut particles = Particles::new();
-    let mut fluid = 0usize;
+    // Classify every lattice point once, then push in row order (the order the solver sees).
+    let cell = |i: i64, j: i64| (j - j0) as usize * ni + (i - i0) as usize;
+    let mut class = vec![Class::Empty; ni * nj];
     for j in j0..=j1 {
         for i in i0..=i1 {
             let (x, y) = (i as f64 * l0, j as f64 * l0);
             if at(i, j) {
                 if layout.is_water(x, y) {
-                    particles.push(x, y, ParticleKind::Fluid, STATIC);
-                    fluid += 1;
+                    class[cell(i, j)] = Class::Fluid;
                 }
                 continue;
             }
             // The paddle's columns above the bottom belong to the paddle alone.
-            if x < 0.5 * l0 && y > 0.5 * l0 {
+            if layout.in_paddle_block(x, y) {
                 continue;
             }
             let d2 = nearest(i, j);
             if d2 <= 2 {
-                particles.push(x, y, ParticleKind::Wall, STATIC);
+                class[cell(i, j)] = Class::Wall;
             } else if (d2 as f64) <= reach * reach {
-                particles.push(x, y, ParticleKind::Dummy, STATIC);
+                class[cell(i, j)] = Class::Dummy;
             }
+        }
+    }
+    // A wall particle takes part in the pressure equation, so its own kernel support must be full
+    // too: a solid point within re_max of a wall particle is a dummy even where the wettable region
+    // is farther than re_max + l0 (under the transmissive plate's foot, where plate and bottom
+    // meet, it was left out and the wall particle above it read a low number density).
+    let support = re_max / l0 + 1e-9;
+    let span = support.floor() as i64;
+    let mut extra = Vec::new();
+    for j in j0..=j1 {
+        for i in i0..=i1 {
+            if class[cell(i, j)] != Class::Empty
+                || at(i, j)
+                || layout.in_paddle_block(i as f64 * l0, j as f64 * l0)
+            {
+                continue;
+            }
+            let near_wall = (-span..=span).any(|dj| {
+                (-span..=span).any(|di| {
+                    let (a, b) = (i + di, j + dj);
+                    ((di * di + dj * dj) as f64) <= support * support
+                        && a >= i0
+                        && a <= i1
+                        && b >= j0
+                        && b <= j1
+                        && class[cell(a, b)] == Class::Wall
+                })
+            });
+            if near_wall {
+                extra.push(cell(i, j));
+            }
+        }
+    }
+    for k in extra {
+        class[k] = Class::Dummy;
+    }
+    let mut particles = Particles::new();
+    let mut fluid = 0usize;
+    for j in j0..=j1 {
+        for i in i0..=i1 {
+            let kind = match class[cell(i, j)] {
+                Class::Empty => continue,
+                Class::Fluid => {
+                    fluid += 1;
+                    ParticleKind::Fluid
+                }
+                Class::Wall => ParticleKind::Wall,
+                Class::Dummy => ParticleKind::Dummy,
+            };
+            particles.push(i as f64 * l0, j as f64 * l0, kind, STATIC);
         }
     }
     // The paddle: its face at x = 0 and dummy columns behind it, from the first row above the bottom.
@@ -271,6 +375,7 @@ pub fn build(case: &FlumeCase) -> Result<FlumeGeometry> {
             ),
         ));
     }
+    let audit = super::audit::audit(&layout, &particles, re_max, f.wall_height);
     let water_area = fine_water_area(&layout);
     let b = &case.breakwater;
     let crest_x = f.breakwater_x + b.slope_length;
@@ -301,6 +406,7 @@ pub fn build(case: &FlumeCase) -> Result<FlumeGeometry> {
         water_area,
         fluid_particles: fluid,
         spacing: l0,
+        audit,
     })
 }
 

@@ -21,12 +21,19 @@
 //!   tried first: they move with the slow drift of the mean level at a gauge and gave L 15 % long
 //!   on the gentle-wave test.)
 //!   Where no such wave exists the theory's value is used and the result says so (`h_measured`,
-//!   `c_measured`).
+//!   `c_measured`). Beside it, `H_harmonic` is the height of a least-squares fit at the forcing
+//!   frequency (and its second harmonic) to the unsmoothed strip elevation of each wave gauge, from
+//!   the arrival of the first post-ramp wave (ramp end + x / c_g) to the end of the gauge's
+//!   window ([`gauges::harmonic_fit`]); its residual is the gauge's noise in that run.
 //! * **d** is the number of crests at the toe gauge over the whole run (definition in
-//!   [`gauges::crests`]), with the threshold θ = max(H_piston / 4, l0 / 2).
+//!   [`gauges::crests`]), with the threshold θ = max(H_piston / 4, l0 / 2). At every gauge a crest
+//!   whose up-crossing arrives before x / √(g (h + H_piston)) (less half the smoothing window),
+//!   faster than any crest of the paddle's wave can travel, is a start-up disturbance: it is
+//!   listed as `early_crests` and not counted ([`gauges::CrestRule::crests`]).
 //! * **B** counts the distinct fluid particles that entered the reservoir (above its floor, behind the
 //!   crest); Q = (B/d)(V/n_w), and Q = Q/HL = 0 with a flag when B or d is 0.
 
+pub mod audit;
 pub mod gauges;
 pub mod geometry;
 pub mod result;
@@ -47,7 +54,8 @@ use crate::particles::ParticleKind;
 use crate::scenario::Scenario;
 use crate::simulation::Simulation;
 use gauges::{
-    OvertoppingCounter, crest_celerity, crests, smooth, strip_elevations, top_particle_elevation,
+    CrestRule, OvertoppingCounter, crest_celerity, harmonic_fit, strip_elevations,
+    top_particle_elevation,
 };
 use result::{GaugeReport, Overtopping, ParticleReport, RunReport, Structure, Waves};
 
@@ -257,22 +265,26 @@ impl FlumeRun {
         let l_linear = wavemaker::linear_wavelength(t, h, g);
         let c_linear = l_linear / t;
         let h_piston = wavemaker::piston_wave_height(a, t, h, g);
-        let threshold = (0.25 * h_piston).max(0.5 * l0);
+        let rule = CrestRule::for_wave(t, h_piston, h, l0, (g, c_linear, SAMPLE_INTERVAL));
         let c_max = ((1.0 + BREAKING_RATIO) * g * h).sqrt().max(c_linear);
         let reflector = match case.breakwater.kind {
             BreakwaterKind::None => case.flume.length,
             _ => case.flume.breakwater_x,
         };
-        let window = (t / 8.0 / SAMPLE_INTERVAL).round() as usize | 1;
         let time = &self.series.time;
         let ramp_end = case.wave.ramp_periods * t;
-        let all: Vec<_> = (0..self.gauges.len())
-            .map(|k| crests(time, &smooth(&self.series.strip[k], window), threshold))
-            .collect();
+        let c_group = wavemaker::linear_group_velocity(t, h, g);
+        let (all, early): (Vec<_>, Vec<_>) = self
+            .gauges
+            .iter()
+            .zip(&self.series.strip)
+            .map(|(gauge, strip)| rule.crests(time, strip, gauge.x))
+            .unzip();
         let toe_x = self.gauges[2].x;
         let first_at_toe = all[2].first().map(|c| (c.arrival, toe_x));
         let mut reports = Vec::new();
-        for (k, (gauge, all)) in self.gauges.iter().zip(all).enumerate() {
+        for (k, ((gauge, all), early_crests)) in self.gauges.iter().zip(all).zip(early).enumerate()
+        {
             let window_end = match first_at_toe {
                 _ if k == 2 => f64::INFINITY,
                 Some((t_toe, x_toe)) => t_toe + (2.0 * reflector - x_toe - gauge.x) / c_max,
@@ -283,6 +295,16 @@ impl FlumeRun {
                 x: gauge.x,
                 window_end: window_end.min(case.solver.end_time),
                 crests: all.into_iter().filter(|c| c.time <= window_end).collect(),
+                early_crests,
+                harmonic: if k < 2 {
+                    // From the arrival of the first full (post-ramp) wave, whose front travels
+                    // at the group velocity, to the end of the gauge's window.
+                    let from = ramp_end + gauge.x / c_group;
+                    let to = window_end.min(case.solver.end_time);
+                    harmonic_fit(time, &self.series.strip[k], t, from, to)
+                } else {
+                    None
+                },
             });
         }
         // H from the wave gauges' crests with a trough before them.
@@ -305,6 +327,12 @@ impl FlumeRun {
         } else {
             h_piston
         };
+        let fits: Vec<_> = reports.iter().filter_map(|r| r.harmonic).collect();
+        let mean_of = |f: fn(&gauges::HarmonicFit) -> f64| {
+            (!fits.is_empty()).then(|| fits.iter().map(f).sum::<f64>() / fits.len() as f64)
+        };
+        let h_harmonic = mean_of(|f| f.height);
+        let harmonic_residual_rms = mean_of(|f| f.residual_rms);
         // C from the crests' travel between g1 and g2, at plausible speeds only.
         let measured = crest_celerity(
             &reports[0].crests,
@@ -368,8 +396,10 @@ impl FlumeRun {
                 h_measured,
                 c_measured,
                 heights: used,
+                h_harmonic,
+                harmonic_residual_rms,
                 strip_width: 5.0 * l0,
-                crest_threshold: threshold,
+                crest_threshold: rule.threshold,
                 gauges: reports,
             },
             structure: Structure {
@@ -390,6 +420,7 @@ impl FlumeRun {
                 wall: self.geometry_info.wall,
                 dummy: self.geometry_info.dummy,
                 left_domain: left,
+                departures: self.simulation.departures().to_vec(),
                 total,
             },
             run: RunReport {

@@ -2,9 +2,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::gauges::Crest;
+use super::gauges::{Crest, HarmonicFit};
 use super::geometry::Region;
-use crate::simulation::StageTimes;
+use crate::simulation::{Departure, StageTimes};
 
 /// Overtopping: B, d and Q.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -47,6 +47,14 @@ pub struct GaugeReport {
     pub window_end: f64,
     /// Crests in the window.
     pub crests: Vec<Crest>,
+    /// Crests that arrived before any wave of the paddle can (`gauges::CrestRule::crests`): start-up
+    /// disturbances, reported and never counted. Empty in results stored before it was reported.
+    #[serde(default)]
+    pub early_crests: Vec<Crest>,
+    /// The least-squares fit at the forcing frequency over the gauge's window after the ramped
+    /// wave has arrived (wave gauges only; `None` when that window is shorter than a period).
+    #[serde(default)]
+    pub harmonic: Option<HarmonicFit>,
 }
 
 /// The measured wave, and the theories beside it.
@@ -82,6 +90,14 @@ pub struct Waves {
     pub c_measured: bool,
     /// Crest-to-trough heights that make up H (m).
     pub heights: Vec<f64>,
+    /// H from the harmonic fits of the wave gauges (m): the mean of their first-harmonic
+    /// heights; `None` when neither window holds a period of the ramped wave. Less moved by the
+    /// gauges' noise than the crest-to-trough H (which reads noise peaks as crests).
+    #[serde(rename = "H_harmonic", default)]
+    pub h_harmonic: Option<f64>,
+    /// The RMS residual of those fits (m), averaged: the gauges' noise floor in this run.
+    #[serde(default)]
+    pub harmonic_residual_rms: Option<f64>,
     /// Width of the strip-volume gauges (m).
     pub strip_width: f64,
     /// Threshold θ of the crest counter (m).
@@ -120,6 +136,9 @@ pub struct ParticleReport {
     pub dummy: usize,
     /// Fluid particles that left the domain by the end.
     pub left_domain: usize,
+    /// Where and when they left (the first 100). Empty in results stored before it was reported.
+    #[serde(default)]
+    pub departures: Vec<Departure>,
     /// All particles.
     pub total: usize,
 }

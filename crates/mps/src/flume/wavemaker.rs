@@ -80,6 +80,15 @@ pub fn linear_wavelength(period: f64, depth: f64, gravity: f64) -> f64 {
     2.0 * PI / linear_wavenumber(period, depth, gravity)
 }
 
+/// Group velocity c_g (m/s) of linear theory, c_g = (c / 2)(1 + 2kh / sinh 2kh): the speed at
+/// which a wave train's front and energy travel.
+pub fn linear_group_velocity(period: f64, depth: f64, gravity: f64) -> f64 {
+    let k = linear_wavenumber(period, depth, gravity);
+    let c = 2.0 * PI / period / k;
+    let kh2 = 2.0 * k * depth;
+    0.5 * c * (1.0 + kh2 / kh2.sinh())
+}
+
 /// Wave height H (m) of linear piston wave-maker theory (Biesel 1951): H / S = 2 (cosh 2kh − 1) /
 /// (sinh 2kh + 2kh) with the stroke S = 2A.
 pub fn piston_wave_height(amplitude: f64, period: f64, depth: f64, gravity: f64) -> f64 {
@@ -90,6 +99,17 @@ pub fn piston_wave_height(amplitude: f64, period: f64, depth: f64, gravity: f64)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn group_velocity_between_its_limits() {
+        // Shallow water (T = 10 s in 0.2 m): c_g → c → √(g h); deep water: c_g → c / 2.
+        let (g, h) = (9.81, 0.2);
+        let shallow = linear_group_velocity(10.0, h, g);
+        assert!((shallow / (g * h).sqrt() - 1.0).abs() < 0.01, "{shallow}");
+        let deep = linear_group_velocity(0.3, h, g);
+        let c = linear_wavelength(0.3, h, g) / 0.3;
+        assert!((deep / c - 0.5).abs() < 1e-3, "{deep} {c}");
+    }
 
     #[test]
     fn velocity_is_the_derivative_of_the_displacement() {
