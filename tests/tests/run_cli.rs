@@ -85,3 +85,49 @@ fn run_refuses_bad_input_naming_the_field() {
         assert!(stderr.contains(field), "{args:?}: {stderr}");
     }
 }
+
+/// `overtop geometry`: the flume of the spec's flags, sampled, audited and drawn, without a run;
+/// a bad value is refused naming its field, as by `run`.
+#[test]
+fn geometry_prints_counts_and_the_audit_and_draws_the_flume() {
+    let png = std::env::temp_dir().join(format!("overtop-geometry-{}.png", std::process::id()));
+    let out = overtop()
+        .args(["geometry", "--case", "8", "--breakwater", "transmissive"])
+        .args([
+            "--toe-depth",
+            "0.15",
+            "--spacing",
+            "0.02",
+            "--json",
+            "--png",
+        ])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let particles = &summary["particles"];
+    let total = ["fluid", "wall", "dummy"]
+        .iter()
+        .map(|k| particles[k].as_u64().unwrap())
+        .sum::<u64>();
+    assert_eq!(total, particles["total"].as_u64().unwrap());
+    assert!(particles["fluid"].as_u64().unwrap() > 3000);
+    assert_eq!(summary["audit"]["defects"], 0);
+    assert!(summary["audit"]["sources"].as_u64().unwrap() > 5000);
+    let image = std::fs::read(&png).unwrap();
+    assert_eq!(&image[1..4], b"PNG");
+    let _ = std::fs::remove_file(&png);
+    // The same door as `run` for bad input.
+    let out = overtop()
+        .args(["geometry", "--case", "8", "--toe-depth", "0.5"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("breakwater.toe_depth"), "{err}");
+}

@@ -237,9 +237,14 @@ pub fn run(args: RunArgs) -> Result<()> {
         }
     );
     println!(
-        "  run: {} steps, Δt {:.2e}–{:.2e} s (largest Courant number {:.2}), wall {:.2} s, \
+        "  run: {} steps{}, Δt {:.2e}–{:.2e} s (largest Courant number {:.2}), wall {:.2} s, \
          {:.0} particle-steps/s on {} thread(s)",
         r.run.steps,
+        if r.run.redone_steps > 0 {
+            format!(" ({} taken again with half the Δt)", r.run.redone_steps)
+        } else {
+            String::new()
+        },
         r.run.dt_min,
         r.run.dt_max,
         r.run.max_courant,

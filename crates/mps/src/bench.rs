@@ -104,7 +104,9 @@ pub struct BenchReport {
     pub ppe_iterations_per_step: f64,
     /// Largest Courant number of the run and when it came ([`crate::RunStats::max_courant`]). At
     /// the dam break's fixed Δt it is 0.15 over 0–0.2 s, within the 0.2 that the Courant-limited
-    /// Δt keeps; in the 0–1 s run it passes 0.2 at t ≈ 0.27 s and reaches 0.90 at t = 0.86 s.
+    /// Δt keeps; in the 0–1 s run it is 0.33 at t = 0.268 s and reaches 0.45 at t = 0.869 s
+    /// (`numerics.5`, one thread; the 0.90 at 0.86 s these docs gave before is not what the
+    /// binary measures).
     pub max_courant: f64,
     /// Simulated time of `max_courant` (s).
     pub max_courant_time: f64,

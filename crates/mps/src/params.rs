@@ -86,7 +86,16 @@ pub struct SolverParams {
     pub restitution: f64,
     /// Courant number C: Δt ≤ C l0 / |u|max. Default 0.2.
     pub courant: f64,
-    /// Upper bound of Δt (s). Default 1.0e-3.
+    /// Largest Courant number |u| Δt / l0 a step may end with, in [courant, 2]: a step whose
+    /// velocities after the pressure correction exceed it is taken again from its start with
+    /// half the Δt (at most [`crate::simulation::MAX_REDOS`] times); not with `dt_fixed`. Default
+    /// 0.5: no particle moves more than half a spacing in a step. `None`: never redone, as in
+    /// `numerics.4`. Measured on case 8, transmissive, h' = 0.15 m, l0 = 0.02 m, 8 s: without
+    /// it one step at t = 6.89 s ended at Courant 0.605 and a particle was thrown out of the
+    /// flume at 7.7 m/s; with it that step was taken again at Δt = 1 ms, the run's largest
+    /// Courant number was 0.213, no particle left, B = 17 either way, one step in 4001 redone.
+    pub courant_limit: Option<f64>,
+    /// Upper bound of Δt (s). Default 2.0e-3.
     pub dt_max: f64,
     /// A fixed Δt (s) instead of the Courant rule (benchmarks). Default none.
     pub dt_fixed: Option<f64>,
@@ -118,6 +127,7 @@ impl Default for SolverParams {
             collision_distance: 0.5,
             restitution: 0.2,
             courant: 0.2,
+            courant_limit: Some(0.5),
             dt_max: 2.0e-3,
             dt_fixed: None,
             pressure_solver: PressureSolver::default(),
@@ -191,6 +201,9 @@ impl SolverParams {
         )?;
         check_range("restitution", self.restitution, 0.0, 1.0, false)?;
         check_range("courant", self.courant, 0.0, 1.0, true)?;
+        if let Some(limit) = self.courant_limit {
+            check_range("courant_limit", limit, self.courant, 2.0, false)?;
+        }
         check_range("dt_max", self.dt_max, 1.0e-7, 0.1, true)?;
         if let Some(dt) = self.dt_fixed {
             check_range("dt_fixed", dt, 1.0e-7, 0.1, true)?;

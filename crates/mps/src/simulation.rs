@@ -63,6 +63,9 @@ pub struct RunStats {
     /// Simulated time (s) at the end of the step that reached `max_courant`.
     #[serde(default)]
     pub max_courant_time: f64,
+    /// Attempts taken again with half their Δt under [`SolverParams::courant_limit`].
+    #[serde(default)]
+    pub redone_steps: u64,
     /// Wall time per stage.
     pub stage_seconds: StageTimes,
 }
@@ -83,6 +86,24 @@ pub struct Departure {
     pub vx: f64,
     /// Velocity (m/s).
     pub vy: f64,
+}
+
+/// Most times one step is taken again with half its Δt under a [`SolverParams::courant_limit`].
+pub const MAX_REDOS: u32 = 8;
+
+/// What a step changes, kept while it is taken (buffers reused from step to step).
+#[derive(Debug, Default)]
+struct SavedState {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    vx: Vec<f64>,
+    vy: Vec<f64>,
+    pressure: Vec<f64>,
+    kind: Vec<ParticleKind>,
+    departures: usize,
+    /// The neighbour list of the step's start, while the step's own is in the simulation.
+    neighbours: NeighbourList,
+    holds_neighbours: bool,
 }
 
 /// Most departures a simulation keeps (the count of [`ParticleKind::Outside`] has them all).
@@ -117,6 +138,8 @@ pub struct Simulation {
 /// per step, rayon's boxes for the jobs that the team and [`parallel::serial`] spawn.
 #[derive(Debug, Default)]
 struct Workspace {
+    /// The state at the start of the step, under a Courant limit.
+    saved: SavedState,
     /// Particles in the neighbour search (all but those outside).
     active: Vec<bool>,
     /// Particles whose own neighbours are listed: the active ones but dummies, which only ever
@@ -337,6 +360,12 @@ impl Simulation {
 
     fn rebuild_neighbours(&mut self) {
         let started = Instant::now();
+        if self.courant_limit().is_some() && !self.work.saved.holds_neighbours {
+            // The list the explicit stage read stays in the saved state (its buffers swapped,
+            // not copied) in case the step is taken again.
+            std::mem::swap(&mut self.neighbours, &mut self.work.saved.neighbours);
+            self.work.saved.holds_neighbours = true;
+        }
         let p = &self.particles;
         let work = &mut self.work;
         work.active.clear();
@@ -375,8 +404,43 @@ impl Simulation {
         });
     }
 
-    /// One semi-implicit step of length `dt` (s).
+    /// One semi-implicit step of length `dt` (s), or shorter: with a
+    /// [`SolverParams::courant_limit`], a step that ends above it is taken again from its start
+    /// with half the Δt, up to [`MAX_REDOS`] times (counted in [`RunStats::redone_steps`]).
     pub fn step_with(&mut self, dt: f64) -> Result<()> {
+        let mut dt = dt;
+        let mut redos = 0;
+        let courant = loop {
+            let guarded = self.courant_limit().filter(|_| redos < MAX_REDOS);
+            if guarded.is_some() {
+                self.save_state();
+            }
+            let courant = self.attempt(dt)?;
+            match guarded {
+                Some(limit) if courant > limit => {
+                    self.restore_state();
+                    self.stats.redone_steps += 1;
+                    redos += 1;
+                    dt *= 0.5;
+                }
+                _ => break courant,
+            }
+        };
+        let t1 = self.time + dt;
+        self.time = t1;
+        if courant > self.stats.max_courant {
+            self.stats.max_courant = courant;
+            self.stats.max_courant_time = t1;
+        }
+        self.stats.steps += 1;
+        self.stats.dt_min = self.stats.dt_min.min(dt);
+        self.stats.dt_max = self.stats.dt_max.max(dt);
+        self.check_finite()
+    }
+
+    /// The stages of one step of length `dt` (s) from the current time, which it leaves
+    /// unchanged; returns the step's Courant number.
+    fn attempt(&mut self, dt: f64) -> Result<f64> {
         let t0 = self.time;
         let t1 = t0 + dt;
         let started = Instant::now();
@@ -402,16 +466,59 @@ impl Simulation {
         let started = Instant::now();
         let courant = self.correct(dt);
         self.stats.stage_seconds.correction += started.elapsed().as_secs_f64();
+        Ok(courant)
+    }
 
-        self.time = t1;
-        if courant > self.stats.max_courant {
-            self.stats.max_courant = courant;
-            self.stats.max_courant_time = t1;
+    /// The Courant limit in force: [`SolverParams::courant_limit`], unless Δt is fixed.
+    fn courant_limit(&self) -> Option<f64> {
+        self.params
+            .courant_limit
+            .filter(|_| self.params.dt_fixed.is_none())
+    }
+
+    /// Keeps what a step changes (the particles' state, the departures so far, the neighbour
+    /// list the explicit stage reads) so that [`Simulation::restore_state`] can take it back.
+    /// The number density is not kept: every step computes it anew before it is read.
+    fn save_state(&mut self) {
+        let (p, saved) = (&self.particles, &mut self.work.saved);
+        parallel::serial(|| {
+            for (to, from) in [
+                (&mut saved.x, &p.x),
+                (&mut saved.y, &p.y),
+                (&mut saved.vx, &p.vx),
+                (&mut saved.vy, &p.vy),
+                (&mut saved.pressure, &p.pressure),
+            ] {
+                to.clear();
+                to.extend_from_slice(from);
+            }
+            saved.kind.clear();
+            saved.kind.extend_from_slice(&p.kind);
+        });
+        saved.departures = self.departures.len();
+        saved.holds_neighbours = false;
+    }
+
+    /// Takes the state back to the last [`Simulation::save_state`].
+    fn restore_state(&mut self) {
+        let (p, saved) = (&mut self.particles, &mut self.work.saved);
+        parallel::serial(|| {
+            for (to, from) in [
+                (&mut p.x, &saved.x),
+                (&mut p.y, &saved.y),
+                (&mut p.vx, &saved.vx),
+                (&mut p.vy, &saved.vy),
+                (&mut p.pressure, &saved.pressure),
+            ] {
+                to.copy_from_slice(from);
+            }
+            p.kind.copy_from_slice(&saved.kind);
+        });
+        self.departures.truncate(saved.departures);
+        if saved.holds_neighbours {
+            std::mem::swap(&mut self.neighbours, &mut saved.neighbours);
+            saved.holds_neighbours = false;
         }
-        self.stats.steps += 1;
-        self.stats.dt_min = self.stats.dt_min.min(dt);
-        self.stats.dt_max = self.stats.dt_max.max(dt);
-        self.check_finite()
     }
 
     /// u* = u + Δt (ν ∇²u + g) and r* = r + Δt u* for fluid; walls follow their motion.

@@ -26,16 +26,21 @@ fn dam_break_state_with(
         pressure_preconditioner: preconditioner,
         ..Default::default()
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap();
-    pool.install(|| {
+    on_threads(threads, || {
         let mut sim = Simulation::new(case.scenario(&params).unwrap(), params).unwrap();
         sim.run_until(case.end_time, |_| true).unwrap();
         println!("{threads} thread(s): {} steps", sim.stats().steps);
         sim.particles().clone()
     })
+}
+
+/// Runs `work` on a fresh rayon pool of `threads` threads.
+fn on_threads<R: Send>(threads: usize, work: impl FnOnce() -> R + Send) -> R {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(work)
 }
 
 fn bits(v: &[f64]) -> Vec<u64> {
@@ -351,4 +356,40 @@ fn the_largest_courant_number_is_that_of_the_fastest_fluid_particle_after_any_st
     println!("largest Courant number {expected:.3} at t = {expected_time:.3} s");
     // The collapsing column has accelerated (0.17 at 60 ms with Δt = 1 ms and l0 = a/20).
     assert!(expected > 0.1, "{expected}");
+}
+
+/// With `courant_limit`, no step ends above it: the dam break with the limit at the Courant
+/// target itself (0.2) ends every step at or below 0.2, taking some again with half the Δt,
+/// where without a limit its steps end above 0.2 (the column accelerates within a step); on one
+/// and two threads alike.
+#[test]
+fn no_step_ends_above_the_courant_limit() {
+    let case = DamBreakCase {
+        end_time: 0.2,
+        ..Default::default()
+    };
+    let run = |limit: Option<f64>, threads: usize| {
+        let params = SolverParams {
+            particle_spacing: case.column_width / 20.0,
+            courant_limit: limit,
+            ..Default::default()
+        };
+        on_threads(threads, || {
+            let mut sim = Simulation::new(case.scenario(&params).unwrap(), params).unwrap();
+            sim.run_until(case.end_time, |_| true).unwrap();
+            (sim.stats(), sim.particles().clone())
+        })
+    };
+    let (free, _) = run(None, 1);
+    let (limited, state) = run(Some(0.2), 1);
+    println!(
+        "without a limit: largest Courant number {:.4} in {} steps; with 0.2: {:.4} in {} steps, {} redone",
+        free.max_courant, free.steps, limited.max_courant, limited.steps, limited.redone_steps
+    );
+    assert!(free.max_courant > 0.2 && free.redone_steps == 0);
+    assert!(limited.max_courant <= 0.2, "{}", limited.max_courant);
+    assert!(limited.redone_steps > 0);
+    let (_, two) = run(Some(0.2), 2);
+    assert_eq!(bits(&state.x), bits(&two.x));
+    assert_eq!(bits(&state.vy), bits(&two.vy));
 }

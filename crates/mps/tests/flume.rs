@@ -473,3 +473,37 @@ fn strip_gauge_reads_a_known_surface() {
         );
     }
 }
+
+/// Regression: case 8 on the transmissive plate at h' = 0.15 m, l0 = 0.02 m (figure 10): one
+/// step at t = 6.89 s ended at Courant 0.605 and threw a particle out through the top of the
+/// flume at 7.7 m/s (left_domain = 1). Under the default Courant limit that step is taken again
+/// with half the Δt: nothing leaves and no step ends above the limit.
+#[test]
+fn a_pressure_spike_does_not_throw_water_out_of_the_flume() {
+    let c = transmissive(0.15);
+    let c = FlumeCase {
+        breakwater: overtop_mps::flume::BreakwaterSpec {
+            crest_height: 0.04,
+            ..c.breakwater
+        },
+        ..c
+    };
+    let limit = c.solver.params.courant_limit.expect("on by default");
+    let mut run = FlumeRun::new(&c).unwrap();
+    run.run(|_| true).unwrap();
+    let r = run.result();
+    println!(
+        "B = {}, left the domain {}, largest Courant number {:.3}, {} of {} steps redone",
+        r.overtopping.b,
+        r.particles.left_domain,
+        r.run.max_courant,
+        r.run.redone_steps,
+        r.run.steps
+    );
+    assert_eq!(r.particles.left_domain, 0, "{:?}", r.particles.departures);
+    assert!(r.run.max_courant <= limit);
+    assert!(
+        r.run.redone_steps >= 1,
+        "the spike is no longer there to test"
+    );
+}

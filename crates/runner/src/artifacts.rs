@@ -10,7 +10,8 @@ use overtop_mps::flume::audit::Hole;
 use overtop_mps::flume::{FlumeCase, FlumeResult, FlumeRun};
 use overtop_mps::{ParticleKind, Particles};
 
-/// `series.csv`: time, paddle position, the strip and top-particle elevation of every gauge, B(t).
+/// `series.csv`: time, paddle position, the (hat) strip, top-particle and box-strip elevation of
+/// every gauge, B(t).
 pub fn series_csv(run: &FlumeRun) -> String {
     let s = run.series();
     let gauges = run.gauges();
@@ -21,6 +22,9 @@ pub fn series_csv(run: &FlumeRun) -> String {
     for g in gauges {
         let _ = write!(out, ",eta_{}_top_m", g.name);
     }
+    for g in gauges {
+        let _ = write!(out, ",eta_{}_box_m", g.name);
+    }
     out.push_str(",B\n");
     let b = run.b_series();
     for (k, (t, paddle)) in s.time.iter().zip(&s.paddle).enumerate() {
@@ -30,6 +34,9 @@ pub fn series_csv(run: &FlumeRun) -> String {
         }
         for g in 0..gauges.len() {
             let _ = write!(out, ",{:.6}", s.top[g][k]);
+        }
+        for g in 0..gauges.len() {
+            let _ = write!(out, ",{:.6}", s.boxed[g][k]);
         }
         let _ = writeln!(out, ",{}", b[k]);
     }

@@ -3,10 +3,14 @@
 //!
 //! [`FlumeCase`] says what to run, [`FlumeRun`] runs it and [`FlumeRun::result`] measures it:
 //! * **Gauges.** Two wave gauges at 0.2 x_t and 0.4 x_t (1 m and 2 m for the study's toe at
-//!   x_t = 5 m: close to the paddle, where the MPS wave has lost least to numerical damping) and the toe gauge at x_t − 0.1 m. Each reads the strip-volume elevation (width 5 l0),
-//!   the smoother of the two gauges of DESIGN §3.2 (the top-particle elevation is written beside it in
-//!   the series), sampled every [`SAMPLE_INTERVAL`] and smoothed by a centred moving average over T/8
-//!   before the analysis.
+//!   x_t = 5 m: close to the paddle, where the MPS wave has lost least to numerical damping) and
+//!   the toe gauge at x_t − 0.1 m. Each reads the strip-volume elevation, the smoother of the two
+//!   gauges of DESIGN §3.2, with a hat weight 1 − |x_i − x_g| / w of half-width w = 5 l0
+//!   ([`gauges::hat_elevations`]; the box |x_i − x_g| < w/2 of `numerics.4` jumps as particle
+//!   columns cross its edges, a noise of about 6 mm rms under a 16 mm wave at any l0, against
+//!   0.2 mm for the hat: the `strip_gauge_reads_a_known_surface` test). The box's and the
+//!   top-particle elevations are written beside it in the series. Sampled every
+//!   [`SAMPLE_INTERVAL`] and smoothed by a centred moving average over T/8 before the analysis.
 //! * **Windows.** A wave gauge at x_g measures until the reflection of the first crest that reached
 //!   the toe gauge (at x_toe, time t_toe) can be back from the reflector x_r (the toe; the end wall
 //!   without structure): t_end = t_toe + (2 x_r − x_toe − x_g)/c_max, with c_max = max(√(1.78 g h),
@@ -32,6 +36,27 @@
 //!   listed as `early_crests` and not counted ([`gauges::CrestRule::crests`]).
 //! * **B** counts the distinct fluid particles that entered the reservoir (above its floor, behind the
 //!   crest); Q = (B/d)(V/n_w), and Q = Q/HL = 0 with a flag when B or d is 0.
+//!
+//! ## Gauge noise, measured
+//!
+//! The particles' disorder is noise on every gauge. Against a known surface (the
+//! `strip_gauge_reads_a_known_surface` test: a 16 mm linear wave carried by jittered lattice
+//! particles) the hat gauge leaves 0.2 mm rms and reads H to 1 %, the box 5.7–6.2 mm and a
+//! crest-to-trough H 15–30 % high, at l0 = 0.02, 0.01 and 0.005 m alike. In the solver's own runs
+//! (`numerics.5`, the empty flume with A = 0.01 m, T = 1.5 s over the fit window, and the toe
+//! gauge before the first wave can arrive) the floor is higher, the particles' own motion:
+//!
+//! | l0 | hat: fit residual at 1 / 2 m, still surface (toe, std) | box, the same |
+//! |---|---|---|
+//! | 0.02 m | 3.6 / 2.9 mm, 2.7 mm | 5.6 / 5.9 mm, 4.8 mm |
+//! | 0.01 m | 2.1 / 1.5 mm, 2.0 mm | 4.2 / 3.9 mm, 2.8 mm |
+//!
+//! So a crest-to-trough H of a wave below about 4 floors (10–15 mm at these spacings) is mostly
+//! noise; `H_harmonic` is the steadier figure there. The crest threshold θ = max(H/4, l0/2) sits
+//! at 1–2 noise floors for small waves, which is why the toe gauge also needs its arrival rule.
+//! Case 8 (H ≈ 95 mm at l0 = 0.02 m) leaves 6.7–7.5 mm (hat) and 8.5–9.3 mm (box) at 1 m, with
+//! a second-harmonic ratio of 0.28–0.39: that wave is steep and shallow (Ursell number
+//! H L² / h³ ≈ 260), a cnoidal wave, whose higher harmonics are real.
 
 pub mod audit;
 pub mod gauges;
@@ -54,7 +79,7 @@ use crate::particles::ParticleKind;
 use crate::scenario::Scenario;
 use crate::simulation::Simulation;
 use gauges::{
-    CrestRule, OvertoppingCounter, crest_celerity, harmonic_fit, strip_elevations,
+    CrestRule, OvertoppingCounter, crest_celerity, harmonic_fit, hat_elevations, strip_elevations,
     top_particle_elevation,
 };
 use result::{GaugeReport, Overtopping, ParticleReport, RunReport, Structure, Waves};
@@ -79,8 +104,11 @@ pub struct Gauge {
 pub struct Series {
     /// Sample times (s).
     pub time: Vec<f64>,
-    /// Strip-volume elevation of each gauge (m): `strip[g][k]`.
+    /// Strip-volume elevation of each gauge (m), hat-weighted (the gauge the analysis reads):
+    /// `strip[g][k]`.
     pub strip: Vec<Vec<f64>>,
+    /// The box strip's elevation of each gauge (m), the gauge of `numerics.4`, for comparison.
+    pub boxed: Vec<Vec<f64>>,
     /// Top-particle elevation of each gauge (m).
     pub top: Vec<Vec<f64>>,
     /// Paddle position (m).
@@ -164,6 +192,7 @@ impl FlumeRun {
             paddle,
             series: Series {
                 strip: vec![Vec::new(); gauges.len()],
+                boxed: vec![Vec::new(); gauges.len()],
                 top: vec![Vec::new(); gauges.len()],
                 ..Default::default()
             },
@@ -246,10 +275,12 @@ impl FlumeRun {
         let area = self.geometry_info.area_per_particle;
         self.series.time.push(t);
         let xs: Vec<f64> = self.gauges.iter().map(|g| g.x).collect();
-        let mut strips = Vec::with_capacity(xs.len());
-        strip_elevations(p, &xs, width, area, h, &mut strips);
-        for (g, (&x, strip)) in xs.iter().zip(strips).enumerate() {
+        let (mut strips, mut boxes) = (Vec::with_capacity(xs.len()), Vec::with_capacity(xs.len()));
+        hat_elevations(p, &xs, width, area, h, &mut strips);
+        strip_elevations(p, &xs, width, area, h, &mut boxes);
+        for (g, ((&x, strip), boxed)) in xs.iter().zip(strips).zip(boxes).enumerate() {
             self.series.strip[g].push(strip);
+            self.series.boxed[g].push(boxed);
             self.series.top[g].push(top_particle_elevation(p, x, l0, h));
         }
         self.series.paddle.push(self.paddle.position(t));
@@ -429,6 +460,7 @@ impl FlumeRun {
                 dt_min: if stats.steps > 0 { stats.dt_min } else { 0.0 },
                 dt_max: stats.dt_max,
                 max_courant: stats.max_courant,
+                redone_steps: stats.redone_steps,
                 wall_seconds: self.wall_seconds,
                 particle_steps_per_second: total as f64 * stats.steps as f64
                     / self.wall_seconds.max(1e-9),

@@ -98,7 +98,7 @@ pub struct Waves {
     /// The RMS residual of those fits (m), averaged: the gauges' noise floor in this run.
     #[serde(default)]
     pub harmonic_residual_rms: Option<f64>,
-    /// Width of the strip-volume gauges (m).
+    /// Half-width w of the strip gauges' hat weight (m); the box of `numerics.4` had this width.
     pub strip_width: f64,
     /// Threshold θ of the crest counter (m).
     pub crest_threshold: f64,
@@ -159,6 +159,10 @@ pub struct RunReport {
     /// velocities before each step). 0 in results stored before it was reported.
     #[serde(default)]
     pub max_courant: f64,
+    /// Step attempts taken again with half their Δt under `solver.courant_limit` (0 without it,
+    /// and in results stored before it was reported).
+    #[serde(default)]
+    pub redone_steps: u64,
     /// Wall time of the simulation (s).
     pub wall_seconds: f64,
     /// Particles × steps / wall seconds.
