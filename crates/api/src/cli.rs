@@ -133,6 +133,8 @@ enum ValidateCase {
     StillWater(StillWaterArgs),
     /// Dam break against Martin & Moyce (1952), n² = 2.
     DamBreak(DamBreakArgs),
+    /// Wave propagation in an empty flume: H(x), its decay and the celerity against theory.
+    Wave(WaveArgs),
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -245,6 +247,27 @@ impl SolverArgs {
         }
         builder.build().context("starting the thread pool")
     }
+}
+
+#[derive(Debug, Args)]
+struct WaveArgs {
+    /// Paddle amplitude A (m).
+    #[arg(long, default_value_t = 0.02)]
+    amplitude: f64,
+    /// Wave period T (s).
+    #[arg(long, default_value_t = 1.5)]
+    period: f64,
+    /// Still-water depth h (m).
+    #[arg(long, default_value_t = 0.2)]
+    depth: f64,
+    /// Flume length from the paddle to the end wall (m).
+    #[arg(long, default_value_t = 12.0)]
+    flume_length: f64,
+    /// Simulated time (s); default: until the 4.5 m gauge has seen two full periods.
+    #[arg(long)]
+    end_time: Option<f64>,
+    #[command(flatten)]
+    solver: SolverArgs,
 }
 
 #[derive(Debug, Args)]
@@ -377,6 +400,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Validate {
             case: ValidateCase::DamBreak(args),
         } => dam_break(args),
+        Command::Validate {
+            case: ValidateCase::Wave(args),
+        } => wave(args),
         Command::Run(args) => crate::run::run(args),
         Command::Geometry(args) => crate::geometry::geometry(args),
         Command::Serve(args) => serve(args),
@@ -554,6 +580,66 @@ fn still_water(args: StillWaterArgs) -> Result<()> {
             report.stats.steps, report.wall_seconds
         );
     }
+    Ok(())
+}
+
+fn wave(args: WaveArgs) -> Result<()> {
+    let params = args.solver.params(0.02);
+    let case = overtop_mps::validation::wave::WaveCase {
+        amplitude: args.amplitude,
+        period: args.period,
+        depth: args.depth,
+        flume_length: args.flume_length,
+        end_time: args.end_time,
+        ..Default::default()
+    };
+    let end = case.end_time(params.gravity);
+    let run = |progress: &mut dyn FnMut(f64)| case.run(&params, progress);
+    let Some(r) = run_case(&args.solver, end, run)? else {
+        return Ok(());
+    };
+    println!(
+        "wave: A = {} m, T = {} s, h = {} m, flume {} m, l0 = {} m, {end:.2} s",
+        case.amplitude, case.period, case.depth, case.flume_length, params.particle_spacing
+    );
+    println!(
+        "  theory: Biesel H = {:.4} m, linear L = {:.3} m, C = {:.3} m/s (group {:.3}), \
+         Ursell {:.1}: {} (solitary √(g(h+H)) = {:.3} m/s)",
+        r.h_piston_theory, r.l_linear, r.c_linear, r.c_group, r.ursell, r.theory, r.c_solitary
+    );
+    for g in &r.gauges {
+        match &g.fit {
+            Some(f) => println!(
+                "  x = {:4.1} m: H = {:.4} m ({:.0} % of Biesel), residual {:.4} m, 2nd harmonic {:.2}, window {:.2}–{:.2} s",
+                g.x,
+                f.height,
+                100.0 * f.height / r.h_piston_theory,
+                f.residual_rms,
+                f.second_harmonic_ratio,
+                f.from,
+                f.to
+            ),
+            None => println!("  x = {:4.1} m: no window of a whole period", g.x),
+        }
+    }
+    if let (Some((h0, x0)), Some((h1, x1)), Some(change)) = (r.h_first, r.h_last, r.h_change) {
+        println!(
+            "  H from {x0} m to {x1} m: {h0:.4} → {h1:.4} m ({:+.1} %), decay rate {:.3} 1/m",
+            100.0 * change,
+            r.decay_per_metre.unwrap_or(f64::NAN)
+        );
+    }
+    match (r.celerity, r.celerity_vs_linear) {
+        (Some(c), Some(d)) => println!(
+            "  celerity from the phase: {c:.3} m/s ({:+.1} % against linear theory)",
+            100.0 * d
+        ),
+        _ => println!("  celerity: not measurable (fewer than two gauges with a window)"),
+    }
+    println!(
+        "  particles lost {}, largest Courant number {:.2}, steps {}, wall {:.1} s",
+        r.particles_lost, r.stats.max_courant, r.stats.steps, r.wall_seconds
+    );
     Ok(())
 }
 

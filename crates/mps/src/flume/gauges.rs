@@ -289,6 +289,11 @@ pub struct HarmonicFit {
     pub second_harmonic_ratio: f64,
     /// RMS of what the fit leaves (m): the gauge's noise and any other frequency.
     pub residual_rms: f64,
+    /// Phase φ of the first harmonic (rad, in (−π, π]): a₁ cos ωt + b₁ sin ωt = A cos(ωt − φ).
+    /// A wave cos(kx − ωt) has φ = kx: its growth along the flume gives k. 0 in results stored
+    /// before it was reported.
+    #[serde(default)]
+    pub phase: f64,
 }
 
 /// Fits [`HarmonicFit`] to the samples of `eta` (m) at `times` (s) within [`from`, `to`] for the
@@ -352,6 +357,7 @@ pub fn harmonic_fit(
             0.0
         },
         residual_rms: (residual / samples as f64).sqrt(),
+        phase: x[2].atan2(x[1]),
     })
 }
 
@@ -507,6 +513,8 @@ mod tests {
             "{fit:?}"
         );
         assert_eq!(fit.samples, 601);
+        // a₁ cos ωt + b₁ sin ωt = A cos(ωt − φ) with the wave's cos(ωt − 0.3): φ = 0.3.
+        assert!((fit.phase - 0.3).abs() < 0.03, "{fit:?}");
         // Crest to trough reads the noise too: more than the wave's 2 (a1 + a2) = 22 mm.
         let c = crests(&t, &eta, 0.005);
         let ctt = c

@@ -3,6 +3,7 @@
 
 pub mod dam_break;
 pub mod still_water;
+pub mod wave;
 
 use crate::neighbours::NeighbourList;
 use crate::particles::{ParticleKind, Particles};

@@ -1,0 +1,318 @@
+//! Wave propagation in an empty flume: does the wave keep the height it was made with?
+//!
+//! The flume of the study without a breakwater (piston paddle, vertical end wall), gauges every
+//! `gauge_spacing` from `first_gauge` to one metre before the end wall. Each gauge is read over
+//! its own window, from the arrival of the first full (post-ramp) wave — ramp end + x / c_g, its
+//! front travelling at the linear group velocity — to the return of the first disturbance
+//! reflected by the end wall, (2 L − x) / c_fast with c_fast = √(g (h + H)) (the fastest a crest
+//! travels). Within it a least-squares fit at the forcing frequency
+//! ([`crate::flume::gauges::harmonic_fit`], on the hat strip gauge) gives H(x) and the phase
+//! φ(x) = k x; from them
+//! * the **decay**: δ of H(x) ≈ H₀ e^(−δ x) over the gauges from 1 to 4.5 m (the stretch of the
+//!   study's flume before the toe), and the measured change of H from 1 m to 4.5 m;
+//! * the **celerity** C = ω / k, k the slope of the unwrapped φ(x) over those gauges;
+//!
+//! beside the theories: Biesel's piston transfer for H at the paddle, linear dispersion for L and
+//! C, and the Ursell number U = H L² / h³, which says which theory applies (U < 10 linear, up to 26
+//! Stokes, above that cnoidal: the study's case 8, U ≈ 260, is a cnoidal wave, whose celerity lies
+//! between the linear c and the solitary wave's √(g (h + H))).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{MpsError, Result};
+use crate::flume::gauges::{HarmonicFit, fastest_crest_speed, harmonic_fit, hat_elevations};
+use crate::flume::{
+    BreakwaterKind, FlumeCase, PistonWaveMaker, SAMPLE_INTERVAL, geometry, wavemaker,
+};
+use crate::params::{SolverParams, check_range};
+use crate::scenario::Scenario;
+use crate::simulation::{RunStats, Simulation};
+
+/// The wave-propagation case. Lengths in m, times in s.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WaveCase {
+    /// Paddle amplitude A (m). Default 0.02 (a gentle wave).
+    pub amplitude: f64,
+    /// Period T (s). Default 1.5.
+    pub period: f64,
+    /// Still-water depth h (m). Default 0.2, the study's.
+    pub depth: f64,
+    /// Flume length L from the paddle to the end wall (m), long enough that the end wall's
+    /// reflection comes back to 4.5 m after two full periods there. Default 12.
+    pub flume_length: f64,
+    /// Simulated time (s); `None`: until the 4.5 m gauge has seen two full periods (or its window
+    /// closes).
+    pub end_time: Option<f64>,
+    /// Start-up ramp of the paddle (periods). Default 1, the flume's.
+    pub ramp_periods: f64,
+    /// The first gauge (m). Default 1.
+    pub first_gauge: f64,
+    /// Distance between gauges (m). Default 0.5.
+    pub gauge_spacing: f64,
+}
+
+impl Default for WaveCase {
+    fn default() -> Self {
+        Self {
+            amplitude: 0.02,
+            period: 1.5,
+            depth: 0.2,
+            flume_length: 12.0,
+            end_time: None,
+            ramp_periods: 1.0,
+            first_gauge: 1.0,
+            gauge_spacing: 0.5,
+        }
+    }
+}
+
+/// The far end of the stretch over which the decay and the celerity are measured (m): the
+/// study's flume up to its breakwater toe at 5 m.
+pub const DECAY_TO: f64 = 4.5;
+
+/// One gauge's reading.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WaveGauge {
+    /// Position (m).
+    pub x: f64,
+    /// The fit over the gauge's window; `None` when the window is shorter than a period.
+    pub fit: Option<HarmonicFit>,
+}
+
+/// What the wave case measured, and the theories beside it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WaveReport {
+    /// The gauges, paddle outward.
+    pub gauges: Vec<WaveGauge>,
+    /// Biesel's piston wave height (m).
+    pub h_piston_theory: f64,
+    /// Linear-theory wavelength (m) and celerity (m/s), and the group velocity (m/s).
+    pub l_linear: f64,
+    /// Linear celerity (m/s).
+    pub c_linear: f64,
+    /// Linear group velocity (m/s).
+    pub c_group: f64,
+    /// √(g (h + H)) with Biesel's H (m/s): the solitary wave's celerity.
+    pub c_solitary: f64,
+    /// Ursell number H L² / h³ (Biesel's H, the linear L).
+    pub ursell: f64,
+    /// The theory that applies by the Ursell number: `linear`, `stokes` or `cnoidal`.
+    pub theory: String,
+    /// H at the first gauge from 1 m on that has a fit (m), and where.
+    pub h_first: Option<(f64, f64)>,
+    /// H at the last gauge up to [`DECAY_TO`] that has a fit (m), and where.
+    pub h_last: Option<(f64, f64)>,
+    /// (H_last − H_first) / H_first: the wave's change of height over the stretch.
+    pub h_change: Option<f64>,
+    /// Decay rate δ (1/m) of the exponential fit of H(x) over the stretch.
+    pub decay_per_metre: Option<f64>,
+    /// Celerity ω / k from the phase growth over the stretch (m/s).
+    pub celerity: Option<f64>,
+    /// (celerity − c_linear) / c_linear.
+    pub celerity_vs_linear: Option<f64>,
+    /// Fluid particles that left the domain.
+    pub particles_lost: usize,
+    /// Solver counters.
+    pub stats: RunStats,
+    /// Wall time (s).
+    pub wall_seconds: f64,
+}
+
+impl WaveCase {
+    /// The flume case this wave runs in (no breakwater; `params` for the solver).
+    pub fn flume_case(&self, params: &SolverParams) -> Result<FlumeCase> {
+        let mut case = FlumeCase::default();
+        case.wave.amplitude = Some(self.amplitude);
+        case.wave.period = Some(self.period);
+        case.wave.ramp_periods = self.ramp_periods;
+        case.breakwater.kind = BreakwaterKind::None;
+        case.flume.length = self.flume_length;
+        case.flume.depth = self.depth;
+        case.flume.breakwater_x = self.flume_length;
+        case.flume.wall_height = case.flume.wall_height.max(3.0 * self.depth);
+        case.solver.params = params.clone();
+        case.solver.end_time = self.end_time(params.gravity);
+        Ok(case)
+    }
+
+    /// The gauges' positions (m).
+    pub fn gauge_positions(&self) -> Vec<f64> {
+        let last = self.flume_length - 1.0;
+        let count = ((last - self.first_gauge) / self.gauge_spacing + 1e-9).floor() as usize + 1;
+        (0..count)
+            .map(|k| self.first_gauge + k as f64 * self.gauge_spacing)
+            .collect()
+    }
+
+    /// The window [from, to] of a gauge at `x` (s).
+    fn window(&self, x: f64, gravity: f64) -> (f64, f64) {
+        let (t, h) = (self.period, self.depth);
+        let c_group = wavemaker::linear_group_velocity(t, h, gravity);
+        let c_linear = wavemaker::linear_wavelength(t, h, gravity) / t;
+        let height = wavemaker::piston_wave_height(self.amplitude, t, h, gravity);
+        let c_fast = fastest_crest_speed(h, height, gravity, c_linear);
+        (
+            self.ramp_periods * t + x / c_group,
+            (2.0 * self.flume_length - x) / c_fast,
+        )
+    }
+
+    /// The simulated time (s): given, or until the [`DECAY_TO`] gauge has two periods in its
+    /// window (or the window closes).
+    pub fn end_time(&self, gravity: f64) -> f64 {
+        self.end_time.unwrap_or_else(|| {
+            let (from, to) = self.window(DECAY_TO, gravity);
+            (from + 2.0 * self.period).min(to).max(from + self.period)
+        })
+    }
+
+    /// Checks the case's own fields (the flume checks the rest when it is built).
+    pub fn validate(&self) -> Result<()> {
+        check_range("gauge_spacing", self.gauge_spacing, 0.0, 10.0, true)?;
+        check_range("first_gauge", self.first_gauge, 0.0, 10.0, true)?;
+        if self.flume_length < DECAY_TO + 1.5 {
+            return Err(MpsError::parameter(
+                "flume_length",
+                format!(
+                    "must be at least {} m (gauges to {DECAY_TO} m and one metre to the end wall), got {}",
+                    DECAY_TO + 1.5,
+                    self.flume_length
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Runs the case; `progress` is called with the simulated time after each step.
+    pub fn run(&self, params: &SolverParams, mut progress: impl FnMut(f64)) -> Result<WaveReport> {
+        self.validate()?;
+        let case = self.flume_case(params)?;
+        case.validate()?;
+        let g = params.gravity;
+        let (t, h, a) = (self.period, self.depth, self.amplitude);
+        let geometry = geometry::build(&case)?;
+        let area = geometry.area_per_particle();
+        let l0 = params.particle_spacing;
+        let paddle = PistonWaveMaker {
+            amplitude: a,
+            period: t,
+            ramp_periods: self.ramp_periods,
+        };
+        let scenario = Scenario {
+            particles: geometry.particles,
+            domain: geometry.domain,
+            motions: vec![Box::new(paddle)],
+        };
+        let started = std::time::Instant::now();
+        let mut sim = Simulation::new(scenario, params.clone())?;
+        let xs = self.gauge_positions();
+        let (mut times, mut series) = (Vec::new(), vec![Vec::new(); xs.len()]);
+        let mut next_sample = 0.0;
+        let mut out = Vec::with_capacity(xs.len());
+        let mut sample = |sim: &Simulation, times: &mut Vec<f64>, series: &mut Vec<Vec<f64>>| {
+            hat_elevations(sim.particles(), &xs, 5.0 * l0, area, h, &mut out);
+            times.push(sim.time());
+            for (s, &e) in series.iter_mut().zip(&out) {
+                s.push(e);
+            }
+        };
+        sample(&sim, &mut times, &mut series);
+        sim.run_until(case.solver.end_time, |sim| {
+            if sim.time() >= next_sample - 1e-12 {
+                sample(sim, &mut times, &mut series);
+                next_sample = ((sim.time() / SAMPLE_INTERVAL).floor() + 1.0) * SAMPLE_INTERVAL;
+            }
+            progress(sim.time());
+            true
+        })?;
+        let gauges: Vec<WaveGauge> = xs
+            .iter()
+            .zip(&series)
+            .map(|(&x, eta)| {
+                let (from, to) = self.window(x, g);
+                let to = to.min(sim.time());
+                WaveGauge {
+                    x,
+                    fit: harmonic_fit(&times, eta, t, from, to),
+                }
+            })
+            .collect();
+        let l_linear = wavemaker::linear_wavelength(t, h, g);
+        let c_linear = l_linear / t;
+        let h_piston = wavemaker::piston_wave_height(a, t, h, g);
+        let ursell = h_piston * l_linear * l_linear / (h * h * h);
+        let stretch: Vec<(f64, HarmonicFit)> = gauges
+            .iter()
+            .filter(|w| w.x >= 1.0 - 1e-9 && w.x <= DECAY_TO + 1e-9)
+            .filter_map(|w| w.fit.map(|f| (w.x, f)))
+            .collect();
+        let h_first = stretch.first().map(|(x, f)| (f.height, *x));
+        let h_last = stretch.last().map(|(x, f)| (f.height, *x));
+        let h_change = match (h_first, h_last) {
+            (Some((h0, x0)), Some((h1, x1))) if x1 > x0 => Some((h1 - h0) / h0),
+            _ => None,
+        };
+        let decay_per_metre = (stretch.len() >= 2)
+            .then(|| -slope(stretch.iter().map(|(x, f)| (*x, f.height.max(1e-12).ln()))));
+        // Unwrap the phase along x: a wave moves it on by k Δx < π between gauges 0.5 m apart
+        // for wavelengths above 1 m.
+        let mut unwrapped: Vec<(f64, f64)> = Vec::new();
+        for (x, f) in &stretch {
+            let mut phi = f.phase;
+            if let Some(&(_, last)) = unwrapped.last() {
+                while phi - last > std::f64::consts::PI {
+                    phi -= 2.0 * std::f64::consts::PI;
+                }
+                while phi - last < -std::f64::consts::PI {
+                    phi += 2.0 * std::f64::consts::PI;
+                }
+            }
+            unwrapped.push((*x, phi));
+        }
+        let celerity = (unwrapped.len() >= 2)
+            .then(|| slope(unwrapped.iter().copied()))
+            .filter(|&k| k > 0.0)
+            .map(|k| 2.0 * std::f64::consts::PI / t / k);
+        let counts = sim.particles().counts();
+        Ok(WaveReport {
+            gauges,
+            h_piston_theory: h_piston,
+            l_linear,
+            c_linear,
+            c_group: wavemaker::linear_group_velocity(t, h, g),
+            c_solitary: (g * (h + h_piston)).sqrt(),
+            ursell,
+            theory: if ursell < 10.0 {
+                "linear"
+            } else if ursell < 26.0 {
+                "stokes"
+            } else {
+                "cnoidal"
+            }
+            .to_string(),
+            h_first,
+            h_last,
+            h_change,
+            decay_per_metre,
+            celerity,
+            celerity_vs_linear: celerity.map(|c| (c - c_linear) / c_linear),
+            particles_lost: counts.outside,
+            stats: sim.stats(),
+            wall_seconds: started.elapsed().as_secs_f64(),
+        })
+    }
+}
+
+/// Least-squares slope of y against x.
+fn slope(points: impl Iterator<Item = (f64, f64)> + Clone) -> f64 {
+    let n = points.clone().count() as f64;
+    let (sx, sy) = points
+        .clone()
+        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
+    let (mx, my) = (sx / n, sy / n);
+    let (sxy, sxx) = points.fold((0.0, 0.0), |(a, b), (x, y)| {
+        (a + (x - mx) * (y - my), b + (x - mx) * (x - mx))
+    });
+    sxy / sxx
+}
