@@ -74,12 +74,18 @@ fn waves_keep_their_height_at_l0_0_02() {
     }
 }
 
-/// Issue 15's target at l0 = 0.01 m: H falls by at most 10 % from 1 to 4.5 m.
+/// Issue 15's target at l0 = 0.01 m: H falls by at most 10 % from 1 to 4.5 m, C within 5 % of
+/// theory. Today (`numerics.5`, 186 s on two threads) the gentle wave arrives at 1 m with 19.5 mm
+/// (77 % of Biesel), falls by 60 % to 7.8 mm at 4.5 m (decay 0.25 1/m); its celerity, 1.357 m/s,
+/// is +3.1 % against linear theory: that part of the target is met at this spacing.
 #[test]
-#[ignore = "not met by numerics.5 (see the figures in the wave docs); minutes of solver time"]
+#[ignore = "the height is not kept by numerics.5: the gentle wave loses 60 % from 1 to 4.5 m at l0 = 0.01 m; minutes of solver time"]
 fn waves_keep_their_height_at_l0_0_01() {
     for case in [WaveCase::default(), case_8()] {
         let r = run(&case, 0.01);
         assert!(r.h_change.unwrap() >= -0.1, "{:?}", r.h_change);
+        if r.theory != "cnoidal" {
+            assert!(r.celerity_vs_linear.unwrap().abs() <= 0.05);
+        }
     }
 }

@@ -16,6 +16,19 @@
 //! C, and the Ursell number U = H L² / h³, which says which theory applies (U < 10 linear, up to 26
 //! Stokes, above that cnoidal: the study's case 8, U ≈ 260, is a cnoidal wave, whose celerity lies
 //! between the linear c and the solitary wave's √(g (h + H))).
+//!
+//! ## Today's figures (`numerics.5`, `overtop validate wave`)
+//!
+//! | wave | l0 | H at 1 m (of Biesel) | H at 4.5 m | change | decay | C (against linear) |
+//! |---|---|---|---|---|---|---|
+//! | gentle, A = 0.02 m, T = 1.5 s (U = 12, Stokes) | 0.02 m | 14.8 mm (58 %) | 1.4 mm | −91 % | 0.60 1/m | 1.429 m/s (+8.5 %) |
+//! | gentle | 0.01 m | 19.5 mm (77 %) | 7.8 mm | −60 % | 0.25 1/m | 1.357 m/s (+3.1 %) |
+//! | case 8, A = 0.2 m, T = 3 s (U = 260, cnoidal), 16 m flume | 0.02 m | 94.0 mm (77 %) | 47.2 mm | −50 % | 0.19 1/m | 1.518 m/s (+10 %; solitary 1.776) |
+//!
+//! The targets of issue 15 (at most −20 % at 0.02 m and −10 % at 0.01 m) are far off: what
+//! reaches the structure at 5 m is a fraction of what the paddle makes, and halving l0 more than
+//! doubles it. The gauge noise at 4.5 m (fit residual 4.3 mm at 0.02 m, 1.9 mm at 0.01 m) is of
+//! the order of the gentle wave that is left there.
 
 use serde::{Deserialize, Serialize};
 
