@@ -629,10 +629,21 @@ fn wave(args: WaveArgs) -> Result<()> {
             r.decay_per_metre.unwrap_or(f64::NAN)
         );
     }
-    match (r.celerity, r.celerity_vs_linear) {
-        (Some(c), Some(d)) => println!(
-            "  celerity from the phase: {c:.3} m/s ({:+.1} % against linear theory)",
-            100.0 * d
+    if let (Some(hm), Some(u)) = (r.h_mean, r.ursell_measured) {
+        println!(
+            "  measured wave: mean H {hm:.4} m over 1–4.5 m, Ursell {u:.1}: {} theory applies (celerity {:.3} m/s; cnoidal {})",
+            r.theory,
+            r.c_theory,
+            r.c_cnoidal
+                .map_or("—".to_string(), |c| format!("{c:.3} m/s"))
+        );
+    }
+    match (r.celerity, r.celerity_vs_linear, r.celerity_vs_theory) {
+        (Some(c), Some(d), Some(dt)) => println!(
+            "  celerity from the phase: {c:.3} m/s ({:+.1} % against linear theory, {:+.1} % against {})",
+            100.0 * d,
+            100.0 * dt,
+            r.theory
         ),
         _ => println!("  celerity: not measurable (fewer than two gauges with a window)"),
     }

@@ -89,6 +89,55 @@ pub fn linear_group_velocity(period: f64, depth: f64, gravity: f64) -> f64 {
     0.5 * c * (1.0 + kh2 / kh2.sinh())
 }
 
+/// The complete elliptic integrals K(m) and E(m) of parameter m ∈ [0, 1), by the arithmetic-geometric
+/// mean (Abramowitz & Stegun 17.6).
+pub fn elliptic_k_e(m: f64) -> (f64, f64) {
+    let (mut a, mut b) = (1.0f64, (1.0 - m).sqrt());
+    let (mut sum, mut power) = (0.5 * m, 0.5);
+    for _ in 0..64 {
+        if (a - b).abs() <= 1e-15 * a {
+            break;
+        }
+        let c = 0.5 * (a - b);
+        (a, b) = (0.5 * (a + b), (a * b).sqrt());
+        power *= 2.0;
+        sum += power * c * c;
+    }
+    let k = std::f64::consts::FRAC_PI_2 / a;
+    (k, k * (1.0 - sum))
+}
+
+/// A cnoidal wave of first order (Korteweg & de Vries 1895, in the form of Wiegel 1960):
+/// L = K(m) √(16 m h³ / (3 H)), c = √(g h) [1 + H/(m h) (1 − m/2 − 3E/(2K))], with the parameter m
+/// that gives L / c = T (bisection). Returns (c m/s, L m, m); `None` for H or h not positive.
+/// The theory of the study's steep, long waves in shallow water (Ursell number H L² / h³ ≳ 26).
+pub fn cnoidal_wave(height: f64, depth: f64, period: f64, gravity: f64) -> Option<(f64, f64, f64)> {
+    if !(height > 0.0 && depth > 0.0 && period > 0.0) {
+        return None;
+    }
+    let wave = |m: f64| {
+        let (k, e) = elliptic_k_e(m);
+        let length = k * (16.0 * m * depth.powi(3) / (3.0 * height)).sqrt();
+        let c =
+            (gravity * depth).sqrt() * (1.0 + height / (m * depth) * (1.0 - 0.5 * m - 1.5 * e / k));
+        (length, c)
+    };
+    // L / c grows with m from 0 to infinity over (0, 1).
+    let (mut lo, mut hi) = (1e-9, 1.0 - 1e-15);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        let (length, c) = wave(mid);
+        if c > 0.0 && length / c > period {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    let m = 0.5 * (lo + hi);
+    let (length, c) = wave(m);
+    (c > 0.0).then_some((c, length, m))
+}
+
 /// Wave height H (m) of linear piston wave-maker theory (Biesel 1951): H / S = 2 (cosh 2kh − 1) /
 /// (sinh 2kh + 2kh) with the stroke S = 2A.
 pub fn piston_wave_height(amplitude: f64, period: f64, depth: f64, gravity: f64) -> f64 {
@@ -99,6 +148,34 @@ pub fn piston_wave_height(amplitude: f64, period: f64, depth: f64, gravity: f64)
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn elliptic_integrals_and_the_cnoidal_wave() {
+        // A&S table 17.1: K(0.5) = 1.854075, E(0.5) = 1.350644; K(0) = E(0) = π/2.
+        let (k, e) = elliptic_k_e(0.5);
+        assert!((k - 1.854_074_677).abs() < 1e-8 && (e - 1.350_643_881).abs() < 1e-8);
+        let (k, e) = elliptic_k_e(0.0);
+        assert!((k - PI / 2.0).abs() < 1e-14 && (e - PI / 2.0).abs() < 1e-14);
+        // The study's case 8 as the flume measures it (H = 67.6 mm mean over 1–4.5 m, T = 3 s):
+        // L / c = T, and the Ursell number H L² / h³ is 16 m K² / 3.
+        let (g, h, big_h, t) = (9.81, 0.2, 0.0676, 3.0);
+        let (c, length, m) = cnoidal_wave(big_h, h, t, g).unwrap();
+        assert!((length / c - t).abs() < 1e-9, "{c} {length}");
+        let (k, _) = elliptic_k_e(m);
+        let ursell = big_h * length * length / h.powi(3);
+        assert!((ursell - 16.0 * m * k * k / 3.0).abs() < 1e-6 * ursell);
+        assert!((c - 1.513).abs() < 0.001, "{c}");
+        // A long wave tends to the solitary wave, c → √(g h) (1 + H / 2h), from below and slowly
+        // (the term 3E / 2K falls as 1 / ln(1 − m)).
+        let solitary = (g * h).sqrt() * (1.0 + 0.02 / (2.0 * h));
+        let (c5, _, _) = cnoidal_wave(0.02, h, 5.0, g).unwrap();
+        let (c8, _, m) = cnoidal_wave(0.02, h, 8.0, g).unwrap();
+        assert!(m > 0.999 && m < 1.0 - 1e-12, "{m}");
+        assert!(
+            c5 < c8 && c8 < solitary && 1.0 - c8 / solitary < 0.02,
+            "{c5} {c8} {solitary}"
+        );
+    }
 
     #[test]
     fn group_velocity_between_its_limits() {

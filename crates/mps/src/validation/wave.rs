@@ -13,19 +13,27 @@
 //! * the **celerity** C = ω / k, k the slope of the unwrapped φ(x) over those gauges;
 //!
 //! beside the theories: Biesel's piston transfer for H at the paddle, linear dispersion for L and
-//! C, and the Ursell number U = H L² / h³, which says which theory applies (U < 10 linear, up to 26
-//! Stokes, above that cnoidal: the study's case 8, U ≈ 260, is a cnoidal wave, whose celerity lies
-//! between the linear c and the solitary wave's √(g (h + H))).
+//! C, and the Ursell number U = H L² / h³ of the measured wave, which says which theory applies
+//! (U < 10 linear, up to 26 Stokes, whose celerity is linear theory's to second order, above that
+//! cnoidal: the study's case 8, U ≈ 145 as measured and 260 as made, is a cnoidal wave, whose
+//! first-order celerity ([`wavemaker::cnoidal_wave`]) lies between the linear c and the solitary
+//! wave's √(g (h + H))).
 //!
 //! ## Today's figures (`numerics.5`, `overtop validate wave`)
 //!
 //! | wave | l0 | H at 1 m (of Biesel) | H at 4.5 m | change | decay | C (against linear) |
 //! |---|---|---|---|---|---|---|
-//! | gentle, A = 0.02 m, T = 1.5 s (U = 12, Stokes) | 0.02 m | 14.8 mm (58 %) | 1.4 mm | −91 % | 0.60 1/m | 1.429 m/s (+8.5 %) |
+//! | gentle, A = 0.02 m, T = 1.5 s (U = 4–7, linear) | 0.02 m | 14.8 mm (58 %) | 1.4 mm | −91 % | 0.60 1/m | 1.429 m/s (+8.5 %) |
 //! | gentle | 0.01 m | 19.5 mm (77 %) | 7.8 mm | −60 % | 0.25 1/m | 1.357 m/s (+3.1 %) |
-//! | case 8, A = 0.2 m, T = 3 s (U = 260, cnoidal), 16 m flume | 0.02 m | 94.0 mm (77 %) | 47.2 mm | −50 % | 0.19 1/m | 1.518 m/s (+10 %; solitary 1.776) |
+//! | case 8, A = 0.2 m, T = 3 s (U = 145, cnoidal), 16 m flume | 0.02 m | 94.0 mm (77 %) | 47.2 mm | −50 % | 0.19 1/m | 1.518 m/s (+10 %; cnoidal 1.513: +0.3 %) |
+//! | case 8 (U = 154) | 0.01 m | 96.7 mm (80 %) | 50.6 mm | −48 % | 0.18 1/m | 1.493 m/s (+8.2 %; cnoidal 1.525: −2.1 %) |
 //!
-//! The targets of issue 15 (at most −20 % at 0.02 m and −10 % at 0.01 m) are far off: what
+//! (Case 8 at 0.01 m: 498 s on two threads; 2 particles left the flume, where was not yet
+//! recorded in that run; the largest Courant number was 0.42.)
+//!
+//! The celerity targets of issue 15 (within 5 % of the theory that applies) are met for case 8 at
+//! 0.02 and 0.01 m (cnoidal) and for the gentle wave at 0.01 m, not for the gentle wave at 0.02 m. The height
+//! targets (at most −20 % at 0.02 m and −10 % at 0.01 m) are far off: what
 //! reaches the structure at 5 m is a fraction of what the paddle makes, and halving l0 more than
 //! doubles it. The gauge noise at 4.5 m (fit residual 4.3 mm at 0.02 m, 1.9 mm at 0.01 m) is of
 //! the order of the gentle wave that is left there.
@@ -39,7 +47,7 @@ use crate::flume::{
 };
 use crate::params::{SolverParams, check_range};
 use crate::scenario::Scenario;
-use crate::simulation::{RunStats, Simulation};
+use crate::simulation::{Departure, RunStats, Simulation};
 
 /// The wave-propagation case. Lengths in m, times in s.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -108,10 +116,21 @@ pub struct WaveReport {
     pub c_group: f64,
     /// √(g (h + H)) with Biesel's H (m/s): the solitary wave's celerity.
     pub c_solitary: f64,
-    /// Ursell number H L² / h³ (Biesel's H, the linear L).
+    /// Ursell number H L² / h³ of the paddle's wave (Biesel's H, the linear L).
     pub ursell: f64,
-    /// The theory that applies by the Ursell number: `linear`, `stokes` or `cnoidal`.
+    /// Mean fitted H over the gauges from 1 to [`DECAY_TO`] (m): the wave whose celerity is
+    /// measured.
+    pub h_mean: Option<f64>,
+    /// Ursell number of that wave (the linear L).
+    pub ursell_measured: Option<f64>,
+    /// The theory that applies by the measured wave's Ursell number (the paddle's without one):
+    /// `linear` below 10, `stokes` up to 26, `cnoidal` above.
     pub theory: String,
+    /// First-order cnoidal celerity (m/s) of the measured wave ([`wavemaker::cnoidal_wave`]).
+    pub c_cnoidal: Option<f64>,
+    /// The celerity of the theory that applies (m/s): linear (Stokes adds nothing at second
+    /// order), or cnoidal.
+    pub c_theory: f64,
     /// H at the first gauge from 1 m on that has a fit (m), and where.
     pub h_first: Option<(f64, f64)>,
     /// H at the last gauge up to [`DECAY_TO`] that has a fit (m), and where.
@@ -124,8 +143,12 @@ pub struct WaveReport {
     pub celerity: Option<f64>,
     /// (celerity − c_linear) / c_linear.
     pub celerity_vs_linear: Option<f64>,
+    /// (celerity − c_theory) / c_theory.
+    pub celerity_vs_theory: Option<f64>,
     /// Fluid particles that left the domain.
     pub particles_lost: usize,
+    /// Where and when they left (the first 100).
+    pub departures: Vec<Departure>,
     /// Solver counters.
     pub stats: RunStats,
     /// Wall time (s).
@@ -287,6 +310,24 @@ impl WaveCase {
             .then(|| slope(unwrapped.iter().copied()))
             .filter(|&k| k > 0.0)
             .map(|k| 2.0 * std::f64::consts::PI / t / k);
+        let h_mean = (!stretch.is_empty())
+            .then(|| stretch.iter().map(|(_, f)| f.height).sum::<f64>() / stretch.len() as f64);
+        let ursell_measured = h_mean.map(|hm| hm * l_linear * l_linear / (h * h * h));
+        let u = ursell_measured.unwrap_or(ursell);
+        let theory = if u < 10.0 {
+            "linear"
+        } else if u < 26.0 {
+            "stokes"
+        } else {
+            "cnoidal"
+        };
+        let c_cnoidal = h_mean
+            .and_then(|hm| wavemaker::cnoidal_wave(hm, h, t, g))
+            .map(|w| w.0);
+        let c_theory = match (theory, c_cnoidal) {
+            ("cnoidal", Some(c)) => c,
+            _ => c_linear,
+        };
         let counts = sim.particles().counts();
         Ok(WaveReport {
             gauges,
@@ -296,21 +337,20 @@ impl WaveCase {
             c_group: wavemaker::linear_group_velocity(t, h, g),
             c_solitary: (g * (h + h_piston)).sqrt(),
             ursell,
-            theory: if ursell < 10.0 {
-                "linear"
-            } else if ursell < 26.0 {
-                "stokes"
-            } else {
-                "cnoidal"
-            }
-            .to_string(),
+            h_mean,
+            ursell_measured,
+            theory: theory.to_string(),
+            c_cnoidal,
+            c_theory,
             h_first,
             h_last,
             h_change,
             decay_per_metre,
             celerity,
             celerity_vs_linear: celerity.map(|c| (c - c_linear) / c_linear),
+            celerity_vs_theory: celerity.map(|c| (c - c_theory) / c_theory),
             particles_lost: counts.outside,
+            departures: sim.departures().to_vec(),
             stats: sim.stats(),
             wall_seconds: started.elapsed().as_secs_f64(),
         })
