@@ -87,5 +87,8 @@ pub use simulation::{Departure, RunStats, Simulation, StageTimes};
 /// particles at concave corners — the paddle's bottom corner, the end wall, the reflective front
 /// face's foot — lacked one or two dummies, and under the transmissive plate's foot several); the
 /// toe gauge's counter starts when the first wave of the paddle can arrive, so a start-up
-/// disturbance no longer counts in d. Flume results change; the dam break and still water do not.
+/// disturbance no longer counts in d; the gauges weigh the water with a hat instead of a box; a
+/// step that ends above `courant_limit` (0.5) is taken again with half the Δt; spray above the
+/// side walls stays in the domain (its top is at four times their height). Flume results change;
+/// the dam break and still water do not.
 pub const SOLVER_VERSION: &str = concat!("overtop-mps ", env!("CARGO_PKG_VERSION"), "+numerics.5");

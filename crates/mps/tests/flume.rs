@@ -507,3 +507,49 @@ fn a_pressure_spike_does_not_throw_water_out_of_the_flume() {
         "the spike is no longer there to test"
     );
 }
+
+/// Regression: the study's case 2 (T = 1 s, Biesel H = 0.41 m in 0.2 m of water) breaks at the
+/// paddle and throws spray above the 0.6 m side walls near x = 1–1.6 m; with the domain's top at
+/// the walls' height five particles counted as lost in the first 2.7 s (at 1.81–2.65 s). Spray over
+/// the flume falls back in (3 of the 4 particles that rise above the walls by 2.7 s). One particle, thrown up at 7.7 m/s by a pressure kick at the surface
+/// (the mechanism of issue 22.3, which the Courant limit does not remove here), still leaves,
+/// through the domain's top at four times the walls' height at 2.62 s.
+#[test]
+fn spray_above_the_walls_falls_back_into_the_flume() {
+    let mut c = reflective();
+    c.wave.case = Some(2);
+    c.breakwater.toe_depth = 0.0;
+    c.solver.end_time = 2.7;
+    let wall_height = c.flume.wall_height;
+    let mut run = FlumeRun::new(&c).unwrap();
+    let mut above = std::collections::BTreeSet::new();
+    run.run(|run| {
+        let p = run.simulation().particles();
+        for i in 0..p.len() {
+            if p.kind[i] == ParticleKind::Fluid && p.y[i] > wall_height {
+                above.insert(p.id[i]);
+            }
+        }
+        true
+    })
+    .unwrap();
+    let r = run.result();
+    let p = run.simulation().particles();
+    let back = (0..p.len())
+        .filter(|&i| above.contains(&p.id[i]) && p.kind[i] == ParticleKind::Fluid)
+        .count();
+    println!(
+        "{} particles rose above the {wall_height} m walls, {back} fell back; left the domain {}: {:?}",
+        above.len(),
+        r.particles.left_domain,
+        r.particles.departures
+    );
+    // Before, a particle above the walls was lost in the same step: none could fall back. Today
+    // 3 of the 4 that rose do, and the fourth is the ejected one.
+    assert!(back >= 1, "{back} of {} fell back", above.len());
+    let ceiling = overtop_mps::flume::geometry::SPRAY_CEILING * wall_height;
+    for d in &r.particles.departures {
+        assert!(d.y >= ceiling, "{d:?} left below the ceiling");
+    }
+    assert!(r.particles.left_domain <= 1, "{:?}", r.particles.departures);
+}

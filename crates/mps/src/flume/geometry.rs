@@ -20,6 +20,11 @@ use crate::params::MAX_PARTICLES;
 use crate::particles::{MotionGroup, ParticleKind, Particles, STATIC};
 use crate::scenario::Domain;
 
+/// Top of the computational domain over the side walls' height: a fluid particle must be thrown
+/// to four times the walls' height (2.4 m for the default 0.6 m walls, at 6 m/s or more from their
+/// top) before it counts as lost.
+pub const SPRAY_CEILING: f64 = 4.0;
+
 /// Motion group of the paddle's particles.
 pub const PADDLE: MotionGroup = 1;
 
@@ -399,7 +404,11 @@ pub fn sample(case: &FlumeCase) -> Result<FlumeGeometry> {
             x_min: layout.x_left - margin,
             x_max: f.length + margin,
             y_min: -margin,
-            y_max: f.wall_height,
+            // Spray above the side walls' top is still over the flume (in 2D nothing bounds it
+            // but the paddle and the end wall) and falls back in: it leaves only far above them.
+            // With the top at the walls' height, the breaking waves of the study's cases 1 and 2
+            // (T = 1 s) lost 3–7 particles each at l0 = 0.02 m, all thrown up near x = 1 m.
+            y_max: SPRAY_CEILING * f.wall_height,
         },
         bodies: layout.bodies,
         reservoir,

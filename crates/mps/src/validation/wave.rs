@@ -29,7 +29,8 @@
 //! | case 8 (U = 154) | 0.01 m | 96.7 mm (80 %) | 50.6 mm | −48 % | 0.18 1/m | 1.493 m/s (+8.2 %; cnoidal 1.525: −2.1 %) |
 //!
 //! (Case 8 at 0.01 m: 498 s on two threads; 2 particles left the flume, where was not yet
-//! recorded in that run; the largest Courant number was 0.42.)
+//! recorded in that run, which was made before the domain's top was raised above the walls'
+//! height; the largest Courant number was 0.42.)
 //!
 //! The celerity targets of issue 15 (within 5 % of the theory that applies) are met for case 8 at
 //! 0.02 and 0.01 m (cnoidal) and for the gentle wave at 0.01 m, not for the gentle wave at 0.02 m. The height
