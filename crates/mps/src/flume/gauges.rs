@@ -362,11 +362,14 @@ pub fn harmonic_fit(
 }
 
 /// Solves a small symmetric positive definite system by Gaussian elimination with partial
-/// pivoting; `None` if it is singular.
+/// pivoting; `None` if it is singular to working precision (a pivot below 10⁻¹² of the
+/// matrix's largest entry).
 fn solve_small<const N: usize>(mut a: [[f64; N]; N], mut b: [f64; N]) -> Option<[f64; N]> {
+    let scale = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
     for k in 0..N {
         let pivot = (k..N).max_by(|&i, &j| a[i][k].abs().total_cmp(&a[j][k].abs()))?;
-        if a[pivot][k].abs() < 1e-12 * a[k][k].abs().max(1e-300) || a[pivot][k] == 0.0 {
+        let largest = a[pivot][k].abs();
+        if largest.is_nan() || largest <= 1e-12 * scale {
             return None;
         }
         a.swap(k, pivot);
@@ -524,6 +527,9 @@ mod tests {
         assert!(ctt.fold(0.0, f64::max) > 0.023);
         // Less than one period is no fit.
         assert!(harmonic_fit(&t, &eta, period, 1.0, 2.0).is_none());
+        // Samples that cannot tell the harmonics apart (all at one time) are no fit either.
+        let same = vec![0.5; 50];
+        assert!(harmonic_fit(&same, &eta[..50], period, 0.0, 2.0).is_none());
     }
 
     #[test]
