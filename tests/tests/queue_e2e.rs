@@ -89,6 +89,103 @@ fn a_sweep_runs_on_a_worker_process_and_reports_csv() {
     );
 }
 
+/// `"replicates": 3` runs each of two grid points three times (`solver.replicate` 0, 1, 2):
+/// the results give each point its jobs and the spread of its values, the CSV each row its
+/// point's; replicate 0 is the plain spec, whose result a later plain job gets from the cache.
+#[test]
+fn a_sweep_with_replicates_reports_each_points_spread() {
+    let dir = scratch("replicates");
+    let server = Server::start("127.0.0.1:0", &dir.join("q.db"), &["--slots", "2"]);
+    let base = json!({"wave": {"case": 8}, "solver": {"end_time": 0.05}});
+    let body = json!({"name": "replicated", "base": base, "replicates": 3,
+        "grid": {"breakwater.toe_depth": [0.0, 0.05]}});
+    let (status, v) = post_json(&server.addr, "/api/v1/sweeps", &body);
+    assert_eq!((status, v["jobs"].as_i64()), (201, Some(6)), "{v}");
+    let sweep = v["sweep"]["id"].as_i64().unwrap();
+    wait_for(MINUTE, "the sweep", || {
+        let s = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}"));
+        (s["sweep"]["counts"]["succeeded"] == 6).then_some(())
+    });
+    let results = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}/results"));
+    let rows = results["results"].as_array().unwrap();
+    let points = results["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2, "{results}");
+    for point in points {
+        let jobs: Vec<i64> = point["jobs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|j| j.as_i64().unwrap())
+            .collect();
+        assert_eq!((jobs.len(), point["finished"].as_i64()), (3, Some(3)));
+        let mine: Vec<&Value> = rows
+            .iter()
+            .filter(|r| jobs.contains(&r["job_id"].as_i64().unwrap()))
+            .collect();
+        let replicates: Vec<i64> = mine
+            .iter()
+            .map(|r| r["parameters"]["solver.replicate"].as_i64().unwrap())
+            .collect();
+        assert_eq!(replicates, [0, 1, 2]);
+        for r in &mine {
+            assert_eq!(
+                r["parameters"]["breakwater.toe_depth"],
+                point["parameters"]["breakwater.toe_depth"]
+            );
+        }
+        let b: Vec<f64> = mine
+            .iter()
+            .map(|r| r["result"]["overtopping"]["B"].as_f64().unwrap())
+            .collect();
+        let spread = &point["values"]["B"];
+        assert_eq!(spread["n"], 3);
+        assert_eq!(
+            spread["mean"].as_f64().unwrap(),
+            b.iter().sum::<f64>() / 3.0
+        );
+        assert!(spread["ci95"].is_array(), "{spread}");
+    }
+    let (status, csv) = http(
+        &server.addr,
+        "GET",
+        &format!("/api/v1/sweeps/{sweep}/results.csv"),
+        None,
+    )
+    .unwrap();
+    assert_eq!(status, 200);
+    let lines: Vec<&str> = csv.lines().collect();
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    assert_eq!(lines.len(), 7, "{csv}");
+    for line in &lines[1..] {
+        let cells: Vec<&str> = line.split(',').collect();
+        assert_eq!(cells.len(), header.len(), "{line}");
+        assert_eq!(cells[col("B_n")], "3");
+        let id: i64 = cells[col("job_id")].parse().unwrap();
+        let point = points
+            .iter()
+            .find(|p| p["jobs"].as_array().unwrap().contains(&json!(id)))
+            .unwrap();
+        assert_eq!(
+            cells[col("B_mean")],
+            point["values"]["B"]["mean"].to_string()
+        );
+    }
+    // Replicate 0 is the plain spec: submitting it alone is a cache hit.
+    let plain = json!({"wave": {"case": 8}, "solver": {"end_time": 0.05}, "breakwater": {"toe_depth": 0.05}});
+    let (status, v) = post_json(&server.addr, "/api/v1/jobs", &plain);
+    assert_eq!(status, 200, "{v}");
+    // Replicates beside a grid over `solver.replicate`, or out of range, are refused.
+    for body in [
+        json!({"name": "x", "base": base, "replicates": 2, "grid": {"solver.replicate": [0, 1]}}),
+        json!({"name": "x", "base": base, "replicates": 0, "grid": {}}),
+    ] {
+        let (status, v) = post_json(&server.addr, "/api/v1/sweeps", &body);
+        assert_eq!(status, 422, "{v}");
+        assert_eq!(v["error"]["field"], "replicates", "{v}");
+    }
+}
+
 /// 4 worker processes × 300 short jobs: each succeeds exactly once, no job was claimed twice,
 /// one result row per job.
 #[test]

@@ -67,3 +67,44 @@ fn a_dam_break_too_short_for_the_comparison_says_so() {
         "{stdout}"
     );
 }
+
+/// `--solver-json` sets any solver field of a validation (here the scheme and a replicate), the
+/// named flags override it, and a bad object is refused with the field.
+#[test]
+fn solver_json_selects_the_scheme_and_refuses_unknown_fields() {
+    let plain = overtop_json(&["validate", "still-water", "--end-time", "1.2", "--json"]);
+    let shifted = overtop_json(&[
+        "validate",
+        "still-water",
+        "--end-time",
+        "1.2",
+        "--solver-json",
+        r#"{"numerics": {"shifting": "fickian", "shifting_coefficient": 0.2}, "particle_spacing": 0.04}"#,
+        "--spacing",
+        "0.02",
+        "--json",
+    ]);
+    assert_eq!(shifted["particles_lost"], 0, "{shifted}");
+    assert_eq!(
+        plain["fluid_initial"], shifted["fluid_initial"],
+        "--spacing wins"
+    );
+    assert_ne!(
+        plain["bottom_pressure_mean"], shifted["bottom_pressure_mean"],
+        "the shifting changed nothing"
+    );
+    for (json, names) in [
+        (r#"{"numerics": {"shift": "fickian"}}"#, "shift"),
+        (r#"{"courant": 7}"#, "courant"),
+        (r#"[1, 2]"#, "JSON object"),
+        (r#"{"numerics": "#, "not valid JSON"),
+    ] {
+        let out = overtop()
+            .args(["validate", "still-water", "--solver-json", json])
+            .output()
+            .expect("overtop runs");
+        assert!(!out.status.success(), "{json} succeeded");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(names), "{json}: {stderr}");
+    }
+}

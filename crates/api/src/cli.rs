@@ -210,6 +210,10 @@ struct SolverArgs {
     /// Preconditioner of the conjugate gradient.
     #[arg(long, value_enum)]
     preconditioner: Option<Precond>,
+    /// Any other solver settings, as a JSON object of the RunSpec's `solver` fields (e.g.
+    /// '{"pressure_gradient": "corrected", "restitution": 1.0}'); the flags above override it.
+    #[arg(long, value_name = "JSON")]
+    solver_json: Option<String>,
     /// rayon threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -219,11 +223,27 @@ struct SolverArgs {
 }
 
 impl SolverArgs {
-    fn params(&self, default_spacing: f64) -> SolverParams {
+    fn params(&self, default_spacing: f64) -> Result<SolverParams> {
         let mut params = SolverParams {
-            particle_spacing: self.spacing.unwrap_or(default_spacing),
+            particle_spacing: default_spacing,
             ..Default::default()
         };
+        if let Some(json) = &self.solver_json {
+            let serde_json::Value::Object(fields) =
+                serde_json::from_str(json).context("--solver-json is not valid JSON")?
+            else {
+                anyhow::bail!("--solver-json must be a JSON object of solver fields");
+            };
+            let serde_json::Value::Object(mut merged) = serde_json::to_value(&params)? else {
+                unreachable!("solver settings serialise as an object")
+            };
+            merged.extend(fields);
+            params = serde_json::from_value(serde_json::Value::Object(merged))
+                .context("--solver-json")?;
+        }
+        if let Some(spacing) = self.spacing {
+            params.particle_spacing = spacing;
+        }
         if let Some(source) = self.source {
             params.source = match source {
                 Source::Pnd => SourceTerm::Pnd,
@@ -236,7 +256,7 @@ impl SolverArgs {
         if let Some(p) = self.preconditioner {
             params.pressure_preconditioner = p.into();
         }
-        params
+        Ok(params)
     }
 
     fn pool(&self) -> Result<rayon::ThreadPool> {
@@ -546,7 +566,7 @@ fn run_case<R: serde::Serialize + Send>(
 }
 
 fn still_water(args: StillWaterArgs) -> Result<()> {
-    let params = args.solver.params(0.02);
+    let params = args.solver.params(0.02)?;
     let case = StillWaterCase {
         depth: args.depth,
         width: args.width,
@@ -584,7 +604,7 @@ fn still_water(args: StillWaterArgs) -> Result<()> {
 }
 
 fn wave(args: WaveArgs) -> Result<()> {
-    let params = args.solver.params(0.02);
+    let params = args.solver.params(0.02)?;
     let case = overtop_mps::validation::wave::WaveCase {
         amplitude: args.amplitude,
         period: args.period,
@@ -610,10 +630,11 @@ fn wave(args: WaveArgs) -> Result<()> {
     for g in &r.gauges {
         match &g.fit {
             Some(f) => println!(
-                "  x = {:4.1} m: H = {:.4} m ({:.0} % of Biesel), residual {:.4} m, 2nd harmonic {:.2}, window {:.2}–{:.2} s",
+                "  x = {:4.1} m: H = {:.4} m ({:.0} % of Biesel), crest to trough {:.4} m, residual {:.4} m, 2nd harmonic {:.2}, window {:.2}–{:.2} s",
                 g.x,
                 f.height,
                 100.0 * f.height / r.h_piston_theory,
+                g.crest_to_trough.unwrap_or(f64::NAN),
                 f.residual_rms,
                 f.second_harmonic_ratio,
                 f.from,
@@ -628,6 +649,12 @@ fn wave(args: WaveArgs) -> Result<()> {
             100.0 * change,
             r.decay_per_metre.unwrap_or(f64::NAN)
         );
+        if let Some(c) = r.crest_to_trough_change {
+            println!(
+                "  crest-to-trough height from {x0} m to {x1} m: {:+.1} %",
+                100.0 * c
+            );
+        }
     }
     if let (Some(hm), Some(u)) = (r.h_mean, r.ursell_measured) {
         println!(
@@ -671,7 +698,7 @@ fn dam_break(args: DamBreakArgs) -> Result<()> {
             args.divisions
         );
     }
-    let params = args.solver.params(a / args.divisions);
+    let params = args.solver.params(a / args.divisions)?;
     let run = |progress: &mut dyn FnMut(f64)| case.run(&params, progress);
     if let Some(report) = run_case(&args.solver, case.end_time, run)? {
         println!(

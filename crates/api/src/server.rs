@@ -30,7 +30,7 @@ use overtop_runner::protocol::{
     ClaimRequest, CompleteRequest, FailRequest, HeartbeatRequest, MAX_WAIT_SECONDS, base64_decode,
 };
 use overtop_runner::spec::RunSpec;
-use overtop_runner::store::{JobState, NewJob, Store, StoreError, Submitted};
+use overtop_runner::store::{Job, JobState, NewJob, Store, StoreError, Submitted};
 
 /// A JSON error reply.
 #[derive(Debug)]
@@ -820,10 +820,17 @@ struct SweepRequest {
     cache: bool,
     #[serde(default)]
     priority: i64,
+    /// Runs of each grid point (`solver.replicate` = 0 … replicates − 1). Default 1.
+    #[serde(default = "one")]
+    replicates: u32,
 }
 
 fn yes() -> bool {
     true
+}
+
+fn one() -> u32 {
+    1
 }
 
 async fn create_sweep(
@@ -841,8 +848,8 @@ async fn create_sweep(
         )
         .field(Some("name".into())));
     }
-    let points =
-        overtop_runner::sweep::expand(&request.base, &request.grid, s.config.limits.sweep_jobs)?;
+    let grid = overtop_runner::sweep::with_replicates(&request.grid, request.replicates)?;
+    let points = overtop_runner::sweep::expand(&request.base, &grid, s.config.limits.sweep_jobs)?;
     let jobs: Vec<NewJob> = points
         .into_iter()
         .map(|p| NewJob {
@@ -852,7 +859,7 @@ async fn create_sweep(
             max_attempts: s.config.server.max_attempts,
         })
         .collect();
-    let grid = serde_json::to_value(&request.grid).unwrap_or(Value::Null);
+    let grid = serde_json::to_value(&grid).unwrap_or(Value::Null);
     let (id, hits) = s
         .store
         .create_sweep(&request.name, &request.base, &grid, &jobs, request.cache)
@@ -892,11 +899,21 @@ async fn sweep_results(
 ) -> ApiResult {
     s.authorize(&headers, None)?;
     let rows = s.store.sweep_results(parse_id(&id, "sweep")?).await?;
+    let points = summarise(&rows);
     let rows: Vec<Value> = rows
         .into_iter()
         .map(|(job, result)| json!({"job_id": job.id, "state": job.state, "parameters": job.parameters, "result": result}))
         .collect();
-    ok(StatusCode::OK, json!({"results": rows}))
+    ok(StatusCode::OK, json!({"results": rows, "points": points}))
+}
+
+/// The sweep's points over their replicates ([`overtop_runner::sweep::summarise`]).
+fn summarise(rows: &[(Job, Option<Value>)]) -> Vec<overtop_runner::sweep::PointSummary> {
+    let rows: Vec<(i64, &Value, Option<&Value>)> = rows
+        .iter()
+        .map(|(job, result)| (job.id, &job.parameters, result.as_ref()))
+        .collect();
+    overtop_runner::sweep::summarise(&rows)
 }
 
 /// Result columns of the sweep CSV: (header, JSON pointer into the result).
@@ -941,6 +958,19 @@ async fn sweep_results_csv(
         .map(|g| g.keys().cloned().collect())
         .unwrap_or_default();
     let rows = s.store.sweep_results(id).await?;
+    // With replicates, each row also carries its point's spread of the summarised values.
+    let replicated = fields
+        .iter()
+        .any(|f| f == overtop_runner::sweep::REPLICATE_FIELD);
+    let points = if replicated {
+        summarise(&rows)
+    } else {
+        Vec::new()
+    };
+    let point_of: std::collections::HashMap<i64, &overtop_runner::sweep::PointSummary> = points
+        .iter()
+        .flat_map(|p| p.jobs.iter().map(move |&j| (j, p)))
+        .collect();
     let mut out = String::from("job_id");
     for f in &fields {
         let _ = write!(out, ",{f}");
@@ -948,8 +978,17 @@ async fn sweep_results_csv(
     for (h, _) in CSV_COLUMNS {
         let _ = write!(out, ",{h}");
     }
-    out.push_str(",state\n");
-    for (job, result) in rows {
+    out.push_str(",state");
+    if replicated {
+        for (name, _) in overtop_runner::sweep::SUMMARISED {
+            let _ = write!(
+                out,
+                ",{name}_n,{name}_mean,{name}_std,{name}_ci95_low,{name}_ci95_high"
+            );
+        }
+    }
+    out.push('\n');
+    for (job, result) in &rows {
         let _ = write!(out, "{}", job.id);
         for f in &fields {
             let _ = write!(
@@ -966,7 +1005,23 @@ async fn sweep_results_csv(
                 .unwrap_or(Value::Null);
             let _ = write!(out, ",{}", csv_cell(&v));
         }
-        let _ = writeln!(out, ",{}", job.state.as_str());
+        let _ = write!(out, ",{}", job.state.as_str());
+        if let Some(point) = point_of.get(&job.id) {
+            for (name, _) in overtop_runner::sweep::SUMMARISED {
+                let cells = match point.values.get(*name) {
+                    Some(v) => {
+                        // Numbers as JSON writes them, like the per-run columns.
+                        let num = |x: Option<f64>| csv_cell(&json!(x));
+                        let [lo, hi] = v.ci95.map_or([None, None], |[a, b]| [Some(a), Some(b)]);
+                        let mean = num(Some(v.mean));
+                        format!(",{},{mean},{},{},{}", v.n, num(v.std), num(lo), num(hi))
+                    }
+                    None => ",0,,,,".to_string(),
+                };
+                out.push_str(&cells);
+            }
+        }
+        out.push('\n');
     }
     Ok(([(header::CONTENT_TYPE, "text/csv")], out).into_response())
 }

@@ -75,7 +75,7 @@ pub mod simulation;
 pub mod validation;
 
 pub use error::{MpsError, Result};
-pub use params::{PressureSolver, SolverParams, SourceTerm};
+pub use params::{Numerics, PressureGradient, PressureSolver, Shifting, SolverParams, SourceTerm};
 pub use particles::{ParticleCounts, ParticleKind, Particles};
 pub use scenario::{BoundaryMotion, Domain, Scenario};
 pub use simulation::{Departure, RunStats, Simulation, StageTimes};

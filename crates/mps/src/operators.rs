@@ -132,6 +132,36 @@ pub fn gradient_with(
     [DIM / c.n0 * gx, DIM / c.n0 * gy]
 }
 
+/// The corrected (antisymmetric) gradient of Khayyer & Gotoh (2008):
+/// (d/n0) Σ ((φ_i + φ_j) − (m_i + m_j)) r_ij / r² w, `minimum` holding each particle's
+/// neighbourhood minimum m (see [`neighbourhood_minimum`]).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub fn corrected_gradient_with(
+    at: Positions<'_>,
+    i: usize,
+    neighbours: &[u32],
+    weights: Weights<'_>,
+    c: &LatticeConstants,
+    phi: &[f64],
+    minimum: &[f64],
+    include: impl Fn(usize) -> bool,
+) -> [f64; 2] {
+    let (mut gx, mut gy) = (0.0, 0.0);
+    let own = phi[i] - minimum[i];
+    for (k, &j) in neighbours.iter().enumerate() {
+        let j = j as usize;
+        if include(j) {
+            let (dx, dy, r2) = at.offset(i, j);
+            let w = weights.at(k, r2);
+            let s = (own + phi[j] - minimum[j]) / r2 * w;
+            gx += s * dx;
+            gy += s * dy;
+        }
+    }
+    [DIM / c.n0 * gx, DIM / c.n0 * gy]
+}
+
 /// The smallest φ over i and its included neighbours within re (the minimum pressure p̂_i).
 #[inline]
 pub fn neighbourhood_minimum(

@@ -48,6 +48,64 @@ pub enum PressureSolver {
     Cholesky,
 }
 
+/// Pressure gradient of the correction step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PressureGradient {
+    /// Koshizuka, Nobe & Oka (1998): (d/n0) Σ (p_j − p̂_i) r_ij / r² w, p̂_i the neighbourhood's
+    /// smallest pressure: always repulsive, not momentum-conserving. `numerics.5` and before.
+    #[default]
+    Minimum,
+    /// Khayyer & Gotoh (2008), CMPS: (d/n0) Σ ((p_i + p_j) − (p̂_i + p̂_j)) r_ij / r² w, antisymmetric
+    /// in i and j, so the pressure forces of a pair are equal and opposite (momentum is conserved).
+    Corrected,
+}
+
+/// Particle shifting after each step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Shifting {
+    /// No shifting (`numerics.5` and before).
+    #[default]
+    None,
+    /// Fickian shifting (Lind, Xu, Stansby & Rogers 2012) with the diffusion coefficient of
+    /// Skillen et al. (2013): δr_i = −D_i ∇n_i / n0, D_i = A l0 |u_i| Δt, ∇n_i the gradient of the
+    /// number density (which points at the crowded side); near the free surface (n_i < 0.97·n0
+    /// … the surface flag) only the component along the surface is kept (Lind et al.'s
+    /// free-surface treatment), the normal taken from the neighbours' centroid. |δr| is capped at
+    /// 0.1 l0, and the velocity is carried to the new position to first order (u += δr·∇u).
+    Fickian,
+}
+
+/// The discretisation scheme: which pressure gradient, which shifting. Default: `numerics.5`'s.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Numerics {
+    /// Pressure gradient. Default `minimum`.
+    pub pressure_gradient: PressureGradient,
+    /// Particle shifting. Default `none`.
+    pub shifting: Shifting,
+    /// Coefficient A of the shifting's D = A l0 |u| Δt. Default 2 (Skillen et al. 2013).
+    pub shifting_coefficient: f64,
+}
+
+impl Numerics {
+    /// Whether this is the default scheme.
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+}
+
+impl Default for Numerics {
+    fn default() -> Self {
+        Self {
+            pressure_gradient: PressureGradient::default(),
+            shifting: Shifting::default(),
+            shifting_coefficient: 2.0,
+        }
+    }
+}
+
 /// Steps between two cost comparisons of [`PressureSolver::Auto`].
 pub const AUTO_RECHECK_STEPS: u64 = 50;
 
@@ -107,6 +165,25 @@ pub struct SolverParams {
     pub pressure_tolerance: f64,
     /// Iteration cap of the conjugate gradient. Default 5000.
     pub pressure_max_iterations: usize,
+    /// The discretisation scheme (pressure gradient, shifting). Left out of the serialised
+    /// settings while it is the default, so that the specs (and hashes) of `numerics.5` stay.
+    #[serde(skip_serializing_if = "Numerics::is_default")]
+    pub numerics: Numerics,
+    /// Replicate number: 0 runs the particles as sampled; k ≥ 1 moves every fluid particle's
+    /// initial position by a deterministic offset of at most [`REPLICATE_PERTURBATION`] l0 in x
+    /// and y (a function of k and the particle's id), which is what round-off would do. Runs
+    /// that differ only in it measure how far chaos alone spreads a result. Default 0 (left out
+    /// of the serialised settings).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub replicate: u32,
+}
+
+/// Largest initial displacement of a replicate (as a multiple of l0): see
+/// [`SolverParams::replicate`].
+pub const REPLICATE_PERTURBATION: f64 = 1.0e-6;
+
+fn is_zero(k: &u32) -> bool {
+    *k == 0
 }
 
 impl Default for SolverParams {
@@ -134,6 +211,8 @@ impl Default for SolverParams {
             pressure_preconditioner: crate::linear::Preconditioner::default(),
             pressure_tolerance: 1.0e-8,
             pressure_max_iterations: 5000,
+            numerics: Numerics::default(),
+            replicate: 0,
         }
     }
 }
@@ -214,6 +293,13 @@ impl SolverParams {
             1.0e-15,
             0.1,
             true,
+        )?;
+        check_range(
+            "numerics.shifting_coefficient",
+            self.numerics.shifting_coefficient,
+            0.0,
+            100.0,
+            false,
         )?;
         if !(1..=1_000_000).contains(&self.pressure_max_iterations) {
             return Err(MpsError::parameter(

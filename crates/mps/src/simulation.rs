@@ -10,11 +10,14 @@ use crate::kernel::LatticeConstants;
 use crate::linear::{self, CgWorkspace, SparseSystem};
 use crate::neighbours::NeighbourList;
 use crate::operators::{
-    DIM, Positions, Weights, gradient_with, laplacian_vector, neighbourhood_minimum,
-    number_density_and_weights,
+    DIM, Positions, Weights, corrected_gradient_with, gradient_with, laplacian_vector,
+    neighbourhood_minimum, number_density_and_weights,
 };
 use crate::parallel;
-use crate::params::{AUTO_RECHECK_STEPS, MAX_PARTICLES, PressureSolver, SolverParams, SourceTerm};
+use crate::params::{
+    AUTO_RECHECK_STEPS, MAX_PARTICLES, PressureGradient, PressureSolver, REPLICATE_PERTURBATION,
+    Shifting, SolverParams, SourceTerm,
+};
 use crate::particles::{ParticleKind, Particles, STATIC};
 use crate::scenario::{BoundaryMotion, Domain, Scenario};
 
@@ -106,6 +109,9 @@ struct SavedState {
     holds_neighbours: bool,
 }
 
+/// Largest shift of one particle in one step, as a multiple of l0 ([`Shifting::Fickian`]).
+const SHIFT_CAP: f64 = 0.1;
+
 /// Most departures a simulation keeps (the count of [`ParticleKind::Outside`] has them all).
 pub const MAX_DEPARTURES: usize = 100;
 
@@ -162,6 +168,10 @@ struct Workspace {
     key_y: Vec<f64>,
     /// Pressure clipped at 0, for the gradient.
     clipped: Vec<f64>,
+    /// Each particle's neighbourhood minimum of the clipped pressure (corrected gradient).
+    minimum: Vec<f64>,
+    /// Each fluid particle's shift (m) and the velocity change that carries u with it.
+    shift: Vec<[f64; 4]>,
     /// Each assembly task's rows, kept so that their buffers are reused from step to step.
     row_blocks: Vec<RowBlock>,
     /// Rows connected to a free-surface particle (see [`regularise_floating_clusters`]).
@@ -232,6 +242,10 @@ impl Simulation {
             return Err(MpsError::InvalidScenario(format!(
                 "motion group {g} has no motion"
             )));
+        }
+        let mut particles = particles;
+        if params.replicate > 0 {
+            perturb(&mut particles, params.replicate, params.particle_spacing);
         }
         let l0 = params.particle_spacing;
         let radii = Radii {
@@ -464,7 +478,10 @@ impl Simulation {
         self.stats.stage_seconds.ppe_solve += started.elapsed().as_secs_f64();
 
         let started = Instant::now();
-        let courant = self.correct(dt);
+        let mut courant = self.correct(dt);
+        if self.params.numerics.shifting != Shifting::None {
+            courant = courant.max(self.shift(dt));
+        }
         self.stats.stage_seconds.correction += started.elapsed().as_secs_f64();
         Ok(courant)
     }
@@ -907,6 +924,26 @@ impl Simulation {
         let list = &self.neighbours;
         let (new_vx, new_vy) = (&mut self.work.new_vx, &mut self.work.new_vy);
         let clipped = &*clipped;
+        let corrected = self.params.numerics.pressure_gradient == PressureGradient::Corrected;
+        let minima = &mut self.work.minimum;
+        if corrected {
+            // Every pressure carrier's minimum first: the pair term reads both ends'.
+            minima.resize(p.len(), 0.0);
+            minima
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(MIN_TASK)
+                .for_each(|(i, m)| {
+                    *m = if p.kind[i].has_pressure() {
+                        let at = Positions { x: &p.x, y: &p.y };
+                        let carries = |j: usize| p.kind[j].has_pressure();
+                        neighbourhood_minimum(at, i, list.of(i), &grad, clipped, carries)
+                    } else {
+                        0.0
+                    };
+                });
+        }
+        let minima = &*minima;
         new_vx
             .par_iter_mut()
             .zip(new_vy.par_iter_mut())
@@ -918,20 +955,33 @@ impl Simulation {
                 }
                 let at = Positions { x: &p.x, y: &p.y };
                 let carries_pressure = |j: usize| p.kind[j].has_pressure();
-                let minimum =
-                    neighbourhood_minimum(at, i, list.of(i), &grad, clipped, carries_pressure);
                 let own = &cached[list.offsets[i] as usize..list.offsets[i + 1] as usize];
                 let weights = Weights::cached_or_computed(grad.re, nd_re, own);
-                let [gx, gy] = gradient_with(
-                    at,
-                    i,
-                    list.of(i),
-                    weights,
-                    &grad,
-                    clipped,
-                    minimum,
-                    carries_pressure,
-                );
+                let [gx, gy] = if corrected {
+                    corrected_gradient_with(
+                        at,
+                        i,
+                        list.of(i),
+                        weights,
+                        &grad,
+                        clipped,
+                        minima,
+                        carries_pressure,
+                    )
+                } else {
+                    let minimum =
+                        neighbourhood_minimum(at, i, list.of(i), &grad, clipped, carries_pressure);
+                    gradient_with(
+                        at,
+                        i,
+                        list.of(i),
+                        weights,
+                        &grad,
+                        clipped,
+                        minimum,
+                        carries_pressure,
+                    )
+                };
                 *ux = -factor * gx;
                 *uy = -factor * gy;
             });
@@ -959,6 +1009,107 @@ impl Simulation {
         fastest.sqrt() * dt / self.params.particle_spacing
     }
 
+    /// Fickian particle shifting ([`Shifting::Fickian`]) at the corrected positions; returns the
+    /// Courant number of the shifted velocities.
+    fn shift(&mut self, dt: f64) -> f64 {
+        let l0 = self.params.particle_spacing;
+        let coefficient = self.params.numerics.shifting_coefficient * l0 * dt;
+        let nd = self.radii.number_density;
+        let grad = self.radii.gradient;
+        let (re, re2, cap) = (nd.re, nd.re * nd.re, SHIFT_CAP * l0);
+        let p = &self.particles;
+        let list = &self.neighbours;
+        let surface = &self.work.surface;
+        let shift = &mut self.work.shift;
+        shift.resize(p.len(), [0.0; 4]);
+        shift
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(MIN_TASK)
+            .for_each(|(i, out)| {
+                *out = [0.0; 4];
+                if p.kind[i] != ParticleKind::Fluid {
+                    return;
+                }
+                let d = coefficient * p.vx[i].hypot(p.vy[i]);
+                if d == 0.0 {
+                    return;
+                }
+                let (mut gx, mut gy, mut cx, mut cy) = (0.0, 0.0, 0.0, 0.0);
+                let mut near_surface = surface[i];
+                let (mut ux, mut uy) = ([0.0; 2], [0.0; 2]);
+                let at = Positions { x: &p.x, y: &p.y };
+                for &j in list.of(i) {
+                    let j = j as usize;
+                    let (dx, dy, r2) = at.offset(i, j);
+                    if r2 >= re2 || r2 == 0.0 {
+                        continue;
+                    }
+                    let r = r2.sqrt();
+                    let f = re / (r2 * r);
+                    gx += f * dx;
+                    gy += f * dy;
+                    cx += dx;
+                    cy += dy;
+                    if p.kind[j] == ParticleKind::Fluid {
+                        near_surface |= surface[j];
+                        let w = (re / r - 1.0) / r2;
+                        let (dux, duy) = (p.vx[j] - p.vx[i], p.vy[j] - p.vy[i]);
+                        ux[0] += dux * dx * w;
+                        ux[1] += dux * dy * w;
+                        uy[0] += duy * dx * w;
+                        uy[1] += duy * dy * w;
+                    }
+                }
+                let (mut sx, mut sy) = (-d * gx / nd.n0, -d * gy / nd.n0);
+                if near_surface {
+                    // Only along the surface: the normal points away from the neighbours' centroid.
+                    let c = cx.hypot(cy);
+                    if c > 0.0 {
+                        let (nx, ny) = (-cx / c, -cy / c);
+                        let along = sx * nx + sy * ny;
+                        sx -= along * nx;
+                        sy -= along * ny;
+                    }
+                }
+                let length = sx.hypot(sy);
+                if length > cap {
+                    sx *= cap / length;
+                    sy *= cap / length;
+                }
+                let k = DIM / grad.n0;
+                *out = [
+                    sx,
+                    sy,
+                    k * (ux[0] * sx + ux[1] * sy),
+                    k * (uy[0] * sx + uy[1] * sy),
+                ];
+            });
+        let p = &mut self.particles;
+        let shift = &*shift;
+        let (xs, ys, vxs, vys) = (&mut p.x, &mut p.y, &mut p.vx, &mut p.vy);
+        let kind = &p.kind;
+        let fastest = xs
+            .par_iter_mut()
+            .zip(ys.par_iter_mut())
+            .zip(vxs.par_iter_mut().zip(vys.par_iter_mut()))
+            .enumerate()
+            .with_min_len(MIN_TASK)
+            .map(|(i, ((x, y), (vx, vy)))| {
+                if kind[i] != ParticleKind::Fluid {
+                    return 0.0;
+                }
+                let [sx, sy, dvx, dvy] = shift[i];
+                *x += sx;
+                *y += sy;
+                *vx += dvx;
+                *vy += dvy;
+                *vx * *vx + *vy * *vy
+            })
+            .reduce(|| 0.0, f64::max);
+        fastest.sqrt() * dt / l0
+    }
+
     fn check_finite(&self) -> Result<()> {
         let p = &self.particles;
         let bad = (0..p.len())
@@ -975,6 +1126,27 @@ impl Simulation {
                 step: self.stats.steps,
                 message: format!("particle {} has a non-finite position or pressure", p.id[i]),
             }),
+        }
+    }
+}
+
+/// Moves every fluid particle by at most [`REPLICATE_PERTURBATION`] l0 in x and y, by offsets
+/// that depend only on the replicate number and the particle's id (SplitMix64).
+fn perturb(particles: &mut Particles, replicate: u32, l0: f64) {
+    let unit = |key: u64| {
+        let mut z = key.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        // In [−1, 1).
+        (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    };
+    let amplitude = REPLICATE_PERTURBATION * l0;
+    for i in 0..particles.len() {
+        if particles.kind[i] == ParticleKind::Fluid {
+            let key = (u64::from(replicate) << 33) | (u64::from(particles.id[i]) << 1);
+            particles.x[i] += amplitude * unit(key);
+            particles.y[i] += amplitude * unit(key | 1);
         }
     }
 }

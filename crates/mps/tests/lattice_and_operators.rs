@@ -178,3 +178,68 @@ fn gradient_of_linear_and_laplacian_of_quadratic_fields_are_exact_inside_a_latti
         );
     }
 }
+
+/// The corrected gradient (Khayyer & Gotoh 2008) is antisymmetric: the pressure force that j puts
+/// on i is the opposite of the one i puts on j, so a pair's forces cancel and momentum is kept;
+/// the minimum-pressure gradient's are not.
+#[test]
+fn corrected_gradient_forces_of_a_pair_cancel() {
+    use overtop_mps::operators::{
+        Weights, corrected_gradient_with, gradient_with, neighbourhood_minimum,
+    };
+    let mut state = 7u64;
+    let (x, y): (Vec<f64>, Vec<f64>) = (0..40)
+        .map(|k| {
+            let (i, j) = ((k % 8) as f64, (k / 8) as f64);
+            (
+                0.02 * i + 0.004 * uniform(&mut state),
+                0.02 * j + 0.004 * uniform(&mut state),
+            )
+        })
+        .unzip();
+    let p: Vec<f64> = y
+        .iter()
+        .map(|&y| 1000.0 * (0.1 - y) + 50.0 * y.sin())
+        .collect();
+    let c = LatticeConstants::square_lattice(0.02, 0.042);
+    let at = Positions { x: &x, y: &y };
+    let all: Vec<u32> = (0..x.len() as u32).collect();
+    let list =
+        |i: usize| -> Vec<u32> { all.iter().copied().filter(|&j| j as usize != i).collect() };
+    let minima: Vec<f64> = (0..x.len())
+        .map(|i| neighbourhood_minimum(at, i, &list(i), &c, &p, |_| true))
+        .collect();
+    // The contribution of one neighbour alone: its list is just that neighbour.
+    let pair = |i: usize, j: usize, corrected: bool| {
+        let one = [j as u32];
+        let w = Weights::computed(c.re);
+        if corrected {
+            corrected_gradient_with(at, i, &one, w, &c, &p, &minima, |_| true)
+        } else {
+            gradient_with(at, i, &one, w, &c, &p, minima[i], |_| true)
+        }
+    };
+    let (mut checked, mut kno_unequal) = (0, 0);
+    for i in 0..x.len() {
+        for j in 0..x.len() {
+            let r2 = (x[j] - x[i]).powi(2) + (y[j] - y[i]).powi(2);
+            if i == j || r2 >= c.re * c.re {
+                continue;
+            }
+            let (a, b) = (pair(i, j, true), pair(j, i, true));
+            for k in 0..2 {
+                assert!(
+                    (a[k] + b[k]).abs() <= 1e-9 * a[k].abs().max(1.0),
+                    "{i}, {j}"
+                );
+            }
+            let (a, b) = (pair(i, j, false), pair(j, i, false));
+            kno_unequal += usize::from((a[0] + b[0]).abs() > 1e-6 * a[0].abs().max(1.0));
+            checked += 1;
+        }
+    }
+    assert!(
+        checked > 100 && kno_unequal > checked / 2,
+        "{checked} pairs, {kno_unequal}"
+    );
+}

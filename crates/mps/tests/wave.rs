@@ -65,7 +65,11 @@ fn gentle_wave_is_measured_along_the_flume() {
 
 /// The study's case 8 at its spacing: a cnoidal wave (Ursell 145 as measured), whose celerity
 /// is first-order cnoidal theory's to within 5 % — the celerity target of issue 15, met
-/// (1.518 m/s against 1.513, +0.3 %; linear theory's 1.380 would be 10 % off).
+/// (1.518 m/s against 1.513, +0.3 %; linear theory's 1.380 would be 10 % off). Its first
+/// harmonic loses far more than its crest-to-trough height (−50 % against −24 % from 1 to
+/// 4.5 m; the second-harmonic ratio grows from 0.31 to 0.58): much of what the harmonic fit
+/// calls decay is the wave's energy moving into its harmonics, as a steep shallow wave made by
+/// a sinusoidal piston does.
 #[test]
 fn case_8_travels_at_the_cnoidal_celerity() {
     let r = run(&case_8(), 0.02);
@@ -76,32 +80,56 @@ fn case_8_travels_at_the_cnoidal_celerity() {
         r.celerity_vs_linear.unwrap() > 0.05,
         "linear theory does not describe it"
     );
+    let (harmonic, whole) = (r.h_change.unwrap(), r.crest_to_trough_change.unwrap());
+    println!("case 8: first harmonic {harmonic:+.3}, crest to trough {whole:+.3}");
+    assert!(whole > harmonic + 0.15, "{whole} against {harmonic}");
+}
+
+/// The height the targets judge: the first harmonic's for a linear wave, the crest-to-trough
+/// height for a cnoidal one (whose first harmonic trades energy with the others).
+fn height_change(r: &WaveReport) -> f64 {
+    if r.theory == "cnoidal" {
+        r.crest_to_trough_change.unwrap()
+    } else {
+        r.h_change.unwrap()
+    }
 }
 
 /// Issue 15's target at l0 = 0.02 m: H falls by at most 20 % from 1 to 4.5 m, C within 5 % of
-/// theory. Not met: −91 % and +8.5 % (gentle wave); case 8 −50 % and C 1.518 m/s, +10 % against
-/// linear theory, for a cnoidal wave (Ursell 260) whose celerity lies between 1.380 and 1.776 m/s.
+/// theory. Not met: the gentle wave −91 % and +8.5 % (replicates: decay 0.38 ± 0.14 1/m, see
+/// `validation::wave`); case 8's crest-to-trough height −24 % (107 → 81 mm; replicate 1: −24 %),
+/// its celerity +0.3 % against cnoidal theory.
 #[test]
-#[ignore = "not met by numerics.5: the wave loses 91 % (gentle) and 50 % (case 8) of its height from 1 to 4.5 m at l0 = 0.02 m, and the gentle wave runs 8.5 % fast"]
+#[ignore = "not met by numerics.5 at l0 = 0.02 m: the gentle wave loses 91 % of its height from 1 to 4.5 m and runs 8.5 % fast; case 8's crest-to-trough height falls 24 %"]
 fn waves_keep_their_height_at_l0_0_02() {
     for case in [WaveCase::default(), case_8()] {
         let r = run(&case, 0.02);
-        assert!(r.h_change.unwrap() >= -0.2, "{:?}", r.h_change);
+        assert!(height_change(&r) >= -0.2, "{}", height_change(&r));
         assert!(r.celerity_vs_theory.unwrap().abs() <= 0.05);
     }
 }
 
-/// Issue 15's target at l0 = 0.01 m: H falls by at most 10 % from 1 to 4.5 m, C within 5 % of
-/// theory. Today (`numerics.5`, 186 s on two threads) the gentle wave arrives at 1 m with 19.5 mm
-/// (77 % of Biesel), falls by 60 % to 7.8 mm at 4.5 m (decay 0.25 1/m); its celerity, 1.357 m/s,
-/// is +3.1 % against linear theory: that part of the target is met at this spacing. Case 8
-/// (498 s): 96.7 → 50.6 mm (−48 %), celerity −2.1 % against cnoidal theory.
+/// Issue 15's target at l0 = 0.01 m for the gentle wave: H falls by at most 10 % from 1 to
+/// 4.5 m, C within 5 % of theory. Today (`numerics.5`, 186 s on two threads) it arrives at 1 m
+/// with 19.5 mm (77 % of Biesel), falls by 60 % to 7.8 mm at 4.5 m (decay 0.25 1/m); its
+/// celerity, 1.357 m/s, is +3.1 % against linear theory: that part of the target is met.
 #[test]
-#[ignore = "the height is not kept by numerics.5: the gentle wave loses 60 %, case 8 48 % from 1 to 4.5 m at l0 = 0.01 m; minutes of solver time"]
-fn waves_keep_their_height_at_l0_0_01() {
-    for case in [WaveCase::default(), case_8()] {
-        let r = run(&case, 0.01);
-        assert!(r.h_change.unwrap() >= -0.1, "{:?}", r.h_change);
-        assert!(r.celerity_vs_theory.unwrap().abs() <= 0.05);
-    }
+#[ignore = "not met by numerics.5: the gentle wave loses 60 % of its height from 1 to 4.5 m at l0 = 0.01 m; minutes of solver time"]
+fn gentle_wave_keeps_its_height_at_l0_0_01() {
+    let r = run(&WaveCase::default(), 0.01);
+    assert!(height_change(&r) >= -0.1, "{}", height_change(&r));
+    assert!(r.celerity_vs_theory.unwrap().abs() <= 0.05);
+}
+
+/// Issue 15's target at l0 = 0.01 m for case 8, met: its crest-to-trough height goes from
+/// 111.6 mm at 1 m to 107.3 mm at 4.5 m (−3.9 %; it steepens to 131.6 mm at 2 m on the way),
+/// the celerity is −2.1 % against cnoidal theory (the first harmonic alone falls 48 %). Ignored
+/// only for its cost: 568 s on two threads. Two particles leave through the paddle's bottom
+/// corner (at t = 5.0 and 5.1 s): issue 15's "no particle leaves" is not met at this spacing.
+#[test]
+#[ignore = "met, but slow: about 10 minutes on two threads (run with --ignored)"]
+fn case_8_keeps_its_crest_to_trough_height_at_l0_0_01() {
+    let r = run(&case_8(), 0.01);
+    assert!(height_change(&r) >= -0.1, "{}", height_change(&r));
+    assert!(r.celerity_vs_theory.unwrap().abs() <= 0.05);
 }

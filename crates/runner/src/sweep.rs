@@ -73,6 +73,166 @@ pub fn expand(
     Ok(points)
 }
 
+/// The grid field that numbers a point's replicates ([`overtop_mps::SolverParams::replicate`]).
+pub const REPLICATE_FIELD: &str = "solver.replicate";
+
+/// Most replicates of one grid point.
+pub const MAX_REPLICATES: u32 = 100;
+
+/// The grid with `replicates` runs of each point: `solver.replicate` = 0 (the particles as
+/// sampled), 1, …, replicates − 1 added as the last (fastest-varying) field. Each replicate is an
+/// ordinary job with its own spec and hash (so it is cached like any other). `replicates` = 1
+/// leaves the grid as it is.
+pub fn with_replicates(
+    grid: &BTreeMap<String, Vec<Value>>,
+    replicates: u32,
+) -> Result<BTreeMap<String, Vec<Value>>, SpecError> {
+    let bad = |message: String| SpecError {
+        field: Some("replicates".into()),
+        message,
+    };
+    if !(1..=MAX_REPLICATES).contains(&replicates) {
+        return Err(bad(format!(
+            "replicates must be in [1, {MAX_REPLICATES}], got {replicates}"
+        )));
+    }
+    let mut grid = grid.clone();
+    if replicates > 1 {
+        if grid.contains_key(REPLICATE_FIELD) {
+            return Err(bad(format!(
+                "give either replicates or a grid over `{REPLICATE_FIELD}`, not both"
+            )));
+        }
+        grid.insert(
+            REPLICATE_FIELD.into(),
+            (0..replicates).map(Value::from).collect(),
+        );
+    }
+    Ok(grid)
+}
+
+/// The result values summarised across a point's replicates: (name, JSON pointer).
+pub const SUMMARISED: &[(&str, &str)] = &[
+    ("B", "/overtopping/B"),
+    ("d", "/overtopping/d"),
+    ("Q", "/overtopping/Q"),
+    ("Q_over_HL", "/overtopping/Q_over_HL"),
+    ("H", "/waves/H"),
+];
+
+/// One value across the finished replicates of a point.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Spread {
+    /// Replicates with a value.
+    pub n: usize,
+    /// Their mean.
+    pub mean: f64,
+    /// Sample standard deviation (n − 1); `None` for one value.
+    pub std: Option<f64>,
+    /// Standard error of the mean, std / √n.
+    pub standard_error: Option<f64>,
+    /// 95 % confidence interval of the mean (Student's t with n − 1 degrees of freedom).
+    pub ci95: Option<[f64; 2]>,
+}
+
+impl Spread {
+    /// The spread of `values`; `None` when there are none.
+    pub fn of(values: &[f64]) -> Option<Self> {
+        let n = values.len();
+        if n == 0 {
+            return None;
+        }
+        let mean = values.iter().sum::<f64>() / n as f64;
+        let std = (n > 1).then(|| {
+            let ss: f64 = values.iter().map(|v| (v - mean) * (v - mean)).sum();
+            (ss / (n - 1) as f64).sqrt()
+        });
+        let standard_error = std.map(|s| s / (n as f64).sqrt());
+        let ci95 = standard_error.map(|e| {
+            let half = student_t_975(n - 1) * e;
+            [mean - half, mean + half]
+        });
+        Some(Self {
+            n,
+            mean,
+            std,
+            standard_error,
+            ci95,
+        })
+    }
+}
+
+/// The 97.5 % quantile of Student's t with `df` ≥ 1 degrees of freedom (tabulated to 30, then
+/// 1.96 + 2.37 / df, within 0.002 of the exact value).
+pub fn student_t_975(df: usize) -> f64 {
+    const TABLE: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
+    ];
+    match df {
+        0 => f64::INFINITY,
+        1..=30 => TABLE[df - 1],
+        _ => 1.96 + 2.37 / df as f64,
+    }
+}
+
+/// A grid point over its replicates.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PointSummary {
+    /// The point's grid values, without [`REPLICATE_FIELD`].
+    pub parameters: Value,
+    /// Its jobs, replicate by replicate.
+    pub jobs: Vec<i64>,
+    /// How many of them have a result.
+    pub finished: usize,
+    /// Each [`SUMMARISED`] value over those results.
+    pub values: BTreeMap<String, Spread>,
+}
+
+/// Groups a sweep's jobs (`(job id, grid values, result)`, in job order) by their grid values
+/// less [`REPLICATE_FIELD`], in the order the points first appear, and summarises each
+/// [`SUMMARISED`] value over the results they have.
+pub fn summarise(rows: &[(i64, &Value, Option<&Value>)]) -> Vec<PointSummary> {
+    let mut order: Vec<String> = Vec::new();
+    let mut groups: BTreeMap<String, (Value, Vec<i64>, Vec<&Value>)> = BTreeMap::new();
+    for &(job, parameters, result) in rows {
+        let mut point = parameters.clone();
+        if let Some(map) = point.as_object_mut() {
+            map.remove(REPLICATE_FIELD);
+        }
+        let key = point.to_string();
+        let entry = groups.entry(key.clone()).or_insert_with(|| {
+            order.push(key);
+            (point, Vec::new(), Vec::new())
+        });
+        entry.1.push(job);
+        entry.2.extend(result);
+    }
+    order
+        .iter()
+        .map(|key| {
+            let (parameters, jobs, results) = &groups[key];
+            let values = SUMMARISED
+                .iter()
+                .filter_map(|(name, pointer)| {
+                    let values: Vec<f64> = results
+                        .iter()
+                        .filter_map(|r| r.pointer(pointer).and_then(Value::as_f64))
+                        .collect();
+                    Spread::of(&values).map(|s| (name.to_string(), s))
+                })
+                .collect();
+            PointSummary {
+                parameters: parameters.clone(),
+                jobs: jobs.clone(),
+                finished: results.len(),
+                values,
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -108,5 +268,64 @@ mod tests {
                 .message
                 .contains("cap of 5")
         );
+    }
+
+    #[test]
+    fn replicates_extend_the_grid_and_are_refused_beside_a_replicate_grid() {
+        let base = json!({"wave": {"case": 8}, "solver": {"end_time": 1.0}});
+        let grid: BTreeMap<String, Vec<Value>> =
+            serde_json::from_value(json!({"breakwater.toe_depth": [0.0, 0.05]})).unwrap();
+        let three = with_replicates(&grid, 3).unwrap();
+        let points = expand(&base, &three, 100).unwrap();
+        assert_eq!(points.len(), 6);
+        assert_eq!(
+            points[1].parameters,
+            json!({"breakwater.toe_depth": 0.0, "solver.replicate": 1})
+        );
+        assert_eq!(points[2].spec.solver.params.replicate, 2);
+        let hashes: std::collections::HashSet<String> =
+            points.iter().map(|p| p.spec.hash()).collect();
+        assert_eq!(hashes.len(), 6, "every replicate is its own job");
+        // Replicate 0 is the plain spec: same hash as the point without replicates.
+        let plain = expand(&base, &grid, 100).unwrap();
+        assert_eq!(plain[0].spec.hash(), points[0].spec.hash());
+        assert_eq!(with_replicates(&grid, 1).unwrap(), grid);
+        for (n, grid) in [(0, grid.clone()), (101, grid.clone()), (2, three.clone())] {
+            let err = with_replicates(&grid, n).unwrap_err();
+            assert_eq!(err.field.as_deref(), Some("replicates"), "{}", err.message);
+        }
+    }
+
+    #[test]
+    fn a_point_is_summarised_over_its_replicates() {
+        let p = |depth: f64, k: u32| json!({"breakwater.toe_depth": depth, "solver.replicate": k});
+        let r =
+            |b: f64| json!({"overtopping": {"B": b, "Q_over_HL": b / 1000.0}, "waves": {"H": 0.1}});
+        let params = [p(0.0, 0), p(0.0, 1), p(0.0, 2), p(0.05, 0), p(0.05, 1)];
+        let results = [r(10.0), r(12.0), r(14.0), r(3.0)];
+        let rows: Vec<(i64, &Value, Option<&Value>)> = params
+            .iter()
+            .enumerate()
+            .map(|(k, p)| (k as i64 + 1, p, results.get(k)))
+            .collect();
+        let points = summarise(&rows);
+        assert_eq!(points.len(), 2);
+        assert_eq!(points[0].parameters, json!({"breakwater.toe_depth": 0.0}));
+        assert_eq!(
+            (points[0].jobs.clone(), points[0].finished),
+            (vec![1, 2, 3], 3)
+        );
+        let b = &points[0].values["B"];
+        assert_eq!((b.n, b.mean, b.std), (3, 12.0, Some(2.0)));
+        let e = 2.0 / 3f64.sqrt();
+        assert!((b.standard_error.unwrap() - e).abs() < 1e-12);
+        let [lo, hi] = b.ci95.unwrap();
+        assert!((hi - 12.0 - 4.303 * e).abs() < 1e-9 && (12.0 - lo - 4.303 * e).abs() < 1e-9);
+        assert!(!points[0].values.contains_key("Q"), "no result has Q");
+        let one = &points[1].values["B"];
+        assert_eq!((one.n, one.mean, one.std, one.ci95), (1, 3.0, None, None));
+        assert_eq!(points[1].finished, 1);
+        assert!((student_t_975(40) - 2.021).abs() < 0.002);
+        assert!((student_t_975(120) - 1.980).abs() < 0.002);
     }
 }

@@ -28,17 +28,65 @@
 //! | case 8, A = 0.2 m, T = 3 s (U = 145, cnoidal), 16 m flume | 0.02 m | 94.0 mm (77 %) | 47.2 mm | −50 % | 0.19 1/m | 1.518 m/s (+10 %; cnoidal 1.513: +0.3 %) |
 //! | case 8 (U = 154) | 0.01 m | 96.7 mm (80 %) | 50.6 mm | −48 % | 0.18 1/m | 1.493 m/s (+8.2 %; cnoidal 1.525: −2.1 %) |
 //!
-//! (Case 8 at 0.01 m: 498 s on two threads; 2 particles left the flume, where was not yet
-//! recorded in that run, which was made before the domain's top was raised above the walls'
-//! height; the largest Courant number was 0.42.)
+//! Case 8 at 0.01 m (498 s on two threads with `numerics.5` before the spray ceiling; 568 s
+//! since, same figures): 2 particles leave the flume through the paddle's bottom corner, at
+//! t = 5.0 and 5.1 s, found at (−0.26, −0.003) and (−0.23, −0.05) m, behind the paddle's wall
+//! layers and below the floor (not yet traced further); the largest Courant number is 0.42.
 //!
-//! The celerity targets of issue 15 (within 5 % of the theory that applies) are met for case 8 at
-//! 0.02 and 0.01 m (cnoidal) and for the gentle wave at 0.01 m, not for the gentle wave at 0.02 m. The height
-//! targets (at most −20 % at 0.02 m and −10 % at 0.01 m) are far off: what
-//! reaches the structure at 5 m is a fraction of what the paddle makes, and halving l0 more than
-//! doubles it. The gauge noise at 4.5 m (fit residual 4.3 mm at 0.02 m, 1.9 mm at 0.01 m) is of
-//! the order of the gentle wave that is left there.
-
+//! The celerity targets of issue 15 (within 5 % of the theory that applies) are met for case 8
+//! at 0.02 and 0.01 m (cnoidal) and for the gentle wave at 0.01 m, not for the gentle wave at
+//! 0.02 m.
+//!
+//! **The first harmonic is not the height of a steep wave.** Each gauge also reports the mean
+//! crest-to-trough height of the whole periods in its window (`crest_to_trough`, and
+//! `crest_to_trough_change` over the stretch). For the gentle wave, a linear one, the two agree
+//! up to the gauge's noise; for case 8 they do not: its first harmonic falls 50 % from 1 to
+//! 4.5 m at l0 = 0.02 m while the second-harmonic ratio grows from 0.31 to 0.58, and its
+//! crest-to-trough height falls 24 % (107 → 81 mm); at l0 = 0.01 m the first harmonic falls 48 %
+//! and the crest-to-trough height 3.9 % (111.6 → 107.3 mm, steepening to 131.6 mm at 2 m). A
+//! steep shallow wave made by a sinusoidal piston moves its energy into its harmonics; the
+//! height targets of issue 15 are judged on the crest-to-trough height for a cnoidal wave:
+//! case 8 meets the 0.01 m target (≤ 10 %) and misses the 0.02 m one (≤ 20 %) by 4 points.
+//!
+//! **Replicates** (`solver.replicate`, the fluid moved by ≤ 10⁻⁶ l0): the gentle wave at
+//! l0 = 0.02 m is ruled by chaos. Five runs of each scheme (replicates 0–4; mean ± standard
+//! deviation):
+//!
+//! | scheme (l0 = 0.02 m) | decay 1–4.5 m (1/m) | H at 1 m / Biesel | H at 4.5 m | C vs linear | largest Courant |
+//! |---|---|---|---|---|---|
+//! | default (`mixed` source, γ = 0.01) | 0.38 ± 0.14 | 0.62 ± 0.05 | 5.7 ± 2.7 mm | +8.7 ± 5.0 % | 0.44 |
+//! | `pnd` source (γ = 0.2) | 0.34 ± 0.11 | 0.73 ± 0.11 | 6.0 ± 2.3 mm | +6.1 ± 2.8 % | 0.07 |
+//! | Fickian shifting, A = 0.2 | 0.28 ± 0.09 | 0.70 ± 0.14 | 6.8 ± 3.6 mm | +10.9 ± 4.7 % | 0.23 |
+//! | restitution 1 (elastic collision guard) | 0.43 ± 0.15 | 0.67 ± 0.08 | 4.8 ± 1.6 mm | +7.7 ± 7.2 % | 0.31 |
+//!
+//! One run moves the decay anywhere from 0.26 to 0.60 1/m; no scheme differs from the default by
+//! more than its spread, and none comes near the target (0.064 1/m for −20 %). A 15 mm wave is
+//! three quarters of a particle spacing high at this l0: the gauge's noise (fit residual
+//! 3 mm) is of its order. Case 8 is resolved and hardly chaotic (two replicates each):
+//!
+//! | scheme (case 8, l0 = 0.02 m) | decay of the first harmonic (1/m) | crest to trough, 1 → 4.5 m | C vs cnoidal |
+//! |---|---|---|---|
+//! | default | 0.186, 0.214 | −24 %, −24 % | +0.3 %, −0.1 % |
+//! | `pnd` source | 0.180, 0.202 | −11 %, −26 % | +0.3 %, +1.4 % |
+//! | Fickian shifting, A = 0.2 | 0.212, 0.223 | −25 % (one run) | −2.2 %, −1.1 % |
+//! | restitution 1 | 0.196 (one run) | — | −0.5 % |
+//!
+//! The other validations with the options (l0 = 0.02 m still water, 3 s; dam break a/45):
+//! Fickian shifting A = 0.2: bottom pressure +2.49 % (default +2.24 %), gauge std 362 Pa (306),
+//! dam-break deviation 3.76 % with the conventional lag (default 4.94 %), 2.12 % at the fitted
+//! one (1.32 %); it costs about 17 % per step in the dam break (15.2 against 13.0 ms on one
+//! thread), which also takes 11 % more steps. With A = 2 (Skillen et al.'s) the velocity carried
+//! with the shift (u += δr·∇u) feeds on itself and the flume blows up (all fluid lost); without
+//! that velocity term A = 2 gives decay 0.55 1/m in the gentle wave. The `pnd` source is 5.8 %
+//! off hydrostatic in still water (the target is 5 %), so it cannot be the default. The corrected
+//! (CMPS) gradient fails still water: +141 % bottom pressure, dam break 40.6 % — with each
+//! particle's own neighbourhood minimum, (p_i − p̂_i) + (p_j − p̂_j) is nearly constant in a
+//! linear field and the pair sum of a constant cancels on the lattice, so the gradient of a
+//! hydrostatic field is lost; its pair forces do cancel (tested). Without the collision guard
+//! (`collision_distance` 0 or 0.3) the flume blows up. So the default stays `numerics.5`'s:
+//! no option wins on the wave case, and the option that helps the dam break (shifting) is
+//! within the wave case's spread.
+//!
 use serde::{Deserialize, Serialize};
 
 use crate::error::{MpsError, Result};
@@ -100,6 +148,27 @@ pub struct WaveGauge {
     pub x: f64,
     /// The fit over the gauge's window; `None` when the window is shorter than a period.
     pub fit: Option<HarmonicFit>,
+    /// Mean crest-to-trough height (m) over the whole periods in the window (the highest less
+    /// the lowest elevation in each): the height of a nonlinear wave, whose energy the first
+    /// harmonic alone does not hold; `None` without a whole period.
+    #[serde(default)]
+    pub crest_to_trough: Option<f64>,
+}
+
+/// Mean over the whole periods of length `period` from `from` to `to` of max η − min η.
+fn crest_to_trough(times: &[f64], eta: &[f64], period: f64, from: f64, to: f64) -> Option<f64> {
+    let periods = ((to - from) / period + 1e-9).floor() as usize;
+    let heights: Vec<f64> = (0..periods)
+        .filter_map(|k| {
+            let (a, b) = (from + k as f64 * period, from + (k + 1) as f64 * period);
+            let inside = times.iter().zip(eta).filter(|&(&t, _)| t >= a && t < b);
+            let (lo, hi) = inside.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (_, &e)| {
+                (lo.min(e), hi.max(e))
+            });
+            (hi >= lo).then_some(hi - lo)
+        })
+        .collect();
+    (!heights.is_empty()).then(|| heights.iter().sum::<f64>() / heights.len() as f64)
 }
 
 /// What the wave case measured, and the theories beside it.
@@ -140,6 +209,9 @@ pub struct WaveReport {
     pub h_change: Option<f64>,
     /// Decay rate δ (1/m) of the exponential fit of H(x) over the stretch.
     pub decay_per_metre: Option<f64>,
+    /// The change of the crest-to-trough height over the stretch, first to last gauge.
+    #[serde(default)]
+    pub crest_to_trough_change: Option<f64>,
     /// Celerity ω / k from the phase growth over the stretch (m/s).
     pub celerity: Option<f64>,
     /// (celerity − c_linear) / c_linear.
@@ -272,6 +344,7 @@ impl WaveCase {
                 WaveGauge {
                     x,
                     fit: harmonic_fit(&times, eta, t, from, to),
+                    crest_to_trough: crest_to_trough(&times, eta, t, from, to),
                 }
             })
             .collect();
@@ -288,6 +361,15 @@ impl WaveCase {
         let h_last = stretch.last().map(|(x, f)| (f.height, *x));
         let h_change = match (h_first, h_last) {
             (Some((h0, x0)), Some((h1, x1))) if x1 > x0 => Some((h1 - h0) / h0),
+            _ => None,
+        };
+        let crest_to_trough: Vec<f64> = gauges
+            .iter()
+            .filter(|w| w.x >= 1.0 - 1e-9 && w.x <= DECAY_TO + 1e-9)
+            .filter_map(|w| w.crest_to_trough)
+            .collect();
+        let crest_to_trough_change = match (crest_to_trough.first(), crest_to_trough.last()) {
+            (Some(h0), Some(h1)) if crest_to_trough.len() >= 2 => Some((h1 - h0) / h0),
             _ => None,
         };
         let decay_per_metre = (stretch.len() >= 2)
@@ -347,6 +429,7 @@ impl WaveCase {
             h_last,
             h_change,
             decay_per_metre,
+            crest_to_trough_change,
             celerity,
             celerity_vs_linear: celerity.map(|c| (c - c_linear) / c_linear),
             celerity_vs_theory: celerity.map(|c| (c - c_theory) / c_theory),
@@ -369,4 +452,29 @@ fn slope(points: impl Iterator<Item = (f64, f64)> + Clone) -> f64 {
         (a + (x - mx) * (y - my), b + (x - mx) * (x - mx))
     });
     sxy / sxx
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A wave with a narrow crest and a flat trough (first and second harmonics): the
+    /// crest-to-trough height is the surface's whole excursion, which the first harmonic's
+    /// height is not.
+    #[test]
+    fn crest_to_trough_is_the_whole_excursion_of_each_period() {
+        let (period, omega) = (2.0, std::f64::consts::PI);
+        let times: Vec<f64> = (0..=2000).map(|k| k as f64 * 0.005).collect();
+        let eta: Vec<f64> = times
+            .iter()
+            .map(|&t| 0.03 * (omega * t).cos() + 0.015 * (2.0 * omega * t).cos())
+            .collect();
+        let height = crest_to_trough(&times, &eta, period, 1.0, 9.0).unwrap();
+        // η = 0.03 c + 0.03 c² − 0.015 (c = cos ωt): max 0.045 at c = 1, min −0.0225 at c = −1/2,
+        // where the first harmonic alone would give 0.06.
+        assert!((height - 0.0675).abs() < 1e-5, "{height}");
+        let one = crest_to_trough(&times, &eta, period, 1.0, 3.0).unwrap();
+        assert!((one - 0.0675).abs() < 1e-5, "{one}");
+        assert!(crest_to_trough(&times, &eta, period, 1.0, 2.9).is_none());
+    }
 }

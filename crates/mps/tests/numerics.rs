@@ -1,0 +1,128 @@
+//! The selectable schemes of `solver.numerics` (issue 15) and replicates (`solver.replicate`):
+//! the defaults stay `numerics.5`'s and out of the serialised settings, a replicate moves the
+//! fluid by round-off only, and the shifting option passes still water and the dam break.
+
+use overtop_mps::params::REPLICATE_PERTURBATION;
+use overtop_mps::validation::dam_break::DamBreakCase;
+use overtop_mps::validation::still_water::StillWaterCase;
+use overtop_mps::{Numerics, ParticleKind, Shifting, Simulation, SolverParams};
+
+fn shifting() -> Numerics {
+    Numerics {
+        shifting: Shifting::Fickian,
+        shifting_coefficient: 0.2,
+        ..Default::default()
+    }
+}
+
+/// The default scheme and replicate 0 are left out of the serialised settings, so every spec of
+/// `numerics.5` keeps its canonical JSON; any other value is written and read back.
+#[test]
+fn default_numerics_and_replicate_leave_the_settings_as_they_were() {
+    let json = serde_json::to_value(SolverParams::default()).unwrap();
+    let keys = json.as_object().unwrap();
+    assert!(!keys.contains_key("numerics") && !keys.contains_key("replicate"));
+    let chosen = SolverParams {
+        numerics: shifting(),
+        replicate: 3,
+        ..Default::default()
+    };
+    let text = serde_json::to_string(&chosen).unwrap();
+    assert!(text.contains("\"shifting\":\"fickian\"") && text.contains("\"replicate\":3"));
+    assert_eq!(serde_json::from_str::<SolverParams>(&text).unwrap(), chosen);
+    let bad = SolverParams {
+        numerics: Numerics {
+            shifting_coefficient: -1.0,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let err = bad.validate().unwrap_err().to_string();
+    assert!(err.contains("numerics.shifting_coefficient"), "{err}");
+    let unknown = serde_json::from_str::<SolverParams>(r#"{"numerics": {"shift": "fickian"}}"#);
+    assert!(unknown.unwrap_err().to_string().contains("shift"));
+}
+
+/// A replicate moves every fluid particle by at most 10⁻⁶ l0 in x and y, the same way every
+/// time, and no wall particle; replicate 0 is the sampled state.
+#[test]
+fn a_replicate_moves_the_fluid_by_round_off_only() {
+    let case = StillWaterCase::default();
+    let start = |replicate: u32| {
+        let params = SolverParams {
+            replicate,
+            ..Default::default()
+        };
+        let scenario = case.scenario(&params).unwrap();
+        Simulation::new(scenario, params)
+            .unwrap()
+            .particles()
+            .clone()
+    };
+    let (sampled, one, again, two) = (start(0), start(1), start(1), start(2));
+    let bound = REPLICATE_PERTURBATION * 0.02;
+    let mut moved = 0;
+    for i in 0..sampled.len() {
+        let (dx, dy) = (one.x[i] - sampled.x[i], one.y[i] - sampled.y[i]);
+        if sampled.kind[i] == ParticleKind::Fluid {
+            assert!(
+                dx.abs() <= bound && dy.abs() <= bound,
+                "particle {i}: {dx}, {dy}"
+            );
+            moved += usize::from(dx != 0.0 && dy != 0.0);
+            assert!(one.x[i] != two.x[i] || one.y[i] != two.y[i]);
+        } else {
+            assert_eq!((dx, dy), (0.0, 0.0));
+        }
+        assert_eq!((one.x[i], one.y[i]), (again.x[i], again.y[i]));
+    }
+    let fluid = sampled.count(ParticleKind::Fluid);
+    assert!(
+        moved * 100 >= fluid * 99,
+        "{moved} of {fluid} fluid particles moved"
+    );
+}
+
+/// Fickian shifting (A = 0.2) keeps still water hydrostatic and loses nothing. Measured
+/// (l0 = 0.02 m, 3 s): bottom pressure +2.49 % (default +2.24 %), gauge std 362 Pa (306).
+#[test]
+fn shifting_keeps_still_water_still() {
+    let params = SolverParams {
+        numerics: shifting(),
+        ..Default::default()
+    };
+    let r = StillWaterCase::default().run(&params, |_| {}).unwrap();
+    println!(
+        "still water with shifting: bottom p {:+.2} %, std {:.1} Pa, surface {:.3} l0, lost {}",
+        100.0 * r.bottom_pressure_relative_error,
+        r.bottom_pressure_std,
+        r.surface_max_deviation_over_l0,
+        r.particles_lost
+    );
+    assert!(r.bottom_pressure_relative_error.abs() <= 0.05);
+    assert!(r.surface_max_deviation_over_l0 <= 1.0);
+    assert_eq!(r.particles_lost, 0);
+}
+
+/// With Fickian shifting the dam-break front follows Martin & Moyce within 5 % with the
+/// conventional lag of 0.175 (no fitted lag): measured 3.76 % at a/45 (default scheme 4.94 %).
+#[test]
+fn shifting_dam_break_follows_martin_and_moyce_without_a_fitted_lag() {
+    let case = DamBreakCase::default();
+    let params = SolverParams {
+        particle_spacing: case.column_width / 45.0,
+        numerics: shifting(),
+        ..Default::default()
+    };
+    let r = case.run(&params, |_| {}).unwrap();
+    println!(
+        "dam break with shifting: deviation {:.2} % (shift {}), fitted {:.2} % at {:.3}, lost {}",
+        100.0 * r.mean_relative_deviation,
+        r.time_shift,
+        100.0 * r.deviation_at_fitted_shift,
+        r.fitted_time_shift,
+        r.particles_lost
+    );
+    assert!(r.mean_relative_deviation <= 0.05);
+    assert_eq!(r.particles_lost, 0);
+}
