@@ -78,6 +78,24 @@ fn run_refuses_bad_input_naming_the_field() {
         ),
         (vec!["--case", "9"], "wave.case"),
         (vec!["--case", "8", "--threads", "0"], "--threads"),
+        // Negative numbers are values, not flags (issue 21): they reach the checks.
+        (
+            vec!["--case", "8", "--crest-height", "-0.1"],
+            "breakwater.crest_height`: must be a finite number in (0",
+        ),
+        (
+            vec!["--amplitude", "-0.1", "--period", "2"],
+            "wave.amplitude`: must be",
+        ),
+        // NaN is not "not given".
+        (
+            vec!["--amplitude", "nan", "--period", "2"],
+            "--amplitude (`wave.amplitude`) must be a finite number, got NaN",
+        ),
+        (
+            vec!["--case", "8", "--end-time", "inf"],
+            "`solver.end_time`) must be a finite number",
+        ),
     ] {
         let out = overtop().arg("run").args(&args).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);

@@ -63,7 +63,7 @@ struct ServeArgs {
     #[arg(long)]
     threads_per_slot: Option<usize>,
     /// Lease length in seconds (server.lease_seconds).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     lease_seconds: Option<f64>,
     /// Configuration file (see config/default.toml).
     #[arg(long)]
@@ -85,10 +85,10 @@ struct ReproduceArgs {
     #[arg(long)]
     database: Option<std::path::PathBuf>,
     /// Particle spacing l0 in m (the study's 0.02; the quick set uses 0.04).
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
     spacing: f64,
     /// Simulated time per run in s.
-    #[arg(long, default_value_t = 8.0)]
+    #[arg(long, default_value_t = 8.0, allow_negative_numbers = true)]
     end_time: f64,
     /// The reduced set for CI: 13 runs at l0 = 0.04 m.
     #[arg(long)]
@@ -116,14 +116,14 @@ struct WorkerArgs {
     #[arg(long, default_value_t = 1)]
     threads_per_slot: usize,
     /// Exit after this many seconds without a job.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     max_idle: Option<f64>,
     /// Long-poll of one claim in seconds.
-    #[arg(long, default_value_t = 20.0)]
+    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
     wait: f64,
     /// On SIGTERM/SIGINT, let running jobs finish for up to this many seconds before handing
     /// them back (default 0: hand them back at once).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     drain: f64,
 }
 
@@ -199,7 +199,7 @@ impl From<Precond> for Preconditioner {
 #[derive(Debug, Args)]
 struct SolverArgs {
     /// Particle spacing l0 (m); default depends on the case.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     spacing: Option<f64>,
     /// PPE source term.
     #[arg(long, value_enum)]
@@ -272,19 +272,19 @@ impl SolverArgs {
 #[derive(Debug, Args)]
 struct WaveArgs {
     /// Paddle amplitude A (m).
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
     amplitude: f64,
     /// Wave period T (s).
-    #[arg(long, default_value_t = 1.5)]
+    #[arg(long, default_value_t = 1.5, allow_negative_numbers = true)]
     period: f64,
     /// Still-water depth h (m).
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = 0.2, allow_negative_numbers = true)]
     depth: f64,
     /// Flume length from the paddle to the end wall (m).
-    #[arg(long, default_value_t = 12.0)]
+    #[arg(long, default_value_t = 12.0, allow_negative_numbers = true)]
     flume_length: f64,
     /// Simulated time (s); default: until the 4.5 m gauge has seen two full periods.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     end_time: Option<f64>,
     #[command(flatten)]
     solver: SolverArgs,
@@ -293,13 +293,13 @@ struct WaveArgs {
 #[derive(Debug, Args)]
 struct StillWaterArgs {
     /// Water depth h (m).
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = 0.2, allow_negative_numbers = true)]
     depth: f64,
     /// Tank width (m).
-    #[arg(long, default_value_t = 0.8)]
+    #[arg(long, default_value_t = 0.8, allow_negative_numbers = true)]
     width: f64,
     /// Simulated time (s).
-    #[arg(long, default_value_t = 3.0)]
+    #[arg(long, default_value_t = 3.0, allow_negative_numbers = true)]
     end_time: f64,
     #[command(flatten)]
     solver: SolverArgs,
@@ -308,20 +308,20 @@ struct StillWaterArgs {
 #[derive(Debug, Args)]
 struct DamBreakArgs {
     /// Column width a (m).
-    #[arg(long, default_value_t = 0.146)]
+    #[arg(long, default_value_t = 0.146, allow_negative_numbers = true)]
     column_width: f64,
     /// Column height (m); default 2a.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     column_height: Option<f64>,
     /// Tank width (m); default 4a.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     width: Option<f64>,
     /// Simulated time (s). The comparison over 1 ≤ T ≤ 3 needs the front up to T = 2.98 less the
     /// shift of 0.175: 0.242 s at a = 0.146 m (it scales with √a).
-    #[arg(long, default_value_t = 0.3)]
+    #[arg(long, default_value_t = 0.3, allow_negative_numbers = true)]
     end_time: f64,
     /// Particle spacing as a fraction of a: l0 = a / divisions (ignored when --spacing is given).
-    #[arg(long, default_value_t = 45.0)]
+    #[arg(long, default_value_t = 45.0, allow_negative_numbers = true)]
     divisions: f64,
     #[command(flatten)]
     solver: SolverArgs,
@@ -336,10 +336,10 @@ struct BenchArgs {
     #[arg(long)]
     threads: Option<usize>,
     /// Simulated time of the dam break (s).
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = 0.2, allow_negative_numbers = true)]
     end_time: f64,
     /// Simulated time of the flume (s); 8 is the study's whole experiment.
-    #[arg(long, default_value_t = 8.0)]
+    #[arg(long, default_value_t = 8.0, allow_negative_numbers = true)]
     flume_end_time: f64,
     /// PPE linear solver.
     #[arg(long, value_enum)]

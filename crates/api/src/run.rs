@@ -19,28 +19,28 @@ pub struct SpecArgs {
     #[arg(long)]
     case: Option<u8>,
     /// Paddle amplitude A in m (wave.amplitude), with --period instead of --case.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     amplitude: Option<f64>,
     /// Wave period T in s (wave.period).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     period: Option<f64>,
     /// Breakwater kind: reflective, transmissive or none (breakwater.kind).
     #[arg(long)]
     breakwater: Option<String>,
     /// Slope length l in m (breakwater.slope_length).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     slope_length: Option<f64>,
     /// Toe depth h' below still water in m (breakwater.toe_depth).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     toe_depth: Option<f64>,
     /// Crest height hc above still water in m (breakwater.crest_height).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     crest_height: Option<f64>,
     /// Particle spacing l0 in m (solver.particle_spacing).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     spacing: Option<f64>,
     /// Simulated time in s (solver.end_time).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     end_time: Option<f64>,
 }
 
@@ -59,25 +59,47 @@ impl SpecArgs {
         if !value.is_object() {
             bail!("the spec must be a JSON object");
         }
+        // JSON has no NaN or infinity (serde_json writes null, which would read as "not given"):
+        // such a flag is refused here, naming it.
+        let number = |flag: &str, path: &str, v: Option<f64>| -> Result<Option<Value>> {
+            match v {
+                Some(v) if !v.is_finite() => {
+                    bail!("--{flag} (`{path}`) must be a finite number, got {v}")
+                }
+                v => Ok(v.map(|v| json!(v))),
+            }
+        };
         let flags: [(&str, Option<Value>); 9] = [
             ("wave.case", self.case.map(|v| json!(v))),
-            ("wave.amplitude", self.amplitude.map(|v| json!(v))),
-            ("wave.period", self.period.map(|v| json!(v))),
+            (
+                "wave.amplitude",
+                number("amplitude", "wave.amplitude", self.amplitude)?,
+            ),
+            ("wave.period", number("period", "wave.period", self.period)?),
             (
                 "breakwater.kind",
                 self.breakwater.clone().map(Value::String),
             ),
             (
                 "breakwater.slope_length",
-                self.slope_length.map(|v| json!(v)),
+                number("slope-length", "breakwater.slope_length", self.slope_length)?,
             ),
-            ("breakwater.toe_depth", self.toe_depth.map(|v| json!(v))),
+            (
+                "breakwater.toe_depth",
+                number("toe-depth", "breakwater.toe_depth", self.toe_depth)?,
+            ),
             (
                 "breakwater.crest_height",
-                self.crest_height.map(|v| json!(v)),
+                number("crest-height", "breakwater.crest_height", self.crest_height)?,
             ),
-            ("solver.particle_spacing", self.spacing.map(|v| json!(v))),
-            ("solver.end_time", self.end_time.map(|v| json!(v))),
+            (
+                "solver.particle_spacing",
+                number("spacing", "solver.particle_spacing", self.spacing)?,
+            ),
+            (
+                "solver.end_time",
+                number("end-time", "solver.end_time", self.end_time)?,
+            ),
         ];
         for (path, v) in flags {
             if let Some(v) = v {
@@ -109,10 +131,10 @@ pub struct RunArgs {
     #[command(flatten)]
     spec: SpecArgs,
     /// Interval of ParaView frames in s (outputs.frame_interval); 0 for none.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     frame_interval: Option<f64>,
     /// Simulated time of a PNG snapshot in s (outputs.snapshot_times); repeatable.
-    #[arg(long = "snapshot")]
+    #[arg(long = "snapshot", allow_negative_numbers = true)]
     snapshots: Vec<f64>,
     /// Output folder. Default: runs/<first 12 characters of the spec hash>.
     #[arg(long, short)]
