@@ -345,6 +345,13 @@ pub struct Store {
 
 static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");
 
+/// `path` with `suffix` appended to its file name.
+fn sibling(path: &std::path::Path, suffix: &str) -> std::path::PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(suffix);
+    path.with_file_name(name)
+}
+
 impl Store {
     /// Opens (creating if needed) the database file at `path`, in WAL mode with a busy timeout, and
     /// applies the migrations.
@@ -359,11 +366,30 @@ impl Store {
             .synchronous(SqliteSynchronous::Normal)
             .busy_timeout(Duration::from_secs(10))
             .foreign_keys(true);
+        // Servers started at once on a new file race to create its schema: both would run
+        // migration 1, and the loser would fail ("table … already exists", "duplicate column").
+        // Opening and migrating are serialised across processes by an advisory lock on a file
+        // beside the database (not on the database itself: closing a descriptor of it would drop
+        // SQLite's own locks); the next opener then finds the migrations applied.
+        let lock_path = sibling(path, ".open-lock");
+        let lock = tokio::task::spawn_blocking(move || -> std::io::Result<std::fs::File> {
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .truncate(false)
+                .write(true)
+                .open(&lock_path)?;
+            file.lock()?;
+            Ok(file)
+        })
+        .await
+        .map_err(|e| StoreError::Db(sqlx::Error::Io(std::io::Error::other(e))))?
+        .map_err(|e| StoreError::Db(sqlx::Error::Io(e)))?;
         let pool = SqlitePoolOptions::new()
             .max_connections(8)
             .connect_with(options)
             .await?;
         MIGRATOR.run(&pool).await?;
+        drop(lock);
         Ok(Self {
             pool,
             writer: Default::default(),

@@ -288,3 +288,38 @@ async fn concurrent_claims_never_share_a_job() {
     assert_eq!(seen.iter().collect::<HashSet<_>>().len(), 200);
     assert_eq!(s.result_count().await.unwrap(), 200);
 }
+
+/// Servers started at once on a new database (issue 18): each opens it and migrates, none fails
+/// with "table … already exists" or "database is locked", and the schema is there once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn stores_opened_at_once_on_a_new_database_all_migrate() {
+    for round in 0..8 {
+        let dir = std::env::temp_dir().join(format!(
+            "overtop-store-{}-concurrent-{round}",
+            std::process::id()
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+        let path = dir.join("queue.db");
+        let opens: Vec<_> = (0..4)
+            .map(|_| {
+                let path = path.clone();
+                tokio::spawn(async move { Store::open(&path).await })
+            })
+            .collect();
+        let mut stores = Vec::new();
+        for open in opens {
+            stores.push(
+                open.await
+                    .unwrap()
+                    .unwrap_or_else(|e| panic!("round {round}: {e}")),
+            );
+        }
+        let mut ids = HashSet::new();
+        for (k, s) in stores.iter().enumerate() {
+            ids.insert(id_of(
+                s.submit(job(0.1 + 0.01 * k as f64), true).await.unwrap(),
+            ));
+        }
+        assert_eq!(ids.len(), 4, "round {round}");
+    }
+}
