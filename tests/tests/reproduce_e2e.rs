@@ -80,3 +80,61 @@ fn reproduction_without_workers_is_refused_instead_of_waiting_forever() {
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(stderr.contains("--slots must be at least 1"), "{stderr}");
 }
+
+/// `--replicates 2`: every point runs twice (the CSV has a replicate column and two rows per
+/// point), the finding that the figure decides gets a verdict from both sets, and the report says
+/// how the verdicts were drawn.
+#[test]
+fn reproduction_with_replicates_decides_each_finding_on_every_set() {
+    let out = scratch("reproduce_replicates");
+    let result = overtop()
+        .args([
+            "reproduce",
+            "--quick",
+            "--figures",
+            "fig3",
+            "--replicates",
+            "2",
+            "--slots",
+            "2",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .expect("overtop runs");
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+    let csv = std::fs::read_to_string(out.join("fig3.csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert!(lines[0].starts_with("replicate,case,"), "{csv}");
+    let replicates: Vec<&str> = lines[1..]
+        .iter()
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(replicates.len(), 4, "{csv}");
+    assert_eq!(replicates.iter().filter(|r| **r == "0").count(), 2);
+    assert_eq!(replicates.iter().filter(|r| **r == "1").count(), 2);
+    let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
+    assert!(report.contains("Every point ran 2 times"), "{report}");
+    let first = report
+        .lines()
+        .find(|l| l.starts_with("| 1 |"))
+        .expect("finding 1");
+    assert!(
+        first.contains("**holds**")
+            || first.contains("**does not hold**")
+            || first.contains("**undecided (holds in 1 of 2 replicate sets)**"),
+        "{first}"
+    );
+    assert!(first.contains("replicate 0:"), "{first}");
+    let bad = overtop()
+        .args(["reproduce", "--replicates", "0", "--out"])
+        .arg(out.join("bad"))
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--replicates must be in [1, 100]"));
+}

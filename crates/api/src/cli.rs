@@ -96,6 +96,10 @@ struct ReproduceArgs {
     /// Local worker slots of the embedded server (default: one per core).
     #[arg(long)]
     slots: Option<usize>,
+    /// Runs of every point (solver.replicate = 0 … N − 1, the fluid moved by ≤ 10⁻⁶ l0): each
+    /// finding is decided on every replicate set, and "undecided" where they disagree.
+    #[arg(long, default_value_t = 1)]
+    replicates: u32,
     /// Only these figures, comma separated (fig3, fig5, fig7, fig9, fig10, fig12).
     #[arg(long, value_delimiter = ',')]
     figures: Vec<String>,
@@ -494,6 +498,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         end_time: args.end_time,
         quick: args.quick,
         slots: args.slots,
+        replicates: args.replicates,
         only: args.figures,
         progress: true,
     };

@@ -33,6 +33,9 @@ pub struct ReproduceOptions {
     pub only: Vec<String>,
     /// Local worker slots of the embedded server (default: one per core).
     pub slots: Option<usize>,
+    /// Runs of every point (`"replicates"` of the sweeps): 1, or N to decide each finding on
+    /// every replicate set.
+    pub replicates: u32,
     /// Print progress on stderr.
     pub progress: bool,
 }
@@ -128,6 +131,8 @@ fn figures(quick: bool) -> Vec<Figure> {
 /// One run's numbers.
 #[derive(Debug, Clone)]
 struct Point {
+    /// `solver.replicate` of the run (0 without replicates).
+    replicate: u32,
     case: u8,
     toe_depth: f64,
     state: String,
@@ -202,6 +207,12 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
     } else {
         o
     };
+    let most = overtop_runner::sweep::MAX_REPLICATES;
+    anyhow::ensure!(
+        (1..=most).contains(&o.replicates),
+        "--replicates must be in [1, {most}], got {}",
+        o.replicates
+    );
     std::fs::create_dir_all(&o.out).with_context(|| format!("creating {}", o.out.display()))?;
     let started = Instant::now();
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
@@ -261,7 +272,8 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
     let per_set: u64 = figs
         .iter()
         .map(|f| (f.cases.len() * f.toe_depths.len()) as u64)
-        .sum();
+        .sum::<u64>()
+        * u64::from(o.replicates);
     let total = per_set * if reference.is_some() { 2 } else { 1 };
     let all_sweeps: Vec<i64> = sweeps.iter().chain(&reference_sweeps).copied().collect();
     if o.progress {
@@ -314,10 +326,12 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
     let reference_data = fetch_points(&client, &figs, &reference_sweeps).await?;
     let wall = started.elapsed().as_secs_f64();
     write_outputs(&o, &data)?;
-    snapshots(&o, &data).await?;
+    // The snapshots and the convergence table are of the plain runs (replicate 0).
+    let plain = replicate(&data, 0);
+    snapshots(&o, &plain).await?;
     let mut report = report(&o, &data, wall, hits, total, &base_url);
     if !reference_data.is_empty() {
-        report.push_str(&convergence(&o, &data, &reference_data)?);
+        report.push_str(&convergence(&o, &plain, &replicate(&reference_data, 0))?);
     }
     std::fs::write(o.out.join("REPORT.md"), &report)?;
     let _ = stop_tx.send(true);
@@ -325,6 +339,53 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
         let _ = tokio::time::timeout(Duration::from_secs(15), h).await;
     }
     Ok(report)
+}
+
+/// The points of replicate `k` of every figure.
+fn replicate(data: &[(Figure, Vec<Point>)], k: u32) -> Vec<(Figure, Vec<Point>)> {
+    data.iter()
+        .map(|(f, points)| {
+            let mine = points
+                .iter()
+                .filter(|p| p.replicate == k)
+                .cloned()
+                .collect();
+            (f.clone(), mine)
+        })
+        .collect()
+}
+
+/// Each finding decided on every replicate set: `holds` when it holds in all, `does not hold`
+/// when in none, `undecided` otherwise (with how many), and the first set's evidence.
+fn decided(data: &[(Figure, Vec<Point>)], replicates: u32) -> Vec<(Finding, String)> {
+    let sets: Vec<Vec<Finding>> = (0..replicates.max(1))
+        .map(|k| findings(&replicate(data, k)))
+        .collect();
+    let mut first = sets[0].iter();
+    (0..sets[0].len())
+        .map(|i| {
+            let votes: Vec<Option<bool>> = sets.iter().map(|s| s[i].holds).collect();
+            let yes = votes.iter().filter(|v| **v == Some(true)).count();
+            let no = votes.iter().filter(|v| **v == Some(false)).count();
+            let verdict = match (yes, no) {
+                _ if votes.iter().any(Option::is_none) => "not decided".to_string(),
+                (_, 0) => "holds".to_string(),
+                (0, _) => "does not hold".to_string(),
+                (y, _) => format!("undecided (holds in {y} of {} replicate sets)", votes.len()),
+            };
+            let f = first.next().expect("as many findings in every set");
+            let finding = Finding {
+                text: f.text,
+                holds: f.holds,
+                evidence: if votes.len() > 1 {
+                    format!("replicate 0: {}", f.evidence)
+                } else {
+                    f.evidence.clone()
+                },
+            };
+            (finding, verdict)
+        })
+        .collect()
 }
 
 /// Submits one sweep per figure (cache on); returns the sweep ids and the cache hits.
@@ -335,8 +396,16 @@ async fn submit_sweeps(
 ) -> Result<(Vec<i64>, u64)> {
     let (mut ids, mut hits) = (Vec::new(), 0);
     for f in figs {
-        let body = json!({"name": format!("{} l0={} T={}", f.id, o.spacing, o.end_time),
-            "base": base_spec(f, o), "grid": grid(f), "cache": true});
+        let name = if o.replicates > 1 {
+            format!(
+                "{} l0={} T={} x{}",
+                f.id, o.spacing, o.end_time, o.replicates
+            )
+        } else {
+            format!("{} l0={} T={}", f.id, o.spacing, o.end_time)
+        };
+        let body = json!({"name": name, "base": base_spec(f, o), "grid": grid(f), "cache": true,
+            "replicates": o.replicates});
         let v = request(client, "POST", "/api/v1/sweeps", Some(&body)).await?;
         hits += v["cache_hits"].as_u64().unwrap_or(0);
         ids.push(v["sweep"]["id"].as_i64().context("sweep id")?);
@@ -373,6 +442,9 @@ fn point(f: &Figure, r: &Value) -> Point {
     let tan_theta = (f.crest_height + toe) / f.slope_length;
     let eurotop = eurotop_q(h, t, f.crest_height, tan_theta, 9.81) * t / (h * l);
     Point {
+        replicate: r["parameters"]["solver.replicate"]
+            .as_u64()
+            .map_or(0, |k| k as u32),
         case,
         toe_depth: toe,
         state: r["state"].as_str().unwrap_or("?").to_string(),
@@ -406,10 +478,15 @@ fn x_of(f: &Figure, p: &Point) -> f64 {
 
 fn write_outputs(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)]) -> Result<()> {
     for (f, points) in data {
-        let mut csv = String::from(
+        let replicated = o.replicates > 1;
+        let mut csv = String::from(if replicated { "replicate," } else { "" });
+        csv.push_str(
             "case,toe_depth_m,tan_theta,H_over_L,H_m,L_m,C_m_s,B,d,Q_m2_per_wave,Q_over_HL,quantum_Q_over_HL,EurOtop_Q_over_HL,wall_seconds,state\n",
         );
         for p in points {
+            if replicated {
+                let _ = write!(csv, "{},", p.replicate);
+            }
             let _ = writeln!(
                 csv,
                 "{},{},{:.4},{:.5},{:.5},{:.4},{:.4},{},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.2},{}",
@@ -788,16 +865,19 @@ fn report(
             "an embedded server with local workers".into()
         }
     );
+    if o.replicates > 1 {
+        let _ = writeln!(
+            s,
+            "Every point ran {} times (`solver.replicate` 0 … {}: the fluid's initial positions moved by at most 10⁻⁶ l0, what round-off does). Each finding is decided on every replicate set alone; it **holds** or **does not hold** only when all sets agree, and is **undecided** otherwise.\n",
+            o.replicates,
+            o.replicates - 1
+        );
+    }
     let _ = writeln!(
         s,
         "## The six findings\n\n| # | finding | verdict | numbers |\n|---|---|---|---|"
     );
-    for (k, f) in findings(data).iter().enumerate() {
-        let verdict = match f.holds {
-            Some(true) => "holds",
-            Some(false) => "does not hold",
-            None => "not decided",
-        };
+    for (k, (f, verdict)) in decided(data, o.replicates).iter().enumerate() {
         let _ = writeln!(
             s,
             "| {} | {} | **{}** | {} |",
@@ -814,14 +894,22 @@ fn report(
             "### {}\n\n![{}]({}.svg) — data: `{}.csv`\n",
             f.title, f.id, f.id, f.id
         );
+        let replicated = o.replicates > 1;
         let _ = writeln!(
             s,
-            "| case | h' (m) | tanθ | H/L | H (m) | L (m) | B | d | Q/HL | one particle | EurOtop Q/HL |\n|---|---|---|---|---|---|---|---|---|---|---|"
+            "|{} case | h' (m) | tanθ | H/L | H (m) | L (m) | B | d | Q/HL | one particle | EurOtop Q/HL |\n|{}---|---|---|---|---|---|---|---|---|---|---|",
+            if replicated { " replicate |" } else { "" },
+            if replicated { "---|" } else { "" }
         );
         for p in points {
             let _ = writeln!(
                 s,
-                "| {} | {} | {:.3} | {:.4} | {:.4}{} | {:.3}{} | {} | {} | {:.4} | {:.4} | {:.4} |",
+                "|{} {} | {} | {:.3} | {:.4} | {:.4}{} | {:.3}{} | {} | {} | {:.4} | {:.4} | {:.4} |",
+                if replicated {
+                    format!(" {} |", p.replicate)
+                } else {
+                    String::new()
+                },
                 p.case,
                 p.toe_depth,
                 p.tan_theta,
@@ -859,9 +947,14 @@ fn report(
     );
     let _ = writeln!(
         s,
-        "\nRegenerate: `overtop reproduce --out {}{}`.",
+        "\nRegenerate: `overtop reproduce --out {}{}{}`.",
         o.out.display(),
-        if o.quick { " --quick" } else { "" }
+        if o.quick { " --quick" } else { "" },
+        if o.replicates > 1 {
+            format!(" --replicates {}", o.replicates)
+        } else {
+            String::new()
+        }
     );
     s
 }
