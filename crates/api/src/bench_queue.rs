@@ -57,7 +57,15 @@ async fn fresh_store(tag: &str, jobs: usize) -> Result<Store> {
 
 /// Runs the benchmark.
 pub async fn run(jobs: usize) -> Result<Vec<QueueBench>> {
-    let result = json!({"overtopping": {"B": 1, "d": 1}, "run": {"wall_seconds": 0.0}});
+    // A real result (the API stores only flume results of its solver version): a 2 ms run.
+    let spec = overtop_runner::RunSpec::from_value(
+        json!({"wave": {"case": 8}, "solver": {"end_time": 0.002}}),
+    )?;
+    let result = serde_json::to_value(
+        overtop_runner::execute(&spec, 1, None, &mut |_| true)
+            .map_err(|e| anyhow::anyhow!("the sample run failed: {e}"))?
+            .result,
+    )?;
     let series: Vec<(String, Vec<u8>)> = vec![("series.csv".into(), vec![b'0'; 64 * 1024])];
     let mut out = Vec::new();
     for (path, workers) in [

@@ -1101,6 +1101,30 @@ async fn heartbeat(
     )
 }
 
+/// A result is stored (and served from the cache) only when it is a flume result of this
+/// server's solver version: every field of its type present and of its type (JSON has no NaN
+/// or infinity, so every required number is finite), and `run.solver_version` the version that
+/// the job's hash was made with (issue 18).
+fn check_result(result: &Value) -> Result<(), ApiError> {
+    let invalid = |field: &str, message: String| {
+        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_result", message)
+            .field(Some(field.into()))
+    };
+    let parsed: overtop_mps::flume::FlumeResult = serde_json::from_value(result.clone())
+        .map_err(|e| invalid("result", format!("the result is not a flume result: {e}")))?;
+    let version = &parsed.run.solver_version;
+    if version != overtop_mps::SOLVER_VERSION {
+        return Err(invalid(
+            "result.run.solver_version",
+            format!(
+                "the result was computed by `{version}`; this server's jobs need `{}`",
+                overtop_mps::SOLVER_VERSION
+            ),
+        ));
+    }
+    Ok(())
+}
+
 async fn complete(
     State(s): State<AppState>,
     headers: HeaderMap,
@@ -1109,6 +1133,7 @@ async fn complete(
 ) -> ApiResult {
     s.authorize(&headers, Some(Role::Work))?;
     let request: CompleteRequest = typed(json_body(&headers, body)?)?;
+    check_result(&request.result)?;
     let mut artifacts = Vec::with_capacity(request.artifacts.len());
     for (name, content) in &request.artifacts {
         let valid_name =

@@ -32,6 +32,18 @@ async fn state(name: &str, tokens: bool) -> AppState {
     AppState::new(store, config, &[])
 }
 
+/// A real flume result (of a 2 ms run of case 8), with B set to `b`.
+fn result_with_b(b: u64) -> Value {
+    let spec = overtop_runner::RunSpec::from_value(
+        json!({"wave": {"case": 8}, "solver": {"end_time": 0.002}}),
+    )
+    .unwrap();
+    let outcome = overtop_runner::execute(&spec, 1, None, &mut |_| true).unwrap();
+    let mut v = serde_json::to_value(&outcome.result).unwrap();
+    v["overtopping"]["B"] = json!(b);
+    v
+}
+
 async fn call(
     s: &AppState,
     method: &str,
@@ -121,8 +133,33 @@ async fn job_lifecycle_through_every_route() {
     let (_, v, _) = call(&s, "GET", &format!("/api/v1/jobs/{id}"), None, None, None).await;
     assert_eq!(v["job"]["state"], "running");
     assert_eq!(v["job"]["progress"]["fraction"], 0.4);
-    let done =
-        json!({"result": {"overtopping": {"B": 4}}, "artifacts": {"series.csv": "dCxCCjAsMAo="}});
+    // Anything but a flume result of this solver version is refused, and the job stays running.
+    let mut other_version = result_with_b(4);
+    other_version["run"]["solver_version"] = json!("overtop-mps 0.0.1+numerics.1");
+    for (bad, field) in [
+        (json!({"result": "hello"}), "result"),
+        (json!({"result": {}}), "result"),
+        (json!({"result": {"overtopping": {"B": 4}}}), "result"),
+        (
+            json!({"result": other_version}),
+            "result.run.solver_version",
+        ),
+    ] {
+        let (st, v, _) = call(
+            &s,
+            "PUT",
+            &format!("/api/v1/leases/{token}/result"),
+            None,
+            Some(Body::from(bad.to_string())),
+            Some("application/json"),
+        )
+        .await;
+        assert_eq!(st, StatusCode::UNPROCESSABLE_ENTITY, "{bad}: {v}");
+        assert_eq!(v["error"]["field"], field, "{v}");
+        let (_, v, _) = call(&s, "GET", &format!("/api/v1/jobs/{id}"), None, None, None).await;
+        assert_eq!(v["job"]["state"], "running");
+    }
+    let done = json!({"result": result_with_b(4), "artifacts": {"series.csv": "dCxCCjAsMAo="}});
     let (st, v, _) = call(
         &s,
         "PUT",
