@@ -354,11 +354,24 @@ pub fn app(state: AppState) -> Router {
 
 static REQUEST_IDS: AtomicU64 = AtomicU64::new(1);
 
+/// The route as logged: a lease's token is a bearer secret (whoever holds it may heartbeat and
+/// complete the lease), so it is replaced by `{token}` (issue 18).
+fn logged_route(path: &str) -> std::borrow::Cow<'_, str> {
+    const LEASES: &str = "/api/v1/leases/";
+    match path.strip_prefix(LEASES) {
+        Some(rest) if !rest.is_empty() => {
+            let tail = rest.find('/').map_or("", |k| &rest[k..]);
+            format!("{LEASES}{{token}}{tail}").into()
+        }
+        _ => path.into(),
+    }
+}
+
 /// A span per request (id, method, route), the timeout, metrics and the response log line.
 async fn observe(State(state): State<AppState>, request: Request, next: Next) -> Response {
     let id = REQUEST_IDS.fetch_add(1, Ordering::Relaxed);
     let (method, path) = (request.method().clone(), request.uri().path().to_string());
-    let span = tracing::info_span!("request", id, %method, route = %path);
+    let span = tracing::info_span!("request", id, %method, route = %logged_route(&path));
     let long_poll = path == "/api/v1/leases";
     let limit = Duration::from_secs_f64(if long_poll {
         state
@@ -1182,4 +1195,23 @@ async fn fail(
         s.queued.notify_waiters();
     }
     ok(StatusCode::OK, json!({"state": state}))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::logged_route;
+
+    #[test]
+    fn lease_tokens_are_left_out_of_logged_routes() {
+        assert_eq!(
+            logged_route("/api/v1/leases/3f9a0c1e/result"),
+            "/api/v1/leases/{token}/result"
+        );
+        assert_eq!(
+            logged_route("/api/v1/leases/3f9a0c1e"),
+            "/api/v1/leases/{token}"
+        );
+        assert_eq!(logged_route("/api/v1/leases"), "/api/v1/leases");
+        assert_eq!(logged_route("/api/v1/jobs/7"), "/api/v1/jobs/7");
+    }
 }
