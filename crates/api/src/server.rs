@@ -1123,7 +1123,7 @@ fn check_result(result: &Value) -> Result<(), ApiError> {
         ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_result", message)
             .field(Some(field.into()))
     };
-    let parsed: overtop_mps::flume::FlumeResult = serde_json::from_value(result.clone())
+    let parsed = <overtop_mps::flume::FlumeResult as Deserialize>::deserialize(result)
         .map_err(|e| invalid("result", format!("the result is not a flume result: {e}")))?;
     let version = &parsed.run.solver_version;
     if version != overtop_mps::SOLVER_VERSION {

@@ -118,18 +118,9 @@ pub fn gradient_with(
     reference: f64,
     include: impl Fn(usize) -> bool,
 ) -> [f64; 2] {
-    let (mut gx, mut gy) = (0.0, 0.0);
-    for (k, &j) in neighbours.iter().enumerate() {
-        let j = j as usize;
-        if include(j) {
-            let (dx, dy, r2) = at.offset(i, j);
-            let w = weights.at(k, r2);
-            let s = (phi[j] - reference) / r2 * w;
-            gx += s * dx;
-            gy += s * dy;
-        }
-    }
-    [DIM / c.n0 * gx, DIM / c.n0 * gy]
+    pair_gradient(at, i, neighbours, weights, c, include, |j| {
+        phi[j] - reference
+    })
 }
 
 /// The corrected (antisymmetric) gradient of Khayyer & Gotoh (2008):
@@ -147,14 +138,31 @@ pub fn corrected_gradient_with(
     minimum: &[f64],
     include: impl Fn(usize) -> bool,
 ) -> [f64; 2] {
-    let (mut gx, mut gy) = (0.0, 0.0);
     let own = phi[i] - minimum[i];
+    pair_gradient(at, i, neighbours, weights, c, include, |j| {
+        own + phi[j] - minimum[j]
+    })
+}
+
+/// (d/n0) Σ f(j) r_ij / r² w over the included neighbours: the sum of both gradients, `f(j)`
+/// the pair's difference.
+#[inline(always)]
+fn pair_gradient(
+    at: Positions<'_>,
+    i: usize,
+    neighbours: &[u32],
+    weights: Weights<'_>,
+    c: &LatticeConstants,
+    include: impl Fn(usize) -> bool,
+    difference: impl Fn(usize) -> f64,
+) -> [f64; 2] {
+    let (mut gx, mut gy) = (0.0, 0.0);
     for (k, &j) in neighbours.iter().enumerate() {
         let j = j as usize;
         if include(j) {
             let (dx, dy, r2) = at.offset(i, j);
             let w = weights.at(k, r2);
-            let s = (own + phi[j] - minimum[j]) / r2 * w;
+            let s = difference(j) / r2 * w;
             gx += s * dx;
             gy += s * dy;
         }

@@ -70,9 +70,10 @@ pub enum Shifting {
     None,
     /// Fickian shifting (Lind, Xu, Stansby & Rogers 2012) with the diffusion coefficient of
     /// Skillen et al. (2013): δr_i = −D_i ∇n_i / n0, D_i = A l0 |u_i| Δt, ∇n_i the gradient of the
-    /// number density (which points at the crowded side); near the free surface (n_i < 0.97·n0
-    /// … the surface flag) only the component along the surface is kept (Lind et al.'s
-    /// free-surface treatment), the normal taken from the neighbours' centroid. |δr| is capped at
+    /// number density (which points at the crowded side); on the free surface and next to it (a
+    /// particle with the surface flag or a fluid neighbour that has it) only the component along
+    /// the surface is kept (Lind et al.'s free-surface treatment), the normal taken from the
+    /// neighbours' centroid. |δr| is capped at
     /// 0.1 l0, and the velocity is carried to the new position to first order (u += δr·∇u).
     Fickian,
 }

@@ -6,7 +6,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::error::{MpsError, Result};
-use crate::kernel::LatticeConstants;
+use crate::kernel::{LatticeConstants, weight};
 use crate::linear::{self, CgWorkspace, SparseSystem};
 use crate::neighbours::NeighbourList;
 use crate::operators::{
@@ -985,27 +985,9 @@ impl Simulation {
                 *ux = -factor * gx;
                 *uy = -factor * gy;
             });
-        let p = &mut self.particles;
-        let (xs, ys, vxs, vys) = (&mut p.x, &mut p.y, &mut p.vx, &mut p.vy);
-        let kind = &p.kind;
-        // The largest |u|² of the fluid, in the same pass (a maximum is exact in any order).
-        let fastest = xs
-            .par_iter_mut()
-            .zip(ys.par_iter_mut())
-            .zip(vxs.par_iter_mut().zip(vys.par_iter_mut()))
-            .enumerate()
-            .with_min_len(MIN_TASK)
-            .map(|(i, ((x, y), (vx, vy)))| {
-                if kind[i] != ParticleKind::Fluid {
-                    return 0.0;
-                }
-                *vx += new_vx[i];
-                *vy += new_vy[i];
-                *x += dt * new_vx[i];
-                *y += dt * new_vy[i];
-                *vx * *vx + *vy * *vy
-            })
-            .reduce(|| 0.0, f64::max);
+        let fastest = move_fluid(&mut self.particles, |i| {
+            [dt * new_vx[i], dt * new_vy[i], new_vx[i], new_vy[i]]
+        });
         fastest.sqrt() * dt / self.params.particle_spacing
     }
 
@@ -1015,7 +997,6 @@ impl Simulation {
         let l0 = self.params.particle_spacing;
         let coefficient = self.params.numerics.shifting_coefficient * l0 * dt;
         let nd = self.radii.number_density;
-        let grad = self.radii.gradient;
         let (re, re2, cap) = (nd.re, nd.re * nd.re, SHIFT_CAP * l0);
         let p = &self.particles;
         let list = &self.neighbours;
@@ -1053,7 +1034,7 @@ impl Simulation {
                     cy += dy;
                     if p.kind[j] == ParticleKind::Fluid {
                         near_surface |= surface[j];
-                        let w = (re / r - 1.0) / r2;
+                        let w = weight(r, re) / r2;
                         let (dux, duy) = (p.vx[j] - p.vx[i], p.vy[j] - p.vy[i]);
                         ux[0] += dux * dx * w;
                         ux[1] += dux * dy * w;
@@ -1077,7 +1058,8 @@ impl Simulation {
                     sx *= cap / length;
                     sy *= cap / length;
                 }
-                let k = DIM / grad.n0;
+                // ∇u with the number density's radius and constants, whose weights these are.
+                let k = DIM / nd.n0;
                 *out = [
                     sx,
                     sy,
@@ -1085,29 +1067,8 @@ impl Simulation {
                     k * (uy[0] * sx + uy[1] * sy),
                 ];
             });
-        let p = &mut self.particles;
         let shift = &*shift;
-        let (xs, ys, vxs, vys) = (&mut p.x, &mut p.y, &mut p.vx, &mut p.vy);
-        let kind = &p.kind;
-        let fastest = xs
-            .par_iter_mut()
-            .zip(ys.par_iter_mut())
-            .zip(vxs.par_iter_mut().zip(vys.par_iter_mut()))
-            .enumerate()
-            .with_min_len(MIN_TASK)
-            .map(|(i, ((x, y), (vx, vy)))| {
-                if kind[i] != ParticleKind::Fluid {
-                    return 0.0;
-                }
-                let [sx, sy, dvx, dvy] = shift[i];
-                *x += sx;
-                *y += sy;
-                *vx += dvx;
-                *vy += dvy;
-                *vx * *vx + *vy * *vy
-            })
-            .reduce(|| 0.0, f64::max);
-        fastest.sqrt() * dt / l0
+        move_fluid(&mut self.particles, |i| shift[i]).sqrt() * dt / l0
     }
 
     fn check_finite(&self) -> Result<()> {
@@ -1128,6 +1089,31 @@ impl Simulation {
             }),
         }
     }
+}
+
+/// Adds `change(i)` = [Δx, Δy, Δu_x, Δu_y] to every fluid particle (the pressure correction,
+/// the shifting) and returns the largest |u|² of the fluid after it, in the same pass (a maximum
+/// is exact in any order).
+fn move_fluid(p: &mut Particles, change: impl Fn(usize) -> [f64; 4] + Sync) -> f64 {
+    let (xs, ys, vxs, vys) = (&mut p.x, &mut p.y, &mut p.vx, &mut p.vy);
+    let kind = &p.kind;
+    xs.par_iter_mut()
+        .zip(ys.par_iter_mut())
+        .zip(vxs.par_iter_mut().zip(vys.par_iter_mut()))
+        .enumerate()
+        .with_min_len(MIN_TASK)
+        .map(|(i, ((x, y), (vx, vy)))| {
+            if kind[i] != ParticleKind::Fluid {
+                return 0.0;
+            }
+            let [dx, dy, dvx, dvy] = change(i);
+            *vx += dvx;
+            *vy += dvy;
+            *x += dx;
+            *y += dy;
+            *vx * *vx + *vy * *vy
+        })
+        .reduce(|| 0.0, f64::max)
 }
 
 /// Moves every fluid particle by at most [`REPLICATE_PERTURBATION`] l0 in x and y, by offsets
