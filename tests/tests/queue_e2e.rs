@@ -89,6 +89,96 @@ fn a_sweep_runs_on_a_worker_process_and_reports_csv() {
     );
 }
 
+/// A sweep over `measurement.waves` (issue 16, item 2): each job's end time follows from its
+/// waves, its result gives the overtopping of each measured wave with Q's spread, the CSV gives
+/// that spread per run, and series.csv which wave each sample falls in.
+#[test]
+fn a_sweep_measures_overtopping_wave_by_wave() {
+    let dir = scratch("per-wave");
+    let server = Server::start("127.0.0.1:0", &dir.join("q.db"), &["--slots", "2"]);
+    let base = json!({"wave": {"amplitude": 0.08, "period": 1.5},
+        "flume": {"length": 4, "breakwater_x": 2.5},
+        "breakwater": {"kind": "reflective", "crest_height": 0.02, "toe_depth": 0.05, "slope_length": 0.4},
+        "solver": {"particle_spacing": 0.025}});
+    let body = json!({"name": "per wave", "base": base, "grid": {"measurement.waves": [2, 3]}});
+    let (status, v) = post_json(&server.addr, "/api/v1/sweeps", &body);
+    assert_eq!((status, v["jobs"].as_i64()), (201, Some(2)), "{v}");
+    let sweep = v["sweep"]["id"].as_i64().unwrap();
+    wait_for(2 * MINUTE, "the sweep", || {
+        let s = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}"));
+        (s["sweep"]["counts"]["succeeded"] == 2).then_some(())
+    });
+    let results = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}/results"));
+    let rows = results["results"].as_array().unwrap();
+    let (_, csv) = http(
+        &server.addr,
+        "GET",
+        &format!("/api/v1/sweeps/{sweep}/results.csv"),
+        None,
+    )
+    .unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    for (row, line) in rows.iter().zip(&lines[1..]) {
+        let waves = row["parameters"]["measurement.waves"].as_u64().unwrap();
+        let job = get_json(
+            &server.addr,
+            &format!("/api/v1/jobs/{}", row["job_id"].as_i64().unwrap()),
+        );
+        let end = job["job"]["spec"]["solver"]["end_time"].as_f64().unwrap();
+        // The first crest by linear theory at 1.5 s + 2.4 m / 1.31 m/s, then 1 + waves + ½ periods.
+        assert!(
+            (end - (3.33 + (waves as f64 + 1.5) * 1.5)).abs() < 0.05,
+            "{waves} waves: end time {end}"
+        );
+        let o = &row["result"]["overtopping"];
+        let w = &o["per_wave"];
+        assert_eq!(
+            (w["waves"].as_u64(), o["d"].as_u64()),
+            (Some(waves), Some(waves)),
+            "{o}"
+        );
+        assert_eq!(w["B"].as_array().unwrap().len() as u64, waves);
+        assert!(o["single_window"]["B"].as_u64() >= o["B"].as_u64(), "{o}");
+        let cells: Vec<&str> = line.split(',').collect();
+        assert_eq!(cells[col("d")], waves.to_string());
+        assert_eq!(cells[col("Q_over_HL")], o["Q_over_HL"].to_string());
+        assert_eq!(
+            cells[col("Q_over_HL_wave_std")],
+            w["Q_over_HL"]["std"].to_string()
+        );
+        assert_eq!(
+            cells[col("Q_wave_ci95_high")],
+            w["Q"]["ci95"][1].to_string()
+        );
+    }
+    let id = rows[0]["job_id"].as_i64().unwrap();
+    let (_, series) = http(
+        &server.addr,
+        "GET",
+        &format!("/api/v1/jobs/{id}/artifacts/series.csv"),
+        None,
+    )
+    .unwrap();
+    assert!(
+        series
+            .lines()
+            .next()
+            .unwrap()
+            .ends_with(",B,wave,wave_volume_m2"),
+        "{}",
+        &series[..200]
+    );
+    let waves: std::collections::BTreeSet<&str> = series
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').rev().nth(1))
+        .filter(|w| !w.is_empty())
+        .collect();
+    assert_eq!(waves.into_iter().collect::<Vec<_>>(), ["0", "1"]);
+}
+
 /// `"replicates": 3` runs each of two grid points three times (`solver.replicate` 0, 1, 2):
 /// the results give each point its jobs and the spread of its values, the CSV each row its
 /// point's; replicate 0 is the plain spec, whose result a later plain job gets from the cache.

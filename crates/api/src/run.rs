@@ -39,9 +39,15 @@ pub struct SpecArgs {
     /// Particle spacing l0 in m (solver.particle_spacing).
     #[arg(long, allow_negative_numbers = true)]
     spacing: Option<f64>,
-    /// Simulated time in s (solver.end_time).
+    /// Simulated time in s (solver.end_time); with --waves it follows from them unless given.
     #[arg(long, allow_negative_numbers = true)]
     end_time: Option<f64>,
+    /// Measure the overtopping of this many wave periods one by one (measurement.waves).
+    #[arg(long, allow_negative_numbers = true)]
+    waves: Option<i64>,
+    /// Wave periods left out before the measured ones (measurement.skip_waves; default 1).
+    #[arg(long, allow_negative_numbers = true)]
+    skip_waves: Option<i64>,
 }
 
 impl SpecArgs {
@@ -69,7 +75,7 @@ impl SpecArgs {
                 v => Ok(v.map(|v| json!(v))),
             }
         };
-        let flags: [(&str, Option<Value>); 9] = [
+        let flags: [(&str, Option<Value>); 11] = [
             ("wave.case", self.case.map(|v| json!(v))),
             (
                 "wave.amplitude",
@@ -100,6 +106,8 @@ impl SpecArgs {
                 "solver.end_time",
                 number("end-time", "solver.end_time", self.end_time)?,
             ),
+            ("measurement.waves", self.waves.map(|v| json!(v))),
+            ("measurement.skip_waves", self.skip_waves.map(|v| json!(v))),
         ];
         for (path, v) in flags {
             if let Some(v) = v {

@@ -944,6 +944,23 @@ pub const CSV_COLUMNS: &[(&str, &str)] = &[
     ("wall_seconds", "/run/wall_seconds"),
 ];
 
+/// Columns added to the sweep CSV when a run measured waves one by one: the spread of Q and
+/// Q/HL over its measured waves (the means are the Q and Q_over_HL columns).
+pub const PER_WAVE_CSV_COLUMNS: &[(&str, &str)] = &[
+    ("Q_wave_std", "/overtopping/per_wave/Q/std"),
+    ("Q_wave_ci95_low", "/overtopping/per_wave/Q/ci95/0"),
+    ("Q_wave_ci95_high", "/overtopping/per_wave/Q/ci95/1"),
+    ("Q_over_HL_wave_std", "/overtopping/per_wave/Q_over_HL/std"),
+    (
+        "Q_over_HL_wave_ci95_low",
+        "/overtopping/per_wave/Q_over_HL/ci95/0",
+    ),
+    (
+        "Q_over_HL_wave_ci95_high",
+        "/overtopping/per_wave/Q_over_HL/ci95/1",
+    ),
+];
+
 fn csv_cell(v: &Value) -> String {
     let text = match v {
         Value::String(s) => s.clone(),
@@ -984,11 +1001,20 @@ async fn sweep_results_csv(
         .iter()
         .flat_map(|p| p.jobs.iter().map(move |&j| (j, p)))
         .collect();
+    let per_wave = rows.iter().any(|(_, r)| {
+        r.as_ref()
+            .is_some_and(|r| r.pointer("/overtopping/per_wave").is_some())
+    });
+    let columns: Vec<(&str, &str)> = CSV_COLUMNS
+        .iter()
+        .chain(if per_wave { PER_WAVE_CSV_COLUMNS } else { &[] })
+        .copied()
+        .collect();
     let mut out = String::from("job_id");
     for f in &fields {
         let _ = write!(out, ",{f}");
     }
-    for (h, _) in CSV_COLUMNS {
+    for (h, _) in &columns {
         let _ = write!(out, ",{h}");
     }
     out.push_str(",state");
@@ -1010,7 +1036,7 @@ async fn sweep_results_csv(
                 csv_cell(job.parameters.get(f).unwrap_or(&Value::Null))
             );
         }
-        for (_, pointer) in CSV_COLUMNS {
+        for (_, pointer) in &columns {
             let v = result
                 .as_ref()
                 .and_then(|r| r.pointer(pointer))

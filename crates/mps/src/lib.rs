@@ -72,6 +72,7 @@ pub mod params;
 pub mod particles;
 pub mod scenario;
 pub mod simulation;
+pub mod stats;
 pub mod validation;
 
 pub use error::{MpsError, Result};

@@ -553,3 +553,70 @@ fn spray_above_the_walls_falls_back_into_the_flume() {
     }
     assert!(r.particles.left_domain <= 1, "{:?}", r.particles.departures);
 }
+
+/// Issue 16, item 2: overtopping measured wave by wave. A short flume (toe at 2.5 m, T = 1.5 s,
+/// A = 0.08 m, crest 0.02 m, l0 = 0.025 m) overtops at every wave; six periods after one skipped
+/// are measured. Measured here: B = 4, 4, 4, 3, 3, 4 per wave, where the study's single window
+/// (B over the run over the crests the toe gauge counted) says 29 / 5, its d short of the waves
+/// that came (the toe gauge misses crests once reflections return).
+#[test]
+fn overtopping_is_measured_wave_by_wave() {
+    let mut c = case(
+        r#"{"wave": {"amplitude": 0.08, "period": 1.5},
+            "flume": {"length": 4, "breakwater_x": 2.5},
+            "breakwater": {"kind": "reflective", "crest_height": 0.02, "toe_depth": 0.05, "slope_length": 0.4},
+            "solver": {"particle_spacing": 0.025},
+            "measurement": {"waves": 6}}"#,
+    );
+    c.solver.end_time = c.measurement_end_time().unwrap();
+    let mut run = FlumeRun::new(&c).unwrap();
+    run.run(|_| true).unwrap();
+    let r = run.result();
+    let o = &r.overtopping;
+    let w = o.per_wave.as_ref().expect("waves were measured");
+    let single = o.single_window.as_ref().expect("beside the measured waves");
+    println!(
+        "per wave B {:?} from {:.3} s ({}), Q/HL {:?}; single window B {} d {}",
+        w.b, w.first_window_start, w.anchor, w.q_over_hl, single.b, single.d
+    );
+    assert_eq!((w.waves_requested, w.skip_waves, w.waves), (6, 1, 6));
+    assert_eq!(w.anchor, "overtopping phase");
+    // The headline figures are the measured waves': d their number, Q the mean volume.
+    assert_eq!((o.d, o.b), (6, w.b.iter().sum::<usize>()));
+    let q = w.q.as_ref().unwrap();
+    assert!(
+        (q.mean - o.q).abs() < 1e-15
+            && (o.q - o.b as f64 / 6.0 * o.area_per_particle).abs() < 1e-15
+    );
+    let hl = r.waves.h * r.waves.l;
+    assert!((w.q_over_hl.as_ref().unwrap().mean - o.q / hl).abs() < 1e-12);
+    assert!(o.b <= single.b, "the measured windows are part of the run");
+    // A regular wave train spills at every wave, and about the same each time.
+    assert!(w.b.iter().all(|&b| b >= 1), "{:?}", w.b);
+    let std = q.std.unwrap();
+    assert!(std < 0.5 * q.mean, "{:?}", w.b);
+    let [lo, hi] = q.ci95.unwrap();
+    assert!(lo > 0.0 && lo < q.mean && q.mean < hi);
+    // The windows' edges fall between spills: few entries within T/10 of an edge.
+    let t = w.period;
+    let last = w.first_window_start + w.waves as f64 * t;
+    let mut entries = Vec::new();
+    let mut before = 0.0;
+    for &[time, count] in &o.b_series {
+        if time >= w.first_window_start && time < last {
+            entries.extend(std::iter::repeat_n(time, (count - before) as usize));
+        }
+        before = count;
+    }
+    let near_edge = entries
+        .iter()
+        .filter(|&&time| {
+            let phase = (time - w.first_window_start).rem_euclid(t);
+            phase < 0.1 * t || phase > 0.9 * t
+        })
+        .count();
+    assert!(
+        near_edge * 10 <= entries.len(),
+        "{near_edge} of {entries:?}"
+    );
+}

@@ -11,8 +11,10 @@ use overtop_mps::flume::{FlumeCase, FlumeResult, FlumeRun};
 use overtop_mps::{ParticleKind, Particles};
 
 /// `series.csv`: time, paddle position, the (hat) strip, top-particle and box-strip elevation of
-/// every gauge, B(t).
-pub fn series_csv(run: &FlumeRun) -> String {
+/// every gauge, B(t); when the run measures waves one by one, also the measured wave a sample
+/// falls in (`wave`, from 0; empty outside them) and that wave's overtopped volume
+/// (`wave_volume_m2`).
+pub fn series_csv(run: &FlumeRun, result: &FlumeResult) -> String {
     let s = run.series();
     let gauges = run.gauges();
     let mut out = String::from("time_s,paddle_m");
@@ -25,7 +27,12 @@ pub fn series_csv(run: &FlumeRun) -> String {
     for g in gauges {
         let _ = write!(out, ",eta_{}_box_m", g.name);
     }
-    out.push_str(",B\n");
+    let per_wave = result.overtopping.per_wave.as_ref();
+    out.push_str(if per_wave.is_some() {
+        ",B,wave,wave_volume_m2\n"
+    } else {
+        ",B\n"
+    });
     let b = run.b_series();
     for (k, (t, paddle)) in s.time.iter().zip(&s.paddle).enumerate() {
         let _ = write!(out, "{t:.4},{paddle:.6}");
@@ -38,7 +45,17 @@ pub fn series_csv(run: &FlumeRun) -> String {
         for g in 0..gauges.len() {
             let _ = write!(out, ",{:.6}", s.boxed[g][k]);
         }
-        let _ = writeln!(out, ",{}", b[k]);
+        let _ = write!(out, ",{}", b[k]);
+        if let Some(w) = per_wave {
+            let wave = ((t - w.first_window_start) / w.period).floor();
+            match w.volumes.get(wave as usize) {
+                Some(volume) if wave >= 0.0 => {
+                    let _ = write!(out, ",{wave},{volume:.6e}");
+                }
+                _ => out.push_str(",,"),
+            }
+        }
+        out.push('\n');
     }
     out
 }
@@ -50,7 +67,7 @@ pub fn write_result(dir: &Path, run: &FlumeRun, result: &FlumeResult) -> io::Res
         dir.join("result.json"),
         serde_json::to_string_pretty(result).map_err(io::Error::other)?,
     )?;
-    fs::write(dir.join("series.csv"), series_csv(run))
+    fs::write(dir.join("series.csv"), series_csv(run, result))
 }
 
 /// One ParaView frame (VTK XML unstructured grid, ASCII) of the particles still in the domain:

@@ -172,7 +172,7 @@ fn execute_in_pool(
     let wall = started.elapsed().as_secs_f64();
     progress(&progress_of(&run, end, wall));
     let result = run.result();
-    let series_csv = artifacts::series_csv(&run);
+    let series_csv = artifacts::series_csv(&run, &result);
     if let Some(dir) = output_dir {
         if !frames.is_empty() {
             std::fs::write(dir.join("frames.pvd"), artifacts::pvd(&frames))?;

@@ -4,7 +4,9 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use overtop_mps::MpsError;
-use overtop_mps::flume::{BreakwaterSpec, FlumeCase, FlumeSpec, SolverSpec, WaveSpec};
+use overtop_mps::flume::{
+    BreakwaterSpec, FlumeCase, FlumeSpec, MeasurementSpec, SolverSpec, WaveSpec,
+};
 
 /// Most frames or snapshots one run may write.
 pub const MAX_FRAMES: usize = 2000;
@@ -42,6 +44,11 @@ pub struct RunSpec {
     pub solver: SolverSpec,
     /// Frames and snapshots.
     pub outputs: OutputSpec,
+    /// Waves measured one by one: `waves`, `skip_waves`. Off by default (and then left out of the
+    /// canonical JSON, so older specs keep their hash); when on and `solver.end_time` is not
+    /// given, the end time follows from them ([`FlumeCase::measurement_end_time`]).
+    #[serde(skip_serializing_if = "MeasurementSpec::is_default")]
+    pub measurement: MeasurementSpec,
 }
 
 /// A spec that failed to parse or validate: the field (dotted path) and what is wrong.
@@ -77,17 +84,20 @@ impl RunSpec {
         Self::from_value(value)
     }
 
-    /// Builds a spec from a JSON value.
+    /// Builds a spec from a JSON value. When it measures waves and gives no `solver.end_time`,
+    /// the end time is the one its waves need.
     pub fn from_value(value: serde_json::Value) -> Result<Self, SpecError> {
-        serde_json::from_value(value).map_err(|e| {
-            let message = e.to_string();
-            // serde names the unknown or mistyped field in backticks.
-            let field = message.split('`').nth(1).map(str::to_string);
-            SpecError {
-                field,
-                message: format!("invalid spec: {message}"),
+        let end_time_given = value.pointer("/solver/end_time").is_some();
+        let solver = value.get("solver").cloned();
+        let mut spec: Self =
+            serde_path_to_error::deserialize(value).map_err(|e| parse_error(&e, solver))?;
+        if spec.measurement.is_on() && !end_time_given {
+            // An invalid wave leaves the default end time for `validate` to report the wave.
+            if let Ok(end) = spec.case().measurement_end_time() {
+                spec.solver.end_time = end;
             }
-        })
+        }
+        Ok(spec)
     }
 
     /// The flume part.
@@ -97,6 +107,7 @@ impl RunSpec {
             breakwater: self.breakwater.clone(),
             flume: self.flume.clone(),
             solver: self.solver.clone(),
+            measurement: self.measurement,
         }
     }
 
@@ -159,6 +170,50 @@ impl RunSpec {
         h.update(b"\n");
         h.update(overtop_mps::SOLVER_VERSION.as_bytes());
         h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
+
+/// The dotted path of the field a spec failed to parse at, and serde's message.
+fn parse_error(
+    e: &serde_path_to_error::Error<serde_json::Error>,
+    solver: Option<serde_json::Value>,
+) -> SpecError {
+    let (mut path, mut message) = (e.path().to_string(), e.inner().to_string());
+    if path == "solver" {
+        // The solver section is split by hand (`SolverSpec`'s deserialiser), which loses the
+        // path below it: parse its settings again to find it.
+        if let Some(serde_json::Value::Object(mut map)) = solver {
+            let end_time = map.remove("end_time");
+            match serde_path_to_error::deserialize::<_, overtop_mps::SolverParams>(
+                serde_json::Value::Object(map),
+            ) {
+                Err(inner) => {
+                    let below = inner.path().to_string();
+                    if below != "." {
+                        path = format!("solver.{below}");
+                    }
+                    message = inner.inner().to_string();
+                }
+                Ok(_) if end_time.is_some() => path = "solver.end_time".to_string(),
+                Ok(_) => {}
+            }
+        }
+    }
+    let unknown = message
+        .strip_prefix("unknown field `")
+        .and_then(|rest| rest.split('`').next())
+        .map(str::to_string);
+    let field = match (path.as_str(), unknown) {
+        (".", unknown) => unknown,
+        (path, Some(unknown)) if !path.ends_with(&unknown) => Some(format!("{path}.{unknown}")),
+        (path, _) => Some(path.to_string()),
+    };
+    let at = field
+        .as_deref()
+        .map_or(String::new(), |f| format!(" at `{f}`"));
+    SpecError {
+        field,
+        message: format!("invalid spec{at}: {message}"),
     }
 }
 
@@ -225,7 +280,7 @@ mod tests {
     fn errors_name_the_field() {
         let err =
             RunSpec::from_json(r#"{"wave": {"case": 8}, "outputs": {"frames": 1}}"#).unwrap_err();
-        assert_eq!(err.field.as_deref(), Some("frames"));
+        assert_eq!(err.field.as_deref(), Some("outputs.frames"));
         let err = RunSpec::from_json(r#"{"wave": {"case": "8"}}"#).unwrap_err();
         assert!(err.message.contains("invalid type"), "{}", err.message);
         let err = RunSpec::from_json(r#"{"wave": {"amplitude": "NaN", "period": 2}}"#).unwrap_err();
@@ -244,6 +299,114 @@ mod tests {
             spec.validate().unwrap_err().field.as_deref(),
             Some("breakwater.crest_height")
         );
+    }
+
+    #[test]
+    fn measured_waves_set_the_end_time_unless_it_is_given() {
+        let plain = RunSpec::from_json(MINIMAL).unwrap();
+        assert!(!plain.canonical_json().contains("measurement"));
+        let measured = RunSpec::from_value(json!({
+            "wave": {"case": 8}, "measurement": {"waves": 10}
+        }))
+        .unwrap();
+        measured.validate().unwrap();
+        // Case 8 (T = 3 s): its first crest at the toe by linear theory at 1 T + 4.9 m / 1.38 m/s
+        // = 6.55 s, then the skipped wave, the ten measured periods and half a period.
+        let expected = measured.case().first_crest_estimate().unwrap() + 11.5 * 3.0;
+        assert!((measured.solver.end_time - expected).abs() < 1e-12);
+        assert!(
+            (measured.solver.end_time - 41.05).abs() < 0.01,
+            "{}",
+            measured.solver.end_time
+        );
+        assert!(
+            measured
+                .canonical_json()
+                .contains(r#""measurement":{"skip_waves":1,"waves":10}"#)
+        );
+        // The canonical spec parses back to itself: the end time is then given.
+        let again = RunSpec::from_json(&measured.canonical_json()).unwrap();
+        assert_eq!(again.hash(), measured.hash());
+        // A given end time stays, and one too short for the waves is refused naming it.
+        let short = RunSpec::from_value(json!({
+            "wave": {"case": 8}, "measurement": {"waves": 10}, "solver": {"end_time": 20}
+        }))
+        .unwrap();
+        assert_eq!(short.solver.end_time, 20.0);
+        let err = short.validate().unwrap_err();
+        assert_eq!(err.field.as_deref(), Some("solver.end_time"));
+        assert!(err.message.contains("41.0"), "{}", err.message);
+        // More waves than the longest run holds, and counts out of bounds, name their field.
+        for (measurement, field, bound) in [
+            (json!({"waves": 60}), "measurement.waves", "at most 36 fit"),
+            (json!({"waves": 201}), "measurement.waves", "200"),
+            (
+                json!({"waves": 2, "skip_waves": 51}),
+                "measurement.skip_waves",
+                "50",
+            ),
+        ] {
+            let spec =
+                RunSpec::from_value(json!({"wave": {"case": 8}, "measurement": measurement}))
+                    .unwrap();
+            let err = spec.validate().unwrap_err();
+            assert_eq!(err.field.as_deref(), Some(field), "{}", err.message);
+            assert!(err.message.contains(bound), "{}", err.message);
+        }
+        let err = RunSpec::from_value(json!({"measurement": {"wave": 3}})).unwrap_err();
+        assert_eq!(
+            err.field.as_deref(),
+            Some("measurement.wave"),
+            "{}",
+            err.message
+        );
+        let err = RunSpec::from_value(json!({"measurement": {"waves": -1}})).unwrap_err();
+        assert_eq!(
+            err.field.as_deref(),
+            Some("measurement.waves"),
+            "{}",
+            err.message
+        );
+    }
+
+    #[test]
+    fn parse_errors_name_the_dotted_path() {
+        for (spec, field) in [
+            (json!({"colour": 1}), "colour"),
+            (json!({"wave": {"case": 300}}), "wave.case"),
+            (json!({"wave": {"case": "8"}}), "wave.case"),
+            (json!({"wave": {"heigth": 1}}), "wave.heigth"),
+            (json!({"wave": 8}), "wave"),
+            (json!({"breakwater": {"kind": "porous"}}), "breakwater.kind"),
+            (json!({"flume": {"length": [1]}}), "flume.length"),
+            (
+                json!({"solver": {"particle_spacing": "0.04"}}),
+                "solver.particle_spacing",
+            ),
+            (json!({"solver": {"foo": 1}}), "solver.foo"),
+            (json!({"solver": {"end_time": "8"}}), "solver.end_time"),
+            (
+                json!({"solver": {"numerics": {"shifting": "lots"}}}),
+                "solver.numerics.shifting",
+            ),
+            (json!({"solver": {"replicate": -1}}), "solver.replicate"),
+            (
+                json!({"outputs": {"snapshot_times": [1, "2"]}}),
+                "outputs.snapshot_times[1]",
+            ),
+            (
+                json!({"measurement": {"skip_waves": 1.5}}),
+                "measurement.skip_waves",
+            ),
+        ] {
+            let err = RunSpec::from_value(spec.clone()).unwrap_err();
+            assert_eq!(err.field.as_deref(), Some(field), "{spec}: {}", err.message);
+            assert!(
+                err.message.contains(&format!("`{field}`")),
+                "{}",
+                err.message
+            );
+        }
     }
 
     #[test]

@@ -70,7 +70,8 @@ use std::time::Instant;
 pub use geometry::{FlumeGeometry, Region};
 pub use result::FlumeResult;
 pub use spec::{
-    BreakwaterKind, BreakwaterSpec, FlumeCase, FlumeSpec, SolverSpec, WaveSpec, paper_wave_cases,
+    BreakwaterKind, BreakwaterSpec, FlumeCase, FlumeSpec, MeasurementSpec, SolverSpec, WaveSpec,
+    paper_wave_cases,
 };
 pub use wavemaker::PistonWaveMaker;
 
@@ -78,17 +79,47 @@ use crate::error::Result;
 use crate::particles::ParticleKind;
 use crate::scenario::Scenario;
 use crate::simulation::Simulation;
+use crate::stats::Spread;
 use gauges::{
     CrestRule, OvertoppingCounter, crest_celerity, harmonic_fit, hat_elevations, strip_elevations,
     top_particle_elevation,
 };
-use result::{GaugeReport, Overtopping, ParticleReport, RunReport, Structure, Waves};
+use result::{
+    GaugeReport, Overtopping, ParticleReport, PerWave, RunReport, SingleWindow, Structure, Waves,
+};
 
 /// Interval of the gauge series (s).
 pub const SAMPLE_INTERVAL: f64 = 0.01;
 
+/// The toe gauge stands this far (m) seaward of the breakwater's toe.
+pub const TOE_GAUGE_SETBACK: f64 = 0.1;
+
 /// Breaking-limit wave height over depth, for the fastest wave speed of the windows.
 const BREAKING_RATIO: f64 = 0.78;
+
+/// The circular mean, modulo `period`, of the `entries` (sorted times, s) from `from` on; `None`
+/// when there are none or their phases cancel.
+fn burst_phase(entries: &[f64], from: f64, period: f64) -> Option<f64> {
+    let omega = 2.0 * std::f64::consts::PI / period;
+    let (mut c, mut s) = (0.0, 0.0);
+    for &e in &entries[entries.partition_point(|&e| e < from)..] {
+        c += (omega * e).cos();
+        s += (omega * e).sin();
+    }
+    (c.hypot(s) > 1e-9).then(|| s.atan2(c).rem_euclid(2.0 * std::f64::consts::PI) / omega)
+}
+
+/// The window start within half a `period` of `nominal` that puts `phase` (mod `period`) in the
+/// middle of the window.
+fn centred_start(nominal: f64, phase: f64, period: f64) -> f64 {
+    let offset = (phase - 0.5 * period - nominal).rem_euclid(period);
+    nominal
+        + if offset >= 0.5 * period {
+            offset - period
+        } else {
+            offset
+        }
+}
 
 /// A surface gauge.
 #[derive(Debug, Clone)]
@@ -174,7 +205,7 @@ impl FlumeRun {
             },
             Gauge {
                 name: "toe",
-                x: x_t - 0.1,
+                x: x_t - TOE_GAUGE_SETBACK,
             },
         ];
         let scenario = Scenario {
@@ -287,6 +318,52 @@ impl FlumeRun {
         self.next_sample = ((t / SAMPLE_INTERVAL).floor() + 1.0) * SAMPLE_INTERVAL;
     }
 
+    /// The overtopping of each measured wave period (see [`PerWave`]), with `first_crest` the
+    /// first counted crest's arrival at the toe gauge and `hl` the run's H L.
+    fn per_wave(&self, first_crest: Option<f64>, hl: f64) -> PerWave {
+        let m = self.case.measurement;
+        let t = self.period;
+        let (anchor, anchor_name) = match first_crest {
+            Some(arrival) => (arrival, "toe crest"),
+            // A validated case has a wave, so the estimate exists.
+            None => (
+                self.case.first_crest_estimate().unwrap_or(0.0),
+                "linear theory",
+            ),
+        };
+        let nominal = anchor - 0.25 * t + f64::from(m.skip_waves) * t;
+        let end = self.simulation.time();
+        let entries: &[f64] = self.counter.as_ref().map_or(&[], |c| &c.entries);
+        // Centre the windows on the overtopping: the circular mean of the entry times (mod T) of
+        // the measured part, half a period from the windows' edges, so that one wave's spill is
+        // not cut in two. The first window moves by less than half a period from the nominal.
+        let (first, anchor_name) = match burst_phase(entries, nominal - 0.5 * t, t) {
+            Some(phase) => (centred_start(nominal, phase, t), "overtopping phase"),
+            None => (nominal, anchor_name),
+        };
+        let entered_before = |time: f64| entries.partition_point(|&e| e < time);
+        let b: Vec<usize> = (0..m.waves as usize)
+            .map(|k| first + k as f64 * t)
+            .take_while(|start| start + t <= end + 1e-9)
+            .map(|start| entered_before(start + t) - entered_before(start))
+            .collect();
+        let area = self.geometry_info.area_per_particle;
+        let volumes: Vec<f64> = b.iter().map(|&n| n as f64 * area).collect();
+        let relative: Vec<f64> = volumes.iter().map(|v| v / hl).collect();
+        PerWave {
+            waves_requested: m.waves,
+            skip_waves: m.skip_waves,
+            waves: b.len(),
+            period: t,
+            first_window_start: first,
+            anchor: anchor_name.to_string(),
+            b,
+            q: Spread::of(&volumes),
+            q_over_hl: Spread::of(&relative),
+            volumes,
+        }
+    }
+
     /// Measures the run so far (B, d, Q, H, L, C and the rest).
     pub fn result(&self) -> FlumeResult {
         let case = &self.case;
@@ -379,11 +456,30 @@ impl FlumeRun {
         let b = self.counter.as_ref().map_or(0, |c| c.count());
         let area = self.geometry_info.area_per_particle;
         let hl = wave_h * wave_l;
-        let (q, q_over_hl) = if b > 0 && d > 0 {
-            let q = b as f64 / d as f64 * area;
-            (q, q / hl)
-        } else {
-            (0.0, 0.0)
+        let q_of = |b: usize, d: usize| {
+            if b > 0 && d > 0 {
+                let q = b as f64 / d as f64 * area;
+                (q, q / hl)
+            } else {
+                (0.0, 0.0)
+            }
+        };
+        let (q, q_over_hl) = q_of(b, d);
+        let per_wave = case
+            .measurement
+            .is_on()
+            .then(|| self.per_wave(toe.crests.first().map(|c| c.arrival), hl));
+        let single_window = per_wave
+            .as_ref()
+            .map(|_| SingleWindow { b, d, q, q_over_hl });
+        // With waves measured one by one, the headline figures are theirs.
+        let (b, d, q, q_over_hl) = match &per_wave {
+            Some(w) => {
+                let (b, d) = (w.b.iter().sum(), w.waves);
+                let (q, q_over_hl) = q_of(b, d);
+                (b, d, q, q_over_hl)
+            }
+            None => (b, d, q, q_over_hl),
         };
         let b_series = {
             let bs = self.b_series();
@@ -414,6 +510,8 @@ impl FlumeRun {
                 waves_hit: d > 0,
                 b_series,
                 crest_times: toe.crests.iter().map(|c| c.arrival).collect(),
+                per_wave,
+                single_window,
             },
             waves: Waves {
                 h: wave_h,
@@ -469,6 +567,47 @@ impl FlumeRun {
                 threads: rayon::current_num_threads(),
                 solver_version: crate::SOLVER_VERSION.to_string(),
             },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_overtopping_phase_is_a_circular_mean() {
+        let t = 3.0;
+        // Bursts around 1.0 s into each period, and around the wrap (2.9 and 0.1 s).
+        let around_one = [1.9, 2.0, 2.1, 4.8, 5.0, 5.2, 7.95, 8.05];
+        assert!((burst_phase(&around_one, 0.0, t).unwrap() - 2.0).abs() < 0.02);
+        let wrapping = [2.9, 3.1, 5.9, 6.1];
+        let phase = burst_phase(&wrapping, 0.0, t).unwrap();
+        assert!(phase < 1e-9 || (t - phase) < 1e-9, "{phase}");
+        // Entries before `from` do not count; none, or cancelling ones, give no phase.
+        assert!((burst_phase(&[0.5, 4.0, 7.0], 1.0, t).unwrap() - 1.0).abs() < 1e-9);
+        assert_eq!(burst_phase(&[], 0.0, t), None);
+        assert_eq!(burst_phase(&[0.0, 1.5], 0.0, t), None);
+    }
+
+    #[test]
+    fn windows_are_centred_on_the_phase_within_half_a_period() {
+        let t = 3.0;
+        for (nominal, phase) in [
+            (4.95, 2.0),
+            (4.95, 0.2),
+            (4.95, 2.9),
+            (10.0, 1.0),
+            (1.0, 2.5),
+        ] {
+            let start = centred_start(nominal, phase, t);
+            assert!(
+                (start - nominal).abs() <= 0.5 * t + 1e-12,
+                "{nominal} {phase}: {start}"
+            );
+            let middle = (start + 0.5 * t).rem_euclid(t);
+            let gap = (middle - phase).abs();
+            assert!(gap < 1e-9 || (t - gap) < 1e-9, "{nominal} {phase}: {start}");
         }
     }
 }

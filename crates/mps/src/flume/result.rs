@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 use super::gauges::{Crest, HarmonicFit};
 use super::geometry::Region;
 use crate::simulation::{Departure, StageTimes};
+use crate::stats::Spread;
 
 /// Overtopping: B, d and Q.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -34,6 +35,68 @@ pub struct Overtopping {
     pub b_series: Vec<[f64; 2]>,
     /// Arrival times (s) of the counted crests at the toe gauge.
     pub crest_times: Vec<f64>,
+    /// Wave by wave, when the spec's `measurement` asks for it; B, d, Q and Q/HL above are then
+    /// the measured waves' (B their particles, d their number, Q the mean volume per wave).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub per_wave: Option<PerWave>,
+    /// The study's single window (B over the whole run, d the crests at the toe gauge) beside the
+    /// measured waves' figures, for comparison; only when waves are measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub single_window: Option<SingleWindow>,
+}
+
+/// The overtopping of each measured wave period and its statistics.
+///
+/// The windows are wave periods T at the structure. Nominally the k-th starts at
+/// t_a − T/4 + (s + k) T, with t_a the first counted crest's arrival at the toe gauge (or its
+/// linear-theory estimate when none arrived) and s the skipped waves. When water overtops, the
+/// windows are then moved by less than T/2 so that the mean phase of the particles' entries
+/// (their circular mean modulo T) lies mid-window: each wave's spill (0.8–1.3 s after its crest
+/// passed the toe in case 8, T = 3 s; 1 s at T = 1.5 s on a 0.4 m slope) stays in one window.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PerWave {
+    /// Waves the spec asked to measure.
+    pub waves_requested: u32,
+    /// Waves left out before them.
+    pub skip_waves: u32,
+    /// Waves measured: the windows that ended by the end time (fewer than requested only when
+    /// the run stopped early or its first crest came later than the estimate).
+    pub waves: usize,
+    /// The window length T (s).
+    pub period: f64,
+    /// Start of the first measured window (s).
+    pub first_window_start: f64,
+    /// What the windows are anchored on: `overtopping phase`, or without overtopping `toe crest`
+    /// or `linear theory`.
+    pub anchor: String,
+    /// Particles that entered the reservoir in each measured window.
+    #[serde(rename = "B")]
+    pub b: Vec<usize>,
+    /// Overtopped volume of each measured window, B_k V/n_w (m² per wave).
+    pub volumes: Vec<f64>,
+    /// Q over the measured waves: mean (the study's (B/d)(V/n_w)), spread and 95 % interval.
+    /// The interval treats the waves as independent (see [`crate::stats`]).
+    #[serde(rename = "Q")]
+    pub q: Option<Spread>,
+    /// Q/HL the same way, with the run's H and L.
+    #[serde(rename = "Q_over_HL")]
+    pub q_over_hl: Option<Spread>,
+}
+
+/// The single-window figures of a run that measures wave by wave.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SingleWindow {
+    /// Distinct particles that entered the reservoir over the whole run.
+    #[serde(rename = "B")]
+    pub b: usize,
+    /// Crests counted at the toe gauge over the whole run.
+    pub d: usize,
+    /// (B/d)(V/n_w) (m²); 0 when B or d is 0.
+    #[serde(rename = "Q")]
+    pub q: f64,
+    /// Q/(H L).
+    #[serde(rename = "Q_over_HL")]
+    pub q_over_hl: f64,
 }
 
 /// One surface gauge and the crests it saw in its window.

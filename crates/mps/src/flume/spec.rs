@@ -229,6 +229,47 @@ impl Default for SolverSpec {
     }
 }
 
+/// Overtopping measured over many waves (issue 16): the run is cut into wave periods at the
+/// structure, the first `skip_waves` are left out as the transient, and the next `waves` are
+/// measured one by one (see [`crate::flume::result::PerWave`]). Off (`waves` = 0) by default: then
+/// B counts the whole run and d the crests at the toe gauge, the study's single window.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MeasurementSpec {
+    /// Wave periods to measure, in [0, 200]; 0 for the single window. Default 0.
+    pub waves: u32,
+    /// Wave periods before them left out as the transient, in [0, 50]. Default 1 (the first
+    /// wave meets a dry reservoir and still water on the slope).
+    pub skip_waves: u32,
+}
+
+impl Default for MeasurementSpec {
+    fn default() -> Self {
+        Self {
+            waves: 0,
+            skip_waves: 1,
+        }
+    }
+}
+
+/// Most wave periods one run may measure.
+pub const MAX_MEASURED_WAVES: u32 = 200;
+
+/// Most wave periods one run may skip before it measures.
+pub const MAX_SKIPPED_WAVES: u32 = 50;
+
+impl MeasurementSpec {
+    /// True for the default (the single window), which specs leave out.
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// True when waves are measured one by one.
+    pub fn is_on(&self) -> bool {
+        self.waves > 0
+    }
+}
+
 /// A whole flume experiment.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -241,6 +282,9 @@ pub struct FlumeCase {
     pub flume: FlumeSpec,
     /// Solver settings and simulated time.
     pub solver: SolverSpec,
+    /// Waves measured one by one (off by default, and then left out of the spec and its hash).
+    #[serde(skip_serializing_if = "MeasurementSpec::is_default")]
+    pub measurement: MeasurementSpec,
 }
 
 /// Longest simulated time a spec may ask for (s).
@@ -259,6 +303,8 @@ impl FlumeCase {
             },
             other => other,
         })?;
+        // Before the end time, which may have followed from an impossible measurement.
+        self.validate_measurement()?;
         check_range(
             "solver.end_time",
             self.solver.end_time,
@@ -344,6 +390,45 @@ impl FlumeCase {
         check_range("flume.breakwater_x", f.breakwater_x, 1.0, room, false)
     }
 
+    fn validate_measurement(&self) -> Result<()> {
+        let m = &self.measurement;
+        let count = |name: &str, v: u32, max: u32| {
+            check_range(name, f64::from(v), 0.0, f64::from(max), false)
+        };
+        count("measurement.waves", m.waves, MAX_MEASURED_WAVES)?;
+        count("measurement.skip_waves", m.skip_waves, MAX_SKIPPED_WAVES)?;
+        if !m.is_on() {
+            return Ok(());
+        }
+        let (_, period) = self.amplitude_period()?;
+        let need = self.measurement_end_time()?;
+        if need > MAX_END_TIME {
+            let fit = ((MAX_END_TIME - self.first_crest_estimate()?) / period - 0.5).floor()
+                - f64::from(m.skip_waves);
+            return Err(MpsError::parameter(
+                "measurement.waves",
+                format!(
+                    "{} waves after {} skipped need about {need:.1} s of simulated time, more than \
+                     the {MAX_END_TIME} s a run may last; at most {} fit at T = {period} s",
+                    m.waves,
+                    m.skip_waves,
+                    fit.max(0.0)
+                ),
+            ));
+        }
+        if self.solver.end_time < need - 1e-9 {
+            return Err(MpsError::parameter(
+                "solver.end_time",
+                format!(
+                    "must be at least {need:.3} s for the {} measured waves after {} skipped \
+                     (leave it out and it follows from them), got {}",
+                    m.waves, m.skip_waves, self.solver.end_time
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// Particles the flume will need, estimated from its areas before anything is sampled: the water
     /// plus the wall and dummy layers along the bottom, the end walls and the paddle.
     pub fn estimated_particles(&self) -> f64 {
@@ -359,6 +444,33 @@ impl FlumeCase {
     /// Amplitude (m) and period (s) of the wave.
     pub fn amplitude_period(&self) -> Result<(f64, f64)> {
         self.wave.amplitude_period()
+    }
+
+    /// When the first full wave's crest reaches the toe gauge by linear theory (s): the paddle's
+    /// speed, which the crest follows, peaks at the end of the ramp, and the crest travels at the
+    /// linear celerity. The study's steep waves run faster (cnoidal, +10 % in case 8) and the
+    /// toe gauge counts a ramp crest before it (case 8, l0 = 0.02 m: 5.70 s against 6.55 s), so
+    /// this is a late estimate.
+    pub fn first_crest_estimate(&self) -> Result<f64> {
+        let (_, period) = self.amplitude_period()?;
+        let (h, g) = (self.flume.depth, self.solver.params.gravity);
+        let celerity = super::wavemaker::linear_wavelength(period, h, g) / period;
+        let toe = self.flume.breakwater_x - super::TOE_GAUGE_SETBACK;
+        Ok(self.wave.ramp_periods * period + toe / celerity)
+    }
+
+    /// The simulated time (s) the measured waves need: their windows from
+    /// [`FlumeCase::first_crest_estimate`], a quarter period before it, through `skip_waves +
+    /// waves` periods, plus the half period they may move to centre the overtopping and a
+    /// quarter to spare. The spec's `solver.end_time` when there are none to measure.
+    pub fn measurement_end_time(&self) -> Result<f64> {
+        let m = &self.measurement;
+        if !m.is_on() {
+            return Ok(self.solver.end_time);
+        }
+        let (_, period) = self.amplitude_period()?;
+        let periods = f64::from(m.skip_waves + m.waves);
+        Ok(self.first_crest_estimate()? + (periods + 0.5) * period)
     }
 }
 
