@@ -9,6 +9,10 @@ pub trait BoundaryMotion: Send + Sync + std::fmt::Debug {
     fn displacement(&self, t: f64) -> [f64; 2];
     /// Velocity (m/s) at time `t` (s), the exact derivative of [`BoundaryMotion::displacement`].
     fn velocity(&self, t: f64) -> [f64; 2];
+    /// Feedback between steps: from time `t` on the boundary moves with its prescribed motion plus
+    /// `extra_velocity` (m/s), which replaces the last call's, its displacement continuous at `t`
+    /// (an absorbing wave paddle steers this way). A motion that cannot be steered ignores it.
+    fn steer(&mut self, _t: f64, _extra_velocity: [f64; 2]) {}
 }
 
 /// Axis-aligned box (m). Fluid that leaves it is marked [`ParticleKind::Outside`].

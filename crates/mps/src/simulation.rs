@@ -293,6 +293,22 @@ impl Simulation {
         self.time
     }
 
+    /// The prescribed motion of group `group` ≥ 1.
+    ///
+    /// # Panics
+    /// When the scenario has no such group.
+    pub fn motion(&self, group: usize) -> &dyn BoundaryMotion {
+        self.motions[group - 1].as_ref()
+    }
+
+    /// The motion of group `group` ≥ 1, to steer it between steps ([`BoundaryMotion::steer`]).
+    ///
+    /// # Panics
+    /// When the scenario has no such group.
+    pub fn motion_mut(&mut self, group: usize) -> &mut dyn BoundaryMotion {
+        self.motions[group - 1].as_mut()
+    }
+
     /// Fluid particles that left the domain so far (the first [`MAX_DEPARTURES`]).
     pub fn departures(&self) -> &[Departure] {
         &self.departures

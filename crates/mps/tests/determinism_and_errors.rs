@@ -393,3 +393,37 @@ fn no_step_ends_above_the_courant_limit() {
     assert_eq!(bits(&state.x), bits(&two.x));
     assert_eq!(bits(&state.vy), bits(&two.vy));
 }
+
+/// The absorbing paddle steers from a gauge read between steps, and the per-wave measurement
+/// cuts the run by the entries' phase: both serial, so an absorbing, wave-by-wave flume run is
+/// bit-identical on one and two threads too (6.6 s of a 3 m flume at l0 = 0.025 m).
+#[test]
+fn an_absorbing_flume_is_bit_identical_on_one_and_two_threads() {
+    use overtop_mps::flume::{FlumeCase, FlumeRun};
+    let case: FlumeCase = serde_json::from_str(
+        r#"{"wave": {"amplitude": 0.05, "period": 1.2, "absorption": true},
+            "flume": {"length": 3, "breakwater_x": 1.5},
+            "breakwater": {"kind": "reflective", "crest_height": 0.02, "toe_depth": 0.05, "slope_length": 0.4},
+            "solver": {"particle_spacing": 0.025, "end_time": 6.6},
+            "measurement": {"waves": 2}}"#,
+    )
+    .unwrap();
+    let run = |threads| {
+        on_threads(threads, || {
+            let mut run = FlumeRun::new(&case).unwrap();
+            run.run(|_| true).unwrap();
+            let mut result = serde_json::to_value(run.result()).unwrap();
+            for volatile in ["wall_seconds", "particle_steps_per_second", "stage_seconds", "threads"]
+            {
+                result["run"][volatile] = serde_json::Value::Null;
+            }
+            (bits(&run.series().paddle), bits(&run.simulation().particles().x), result)
+        })
+    };
+    let (one, two) = (run(1), run(2));
+    assert_eq!(one.0, two.0, "the paddle's motion");
+    assert_eq!(one.1, two.1, "the particles");
+    assert_eq!(one.2, two.2, "the results");
+    let absorption = &one.2["waves"]["absorption"];
+    assert!(absorption["largest_correction"].as_f64().unwrap() > 0.0, "{absorption}");
+}

@@ -84,13 +84,20 @@ impl RunSpec {
         Self::from_value(value)
     }
 
-    /// Builds a spec from a JSON value. When it measures waves and gives no `solver.end_time`,
-    /// the end time is the one its waves need.
+    /// Builds a spec from a JSON value. When it measures waves, it absorbs at the paddle unless
+    /// `wave.absorption` is given, and without `solver.end_time` it lasts as long as its waves
+    /// need.
     pub fn from_value(value: serde_json::Value) -> Result<Self, SpecError> {
         let end_time_given = value.pointer("/solver/end_time").is_some();
+        let absorption_given = value.pointer("/wave/absorption").is_some();
         let solver = value.get("solver").cloned();
         let mut spec: Self =
             serde_path_to_error::deserialize(value).map_err(|e| parse_error(&e, solver))?;
+        // A run over many waves absorbs at the paddle unless told not to (the standing wave
+        // between paddle and structure would build up otherwise: `tests/absorption.rs`).
+        if spec.measurement.is_on() && !absorption_given {
+            spec.wave.absorption = true;
+        }
         if spec.measurement.is_on() && !end_time_given {
             // An invalid wave leaves the default end time for `validate` to report the wave.
             if let Ok(end) = spec.case().measurement_end_time() {
@@ -324,6 +331,16 @@ mod tests {
                 .canonical_json()
                 .contains(r#""measurement":{"skip_waves":1,"waves":10}"#)
         );
+        // It absorbs at the paddle, and says so in its canonical form; unless told not to.
+        assert!(
+            measured.wave.absorption && measured.canonical_json().contains(r#""absorption":true"#)
+        );
+        assert!(!plain.wave.absorption && !plain.canonical_json().contains("absorption"));
+        let reflecting = RunSpec::from_value(json!({
+            "wave": {"case": 8, "absorption": false}, "measurement": {"waves": 10}
+        }))
+        .unwrap();
+        assert!(!reflecting.wave.absorption);
         // The canonical spec parses back to itself: the end time is then given.
         let again = RunSpec::from_json(&measured.canonical_json()).unwrap();
         assert_eq!(again.hash(), measured.hash());

@@ -235,7 +235,7 @@ pub(super) fn audit(
             };
             let held = lattice.held[own];
             let wettable = lattice.wettable[own];
-            let fluid_reaches = wettable && x > -layout.amplitude - 1e-6 * l0;
+            let fluid_reaches = wettable && x > -layout.retreat - 1e-6 * l0;
             let is_wall = matches!(held, Some((ParticleKind::Wall, _)));
             if !fluid_reaches && !is_wall {
                 continue;

@@ -296,6 +296,47 @@ pub struct HarmonicFit {
     pub phase: f64,
 }
 
+/// The first harmonics of the wave travelling away from the paddle (incident, +x) and of the one
+/// travelling back (reflected), from two gauges' fits over the same window (Goda & Suzuki 1976):
+/// with the complex amplitude Z = (H/2) e^{iφ} of each fit (η = Re Z e^{−iωt}),
+/// Z_j = I e^{ikx_j} + R e^{−ikx_j} at x_1, x_2 is solved for I and R. `k` (1/m) is the wave
+/// number; `None` when the gauges stand near a multiple of half a wavelength apart
+/// (|sin kΔx| < 0.1), where the two readings cannot tell the waves apart.
+///
+/// Returns (I, R) as [real, imaginary] (m); |I| and |R| are the amplitudes, |R| / |I| the
+/// reflection coefficient there.
+pub fn incident_and_reflected(
+    first: (&HarmonicFit, f64),
+    second: (&HarmonicFit, f64),
+    k: f64,
+) -> Option<([f64; 2], [f64; 2])> {
+    let ((f1, x1), (f2, x2)) = (first, second);
+    let sine = (k * (x2 - x1)).sin();
+    if sine.abs() < 0.1 {
+        return None;
+    }
+    let z = |f: &HarmonicFit| {
+        let (s, c) = f.phase.sin_cos();
+        [0.5 * f.height * c, 0.5 * f.height * s]
+    };
+    let mul = |a: [f64; 2], b: [f64; 2]| [a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0]];
+    let turn = |angle: f64| {
+        let (s, c) = angle.sin_cos();
+        [c, s]
+    };
+    let (z1, z2) = (z(f1), z(f2));
+    // det = e^{ik(x1 − x2)} − e^{ik(x2 − x1)} = −2i sin kΔx; 1/det = i / (2 sin kΔx).
+    let over_det = |v: [f64; 2]| [-v[1] / (2.0 * sine), v[0] / (2.0 * sine)];
+    let i = mul(z1, turn(-k * x2));
+    let i2 = mul(z2, turn(-k * x1));
+    let r = mul(z2, turn(k * x1));
+    let r2 = mul(z1, turn(k * x2));
+    Some((
+        over_det([i[0] - i2[0], i[1] - i2[1]]),
+        over_det([r[0] - r2[0], r[1] - r2[1]]),
+    ))
+}
+
 /// Fits [`HarmonicFit`] to the samples of `eta` (m) at `times` (s) within [`from`, `to`] for the
 /// period `period` (s); `None` when the window is shorter than one period (too little to tell a
 /// wave from the mean) or holds fewer than 10 samples.
@@ -364,7 +405,10 @@ pub fn harmonic_fit(
 /// Solves a small symmetric positive definite system by Gaussian elimination with partial
 /// pivoting; `None` if it is singular to working precision (a pivot below 10⁻¹² of the
 /// matrix's largest entry).
-fn solve_small<const N: usize>(mut a: [[f64; N]; N], mut b: [f64; N]) -> Option<[f64; N]> {
+pub(crate) fn solve_small<const N: usize>(
+    mut a: [[f64; N]; N],
+    mut b: [f64; N],
+) -> Option<[f64; N]> {
     let scale = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
     for k in 0..N {
         let pivot = (k..N).max_by(|&i, &j| a[i][k].abs().total_cmp(&a[j][k].abs()))?;

@@ -138,9 +138,11 @@ pub(super) struct Layout {
     pub(super) l0: f64,
     depth: f64,
     pub(super) length: f64,
-    /// Paddle amplitude A (m): the paddle's face travels over [−A, A].
-    pub(super) amplitude: f64,
-    /// Farthest paddle retreat (m, ≤ 0) minus one l0: the wettable region starts right of it.
+    /// The paddle's farthest retreat (m, ≥ 0): its face travels over [−retreat, A] (A, or more
+    /// with absorption, [`super::WaveSpec::retreat`]).
+    pub(super) retreat: f64,
+    /// Farthest paddle retreat (m, ≤ 0; A, or (1 + `STROKE_RESERVE`) A with absorption) minus one
+    /// l0: the wettable region starts right of it.
     pub(super) x_left: f64,
     bodies: Vec<Polygon>,
 }
@@ -148,7 +150,7 @@ pub(super) struct Layout {
 impl Layout {
     pub(super) fn new(case: &FlumeCase) -> Result<Self> {
         let l0 = case.solver.params.particle_spacing;
-        let (amplitude, _) = case.amplitude_period()?;
+        let retreat = case.wave.retreat()?;
         let f = &case.flume;
         let b = &case.breakwater;
         let (h, x_t, big) = (f.depth, f.breakwater_x, 10.0 * f.length);
@@ -184,8 +186,8 @@ impl Layout {
             l0,
             depth: h,
             length: f.length,
-            amplitude,
-            x_left: -amplitude - l0,
+            retreat,
+            x_left: -retreat - l0,
             bodies,
         })
     }

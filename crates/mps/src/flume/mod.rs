@@ -58,6 +58,7 @@
 //! a second-harmonic ratio of 0.28–0.39: that wave is steep and shallow (Ursell number
 //! H L² / h³ ≈ 260), a cnoidal wave, whose higher harmonics are real.
 
+pub mod absorption;
 pub mod audit;
 pub mod gauges;
 pub mod geometry;
@@ -77,16 +78,21 @@ pub use wavemaker::PistonWaveMaker;
 
 use crate::error::Result;
 use crate::particles::ParticleKind;
-use crate::scenario::Scenario;
+use crate::scenario::{BoundaryMotion, Scenario};
 use crate::simulation::Simulation;
 use crate::stats::Spread;
+use absorption::{Absorber, SteeredPaddle};
 use gauges::{
     CrestRule, OvertoppingCounter, crest_celerity, harmonic_fit, hat_elevations, strip_elevations,
     top_particle_elevation,
 };
 use result::{
-    GaugeReport, Overtopping, ParticleReport, PerWave, RunReport, SingleWindow, Structure, Waves,
+    AbsorptionReport, GaugeReport, Overtopping, ParticleReport, PerWave, RunReport, SingleWindow,
+    Structure, Waves,
 };
+
+/// The paddle's motion group, as the simulation indexes its motions.
+const PADDLE_GROUP: usize = geometry::PADDLE as usize;
 
 /// Interval of the gauge series (s).
 pub const SAMPLE_INTERVAL: f64 = 0.01;
@@ -96,6 +102,23 @@ pub const TOE_GAUGE_SETBACK: f64 = 0.1;
 
 /// Breaking-limit wave height over depth, for the fastest wave speed of the windows.
 const BREAKING_RATIO: f64 = 0.78;
+
+/// The fastest wave of period `period` (s) in water of `depth` (m): a solitary wave at the
+/// breaking limit, √((1 + 0.78) g h), or the linear celerity where that is faster (m/s).
+fn fastest_wave(period: f64, depth: f64, gravity: f64) -> f64 {
+    let c_linear = wavemaker::linear_wavelength(period, depth, gravity) / period;
+    ((1.0 + BREAKING_RATIO) * gravity * depth)
+        .sqrt()
+        .max(c_linear)
+}
+
+/// Where the waves are first reflected (m): the breakwater's toe, or the end wall without one.
+fn reflector(case: &FlumeCase) -> f64 {
+    match case.breakwater.kind {
+        BreakwaterKind::None => case.flume.length,
+        _ => case.flume.breakwater_x,
+    }
+}
 
 /// The circular mean, modulo `period`, of the `entries` (sorted times, s) from `from` on; `None`
 /// when there are none or their phases cancel.
@@ -158,6 +181,7 @@ pub struct FlumeRun {
     gauges: Vec<Gauge>,
     series: Series,
     counter: Option<OvertoppingCounter>,
+    absorber: Option<Absorber>,
     next_sample: f64,
     wall_seconds: f64,
 }
@@ -208,10 +232,25 @@ impl FlumeRun {
                 x: x_t - TOE_GAUGE_SETBACK,
             },
         ];
+        let (motion, absorber): (Box<dyn BoundaryMotion>, _) = if case.wave.absorption {
+            let params = &case.solver.params;
+            let (h, g) = (case.flume.depth, params.gravity);
+            let c_max = fastest_wave(period, h, g);
+            let absorber = Absorber::new(
+                &paddle,
+                h,
+                g,
+                params.particle_spacing,
+                2.0 * reflector(case) / c_max,
+            );
+            (Box::new(SteeredPaddle::new(paddle)), Some(absorber))
+        } else {
+            (Box::new(paddle), None)
+        };
         let scenario = Scenario {
             particles: geometry.particles,
             domain: geometry.domain,
-            motions: vec![Box::new(paddle)],
+            motions: vec![motion],
         };
         let simulation = Simulation::new(scenario, case.solver.params.clone())?;
         let mut run = Self {
@@ -229,6 +268,7 @@ impl FlumeRun {
             },
             gauges,
             counter,
+            absorber,
             next_sample: 0.0,
             wall_seconds: 0.0,
         };
@@ -283,6 +323,7 @@ impl FlumeRun {
                 if let Some(counter) = &mut self.counter {
                     counter.observe(t, self.simulation.particles());
                 }
+                self.absorb();
                 if t >= self.next_sample - 1e-12 {
                     self.sample();
                 }
@@ -293,6 +334,35 @@ impl FlumeRun {
         };
         self.wall_seconds += started.elapsed().as_secs_f64();
         outcome
+    }
+
+    /// The paddle's position (m) now: its prescribed motion, plus the absorber's correction.
+    fn paddle_position(&self) -> f64 {
+        let t = self.simulation.time();
+        self.simulation.motion(PADDLE_GROUP).displacement(t)[0]
+    }
+
+    /// Steers the paddle from the elevation in front of it, when it absorbs.
+    fn absorb(&mut self) {
+        let Some(absorber) = &mut self.absorber else {
+            return;
+        };
+        let t = self.simulation.time();
+        let x_p = self.simulation.motion(PADDLE_GROUP).displacement(t)[0];
+        let width = absorber.gauge_offset();
+        let gauge_x = x_p + width;
+        let mut eta = Vec::with_capacity(1);
+        hat_elevations(
+            self.simulation.particles(),
+            &[gauge_x],
+            width,
+            self.geometry_info.area_per_particle,
+            self.case.flume.depth,
+            &mut eta,
+        );
+        let correction = x_p - self.paddle.position(t);
+        let v = absorber.velocity(&self.paddle, t, gauge_x, eta[0], correction);
+        self.simulation.motion_mut(PADDLE_GROUP).steer(t, [v, 0.0]);
     }
 
     fn sample(&mut self) {
@@ -314,7 +384,7 @@ impl FlumeRun {
             self.series.boxed[g].push(boxed);
             self.series.top[g].push(top_particle_elevation(p, x, l0, h));
         }
-        self.series.paddle.push(self.paddle.position(t));
+        self.series.paddle.push(self.paddle_position());
         self.next_sample = ((t / SAMPLE_INTERVAL).floor() + 1.0) * SAMPLE_INTERVAL;
     }
 
@@ -374,11 +444,8 @@ impl FlumeRun {
         let c_linear = l_linear / t;
         let h_piston = wavemaker::piston_wave_height(a, t, h, g);
         let rule = CrestRule::for_wave(t, h_piston, h, l0, (g, c_linear, SAMPLE_INTERVAL));
-        let c_max = ((1.0 + BREAKING_RATIO) * g * h).sqrt().max(c_linear);
-        let reflector = match case.breakwater.kind {
-            BreakwaterKind::None => case.flume.length,
-            _ => case.flume.breakwater_x,
-        };
+        let c_max = fastest_wave(t, h, g);
+        let reflector = reflector(case);
         let time = &self.series.time;
         let ramp_end = case.wave.ramp_periods * t;
         let c_group = wavemaker::linear_group_velocity(t, h, g);
@@ -530,6 +597,11 @@ impl FlumeRun {
                 strip_width: 5.0 * l0,
                 crest_threshold: rule.threshold,
                 gauges: reports,
+                absorption: self.absorber.as_ref().map(|a| AbsorptionReport {
+                    gain: a.gain(),
+                    calibration: a.calibration(),
+                    largest_correction: a.largest_correction(),
+                }),
             },
             structure: Structure {
                 kind: bw.kind.as_str().to_string(),

@@ -2,6 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::absorption::Calibration;
 use super::gauges::{Crest, HarmonicFit};
 use super::geometry::Region;
 use crate::simulation::{Departure, StageTimes};
@@ -167,6 +168,20 @@ pub struct Waves {
     pub crest_threshold: f64,
     /// The gauges.
     pub gauges: Vec<GaugeReport>,
+    /// The paddle's absorption, when on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub absorption: Option<AbsorptionReport>,
+}
+
+/// What the absorbing paddle did ([`crate::flume::absorption`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AbsorptionReport {
+    /// Biesel's gain G = ω / F(kh) (1/s); the paddle steered with G / α.
+    pub gain: f64,
+    /// The fit of the paddle's own wave; `None` when the run ended before it was made.
+    pub calibration: Option<Calibration>,
+    /// The largest displacement of the correction from the prescribed motion (m).
+    pub largest_correction: f64,
 }
 
 /// The structure as built.

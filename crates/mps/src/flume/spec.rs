@@ -58,6 +58,10 @@ pub struct WaveSpec {
     pub period: Option<f64>,
     /// Length of the start-up ramp in periods, in [0, 10]. Default 1.
     pub ramp_periods: f64,
+    /// Active absorption at the paddle ([`crate::flume::absorption`]): the paddle also takes in
+    /// the waves that come back from the flume. Default off (and then left out of the spec).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub absorption: bool,
 }
 
 impl Default for WaveSpec {
@@ -67,6 +71,7 @@ impl Default for WaveSpec {
             amplitude: None,
             period: None,
             ramp_periods: 1.0,
+            absorption: false,
         }
     }
 }
@@ -96,6 +101,18 @@ impl WaveSpec {
                 "is required when no wave.case is given",
             )),
         }
+    }
+
+    /// How far (m) the paddle's face may retreat behind its rest position: A, and with
+    /// absorption the correction's reserve besides.
+    pub fn retreat(&self) -> Result<f64> {
+        let (a, _) = self.amplitude_period()?;
+        let reserve = if self.absorption {
+            super::absorption::STROKE_RESERVE
+        } else {
+            0.0
+        };
+        Ok(a * (1.0 + reserve))
     }
 
     /// Checks the wave on its own.
@@ -435,7 +452,7 @@ impl FlumeCase {
         let l0 = self.solver.params.particle_spacing;
         let layers = (self.solver.params.re_max() / l0).ceil();
         let f = &self.flume;
-        let amplitude = self.wave.amplitude_period().map_or(0.0, |(a, _)| a);
+        let amplitude = self.wave.retreat().unwrap_or(0.0);
         let water = f.length * f.depth / (l0 * l0);
         let walls = layers * (f.length + amplitude + 2.0 * f.wall_height) / l0;
         water + walls
