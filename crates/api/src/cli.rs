@@ -96,6 +96,11 @@ struct ReproduceArgs {
     /// Local worker slots of the embedded server (default: one per core).
     #[arg(long)]
     slots: Option<usize>,
+    /// Measure N wave periods one by one at every point (measurement.waves; the paddle absorbs
+    /// and the end time follows), with each Q/HL's 95 % interval over its waves; 0: the study's
+    /// single window of --end-time.
+    #[arg(long, default_value_t = 0)]
+    waves: u32,
     /// Runs of every point (solver.replicate = 0 … N − 1, the fluid moved by ≤ 10⁻⁶ l0): each
     /// finding is decided on every replicate set, and "undecided" where they disagree.
     #[arg(long, default_value_t = 1)]
@@ -496,6 +501,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         database: args.database,
         spacing: args.spacing,
         end_time: args.end_time,
+        waves: args.waves,
         quick: args.quick,
         slots: args.slots,
         replicates: args.replicates,

@@ -25,8 +25,11 @@ pub struct ReproduceOptions {
     pub database: Option<PathBuf>,
     /// Particle spacing l0 (m).
     pub spacing: f64,
-    /// Simulated time (s).
+    /// Simulated time (s), when `waves` is 0.
     pub end_time: f64,
+    /// Wave periods measured one by one at every point (`measurement.waves`; the end time then
+    /// follows from them and the paddle absorbs); 0: the study's single window of `end_time`.
+    pub waves: u32,
     /// The reduced set (fewer points, l0 = 0.04 m) for CI.
     pub quick: bool,
     /// Only these figures (`fig3`, …); empty: all.
@@ -152,6 +155,10 @@ struct Point {
     wall: f64,
     eurotop_q_hl: f64,
     first_entry: Option<f64>,
+    /// The run's simulated time (s).
+    end_time: f64,
+    /// The 95 % interval of Q/HL over the measured waves (runs that measure waves).
+    q_hl_ci: Option<[f64; 2]>,
 }
 
 /// EurOtop (2018) mean overtopping discharge for smooth slopes, eqs. 5.10 with the maximum 5.11
@@ -166,12 +173,30 @@ pub fn eurotop_q(h: f64, t: f64, rc: f64, tan_alpha: f64, g: f64) -> f64 {
     scale * breaking.min(maximum)
 }
 
+impl ReproduceOptions {
+    /// What each run measures, for titles: `8 s` or `10 waves`.
+    fn window(&self) -> String {
+        if self.waves > 0 {
+            format!("{} waves", self.waves)
+        } else {
+            format!("{} s", self.end_time)
+        }
+    }
+}
+
 fn base_spec(f: &Figure, o: &ReproduceOptions) -> Value {
     let mut spec = json!({
         "wave": {"case": f.cases[0]},
         "breakwater": {"kind": f.kind, "slope_length": f.slope_length, "toe_depth": f.toe_depths[0], "crest_height": f.crest_height},
         "solver": {"particle_spacing": o.spacing, "end_time": o.end_time}
     });
+    if o.waves > 0 {
+        spec["solver"]
+            .as_object_mut()
+            .expect("an object")
+            .remove("end_time");
+        spec["measurement"] = json!({"waves": o.waves});
+    }
     if f.kind == "transmissive" && o.spacing > 0.02 {
         // The plate must be at least two spacings thick (0.04 m at the study's l0).
         spec["breakwater"]["plate_thickness"] = json!(2.0 * o.spacing);
@@ -364,19 +389,20 @@ fn decided(data: &[(Figure, Vec<Point>)], replicates: u32) -> Vec<(Finding, Stri
     let mut first = sets[0].iter();
     (0..sets[0].len())
         .map(|i| {
-            let votes: Vec<Option<bool>> = sets.iter().map(|s| s[i].holds).collect();
-            let yes = votes.iter().filter(|v| **v == Some(true)).count();
-            let no = votes.iter().filter(|v| **v == Some(false)).count();
+            let votes: Vec<Verdict> = sets.iter().map(|s| s[i].verdict).collect();
+            let count = |v: Verdict| votes.iter().filter(|&&x| x == v).count();
+            let (yes, no, n) = (count(Verdict::Holds), count(Verdict::Fails), votes.len());
             let verdict = match (yes, no) {
-                _ if votes.iter().any(Option::is_none) => "not decided".to_string(),
-                (_, 0) => "holds".to_string(),
-                (0, _) => "does not hold".to_string(),
-                (y, _) => format!("undecided (holds in {y} of {} replicate sets)", votes.len()),
+                _ if count(Verdict::NotRun) > 0 => "not decided".to_string(),
+                (y, _) if y == n => "holds".to_string(),
+                (_, f) if f == n => "does not hold".to_string(),
+                _ if n == 1 => "undecided (the intervals overlap)".to_string(),
+                (y, _) => format!("undecided (holds in {y} of {n} replicate sets)"),
             };
             let f = first.next().expect("as many findings in every set");
             let finding = Finding {
                 text: f.text,
-                holds: f.holds,
+                verdict: f.verdict,
                 evidence: if votes.len() > 1 {
                     format!("replicate 0: {}", f.evidence)
                 } else {
@@ -396,13 +422,15 @@ async fn submit_sweeps(
 ) -> Result<(Vec<i64>, u64)> {
     let (mut ids, mut hits) = (Vec::new(), 0);
     for f in figs {
-        let name = if o.replicates > 1 {
-            format!(
-                "{} l0={} T={} x{}",
-                f.id, o.spacing, o.end_time, o.replicates
-            )
+        let window = if o.waves > 0 {
+            format!("waves={}", o.waves)
         } else {
-            format!("{} l0={} T={}", f.id, o.spacing, o.end_time)
+            format!("T={}", o.end_time)
+        };
+        let name = if o.replicates > 1 {
+            format!("{} l0={} {window} x{}", f.id, o.spacing, o.replicates)
+        } else {
+            format!("{} l0={} {window}", f.id, o.spacing)
         };
         let body = json!({"name": name, "base": base_spec(f, o), "grid": grid(f), "cache": true,
             "replicates": o.replicates});
@@ -465,6 +493,14 @@ fn point(f: &Figure, r: &Value) -> Point {
         first_entry: res
             .pointer("/overtopping/B_series/0/0")
             .and_then(Value::as_f64),
+        end_time: num("/run/end_time"),
+        q_hl_ci: match (
+            res.pointer("/overtopping/per_wave/Q_over_HL/ci95/0"),
+            res.pointer("/overtopping/per_wave/Q_over_HL/ci95/1"),
+        ) {
+            (Some(lo), Some(hi)) => lo.as_f64().zip(hi.as_f64()).map(|(lo, hi)| [lo, hi]),
+            _ => None,
+        },
     }
 }
 
@@ -524,7 +560,7 @@ fn write_outputs(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)]) -> Result<
             .map(|p| (x_of(f, p), p.eurotop_q_hl))
             .collect();
         let plot = Plot {
-            title: format!("{} (l0 = {} m, {} s)", f.title, o.spacing, o.end_time),
+            title: format!("{} (l0 = {} m, {})", f.title, o.spacing, o.window()),
             x_label: if f.by_steepness {
                 "wave steepness H/L (-)".into()
             } else {
@@ -573,10 +609,19 @@ async fn snapshots(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)]) -> Resul
         else {
             continue;
         };
-        let t = (p.first_entry.unwrap_or(o.end_time) + 0.15).min(o.end_time);
+        let end = if o.waves > 0 { p.end_time } else { o.end_time };
+        let t = (p.first_entry.unwrap_or(end) + 0.15).min(end);
         let mut spec = base_spec(f, o);
         spec["breakwater"]["toe_depth"] = json!(p.toe_depth);
         spec["outputs"] = json!({"snapshot_times": [t]});
+        if o.waves > 0 {
+            // The same run up to the snapshot: the measurement does not change the flow, so a
+            // run that ends at the snapshot (absorbing like the measured one) is its first part.
+            let map = spec.as_object_mut().expect("an object");
+            map.remove("measurement");
+            spec["wave"]["absorption"] = json!(true);
+            spec["solver"]["end_time"] = json!(t);
+        }
         let spec = overtop_runner::RunSpec::from_value(spec)?;
         let scratch =
             std::env::temp_dir().join(format!("overtop-reproduce-{}-{id}", std::process::id()));
@@ -659,8 +704,31 @@ fn convergence(
 
 struct Finding {
     text: &'static str,
-    holds: Option<bool>,
+    verdict: Verdict,
     evidence: String,
+}
+
+/// A finding's outcome on one set of runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Verdict {
+    Holds,
+    Fails,
+    /// The intervals overlap where the finding needs them apart.
+    Undecided,
+    /// Its figures were not run.
+    NotRun,
+}
+
+impl From<bool> for Verdict {
+    fn from(holds: bool) -> Self {
+        if holds { Self::Holds } else { Self::Fails }
+    }
+}
+
+impl From<Option<bool>> for Verdict {
+    fn from(holds: Option<bool>) -> Self {
+        holds.map_or(Self::Undecided, Self::from)
+    }
 }
 
 fn by(data: &[(Figure, Vec<Point>)], id: &str) -> Vec<Point> {
@@ -676,6 +744,254 @@ fn list(points: &[Point], x: impl Fn(&Point) -> String) -> String {
         .map(|p| format!("{} → {:.4}", x(p), p.q_hl))
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+/// Q/HL of a point with its 95 % interval over the measured waves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Band {
+    lo: f64,
+    mean: f64,
+    hi: f64,
+}
+
+impl Band {
+    fn of(p: &Point) -> Self {
+        let [lo, hi] = p.q_hl_ci.unwrap_or([p.q_hl, p.q_hl]);
+        Self {
+            lo,
+            mean: p.q_hl,
+            hi,
+        }
+    }
+
+    /// The sum of the points' bands (its ends the sums of theirs), or their mean with `mean`.
+    fn total(points: &[Point], mean: bool) -> Self {
+        let n = if mean {
+            points.len().max(1) as f64
+        } else {
+            1.0
+        };
+        points.iter().map(Self::of).fold(
+            Self {
+                lo: 0.0,
+                mean: 0.0,
+                hi: 0.0,
+            },
+            |a, b| Self {
+                lo: a.lo + b.lo / n,
+                mean: a.mean + b.mean / n,
+                hi: a.hi + b.hi / n,
+            },
+        )
+    }
+
+    /// self > other: wholly above it, wholly below, or overlapping (`None`).
+    fn above(self, other: Self) -> Option<bool> {
+        if self.lo > other.hi {
+            Some(true)
+        } else if self.hi < other.lo {
+            Some(false)
+        } else {
+            None
+        }
+    }
+
+    /// self ≥ other: its lower end at or above the other's upper end, or wholly below.
+    fn at_least(self, other: Self) -> Option<bool> {
+        if self.lo >= other.hi {
+            Some(true)
+        } else if self.hi < other.lo {
+            Some(false)
+        } else {
+            None
+        }
+    }
+
+    /// Water overtops: the interval above zero, or every measured wave dry ([0, 0]).
+    fn overtops(self) -> Option<bool> {
+        if self.lo > 0.0 {
+            Some(true)
+        } else if self.hi <= 0.0 {
+            Some(false)
+        } else {
+            None
+        }
+    }
+
+    fn show(self) -> String {
+        format!("{:.4} [{:.4}, {:.4}]", self.mean, self.lo, self.hi)
+    }
+}
+
+/// Three-valued "and": false when any is, true when all are, undecided otherwise.
+fn all_of(values: impl IntoIterator<Item = Option<bool>>) -> Option<bool> {
+    let mut out = Some(true);
+    for v in values {
+        match v {
+            Some(false) => return Some(false),
+            None => out = None,
+            Some(true) => {}
+        }
+    }
+    out
+}
+
+/// Three-valued "or".
+fn any_of(values: impl IntoIterator<Item = Option<bool>>) -> Option<bool> {
+    all_of(values.into_iter().map(|v| v.map(|b| !b))).map(|b| !b)
+}
+
+fn bands(points: &[Point], x: impl Fn(&Point) -> String) -> String {
+    points
+        .iter()
+        .map(|p| format!("{} → {}", x(p), Band::of(p).show()))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The six findings decided from the points' 95 % intervals over their measured waves (figures
+/// 3, 5, 7, 9, 10, 12 in that order). The rule: a > b holds when a's interval lies wholly above
+/// b's, fails when wholly below, and is undecided when they overlap; a point overtops when its
+/// interval's lower end is above zero and does not when every wave stayed dry; a sum or mean of
+/// points has the sums or means of their ends; a finding holds when all its comparisons hold,
+/// fails when one fails, and is undecided otherwise.
+fn interval_findings(figures: [&[Point]; 6]) -> Vec<(Verdict, String)> {
+    let [f3, f5, f7, f9, f10, f12] = figures;
+    let sorted = |ps: &[Point]| {
+        let mut v = ps.to_vec();
+        v.sort_by(|a, b| a.tan_theta.total_cmp(&b.tan_theta));
+        v
+    };
+    let case = |ps: &[Point], c: u8| ps.iter().find(|p| p.case == c).map(Band::of);
+    // Rising: no step wholly down, and the last wholly above the first.
+    let grows = |ps: &[Point]| match (ps.first(), ps.last()) {
+        (Some(first), Some(last)) if ps.len() >= 2 => all_of(
+            ps.windows(2)
+                .map(|w| Some(Band::of(&w[0]).above(Band::of(&w[1])) != Some(true)))
+                .chain([Band::of(last).above(Band::of(first))]),
+        ),
+        _ => Some(false),
+    };
+    let band = 0.015..=0.03;
+    let one = all_of([
+        all_of(
+            f3.iter()
+                .filter(|p| !band.contains(&p.steepness))
+                .map(|p| Band::of(p).overtops().map(|o| !o)),
+        ),
+        any_of(
+            f3.iter()
+                .filter(|p| band.contains(&p.steepness))
+                .map(|p| Band::of(p).overtops()),
+        ),
+    ]);
+    let gentlest_overtopping = f3
+        .iter()
+        .filter(|p| Band::of(p).overtops() == Some(true))
+        .map(|p| p.steepness)
+        .fold(f64::INFINITY, f64::min);
+    let two = all_of([
+        any_of(
+            f5.iter()
+                .filter(|p| p.steepness < gentlest_overtopping)
+                .map(|p| Band::of(p).overtops()),
+        ),
+        match (case(f5, 8), case(f3, 8)) {
+            (Some(a), Some(b)) => a.above(b),
+            _ => Some(false),
+        },
+    ]);
+    let (s7, s10) = (sorted(f7), sorted(f10));
+    let three = grows(&s7);
+    let (sum7, sum9, sum10, sum12) = (
+        Band::total(f7, false),
+        Band::total(f9, false),
+        Band::total(f10, false),
+        Band::total(f12, false),
+    );
+    let four = all_of([sum7.above(sum9), sum10.above(sum12)]);
+    let (up, rest): (Vec<Point>, Vec<Point>) =
+        s10.iter().cloned().partition(|p| p.tan_theta <= 0.32);
+    let five = match up.last() {
+        Some(top) if !rest.is_empty() => all_of([
+            grows(&up),
+            all_of(rest.iter().map(|p| {
+                let (b, t) = (Band::of(p), Band::of(top));
+                Some(b.above(t).is_none() && t.above(b).is_none())
+            })),
+        ]),
+        _ => Some(false),
+    };
+    let (m7, m9, m10, m12) = (
+        Band::total(f7, true),
+        Band::total(f9, true),
+        Band::total(f10, true),
+        Band::total(f12, true),
+    );
+    let six = all_of([m7.above(m10), m9.at_least(m12)]);
+    vec![
+        (
+            one.into(),
+            format!(
+                "l = 0.60 m, Q/HL [95 % interval] by case (H/L): {}",
+                f3.iter()
+                    .map(|p| format!(
+                        "case {} ({:.4}) → {}",
+                        p.case,
+                        p.steepness,
+                        Band::of(p).show()
+                    ))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ),
+        (
+            two.into(),
+            format!(
+                "l = 0.20 m: {}; l = 0.60 m overtops from H/L {}",
+                bands(f5, |p| format!("case {} ({:.4})", p.case, p.steepness)),
+                if gentlest_overtopping.is_finite() {
+                    format!("{gentlest_overtopping:.4}")
+                } else {
+                    "— (none)".into()
+                }
+            ),
+        ),
+        (
+            three.into(),
+            format!(
+                "fig. 7 (tanθ → Q/HL [95 %]): {}",
+                bands(&s7, |p| format!("{:.3}", p.tan_theta))
+            ),
+        ),
+        (
+            four.into(),
+            format!(
+                "Σ Q/HL over h': reflective {} (hc 0.04) vs {} (0.08); transmissive {} vs {}",
+                sum7.show(),
+                sum9.show(),
+                sum10.show(),
+                sum12.show()
+            ),
+        ),
+        (
+            five.into(),
+            format!(
+                "fig. 10 (tanθ → Q/HL [95 %]): {} (levelling = the intervals beyond 0.32 overlap the last one below)",
+                bands(&s10, |p| format!("{:.3}", p.tan_theta))
+            ),
+        ),
+        (
+            six.into(),
+            format!(
+                "mean Q/HL over h': hc 0.04: reflective {} vs transmissive {}; hc 0.08: {} vs {}",
+                m7.show(),
+                m10.show(),
+                m9.show(),
+                m12.show()
+            ),
+        ),
+    ]
 }
 
 fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
@@ -715,7 +1031,8 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
     let o3 = over(&f3);
     let f1 = Finding {
         text: "With l = 0.60 m (tanθ = 0.067) overtopping appears only around H/L ≈ 0.02 (case 8).",
-        holds: Some(!o3.is_empty() && o3.iter().all(|p| (0.015..=0.03).contains(&p.steepness))),
+        verdict: (!o3.is_empty() && o3.iter().all(|p| (0.015..=0.03).contains(&p.steepness)))
+            .into(),
         evidence: format!(
             "l = 0.60 m, Q/HL by case (H/L): {}; one particle ≈ {:.4}",
             f3.iter()
@@ -737,7 +1054,8 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
     };
     let f2 = Finding {
         text: "With l = 0.20 m (tanθ = 0.2) waves of smaller steepness overtop too, and Q/HL is larger than with 0.60 m.",
-        holds: Some(o5.len() > o3.len() && min_s(&o5) < min_s(&o3) && case(&f5, 8) > case(&f3, 8)),
+        verdict: (o5.len() > o3.len() && min_s(&o5) < min_s(&o3) && case(&f5, 8) > case(&f3, 8))
+            .into(),
         evidence: format!(
             "{} of {} cases overtop with l = 0.20 (smallest H/L {}) against {} of {} with l = 0.60 (smallest {}); case 8: Q/HL {:.4} vs {:.4}",
             o5.len(),
@@ -760,7 +1078,7 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
     };
     let f3f = Finding {
         text: "For the reflective type Q/HL grows with tanθ up to about 0.4.",
-        holds: Some(grows(&s7, q7)),
+        verdict: grows(&s7, q7).into(),
         evidence: format!(
             "fig. 7 (tanθ → Q/HL): {} (one particle ≈ {q7:.4})",
             list(&s7, |p| format!("{:.3}", p.tan_theta))
@@ -769,7 +1087,7 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
     // 4. Higher crest gives less, both types.
     let f4 = Finding {
         text: "A higher crest (hc = 0.08 m) gives less overtopping than hc = 0.04 m, for both types.",
-        holds: Some(sum(&f9) < sum(&f7) && sum(&f12) < sum(&f10)),
+        verdict: (sum(&f9) < sum(&f7) && sum(&f12) < sum(&f10)).into(),
         evidence: format!(
             "Σ Q/HL over h': reflective {:.4} (hc 0.04) vs {:.4} (0.08); transmissive {:.4} vs {:.4}",
             sum(&f7),
@@ -789,7 +1107,7 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
     });
     let f5f = Finding {
         text: "For the transmissive type Q/HL grows up to tanθ ≈ 0.3 and then levels off.",
-        holds: Some(grows(&up, q10) && !rest.is_empty() && level),
+        verdict: (grows(&up, q10) && !rest.is_empty() && level).into(),
         evidence: format!(
             "fig. 10 (tanθ → Q/HL): {} (levelling = within max(one particle {q10:.4}, 25 %))",
             list(&s10, |p| format!("{:.3}", p.tan_theta))
@@ -799,7 +1117,7 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
     let mean = |ps: &[Point]| sum(ps) / ps.len().max(1) as f64;
     let f6 = Finding {
         text: "The reflective type overtops more than the transmissive type.",
-        holds: Some(mean(&f7) > mean(&f10) && mean(&f9) >= mean(&f12)),
+        verdict: (mean(&f7) > mean(&f10) && mean(&f9) >= mean(&f12)).into(),
         evidence: format!(
             "mean Q/HL over h': hc 0.04: reflective {:.4} vs transmissive {:.4}; hc 0.08: {:.4} vs {:.4}",
             mean(&f7),
@@ -809,6 +1127,17 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
         ),
     };
     let mut out = vec![f1, f2, f3f, f4, f5f, f6];
+    // Runs that measured waves are decided on their intervals instead.
+    let measured = data
+        .iter()
+        .all(|(_, ps)| ps.iter().all(|p| p.q_hl_ci.is_some()));
+    if measured && data.iter().any(|(_, ps)| !ps.is_empty()) {
+        let decided = interval_findings([&f3, &f5, &f7, &f9, &f10, &f12]);
+        for (f, (verdict, evidence)) in out.iter_mut().zip(decided) {
+            f.verdict = verdict;
+            f.evidence = evidence;
+        }
+    }
     let needs: [&[&[Point]]; 6] = [
         &[&f3],
         &[&f3, &f5],
@@ -819,7 +1148,7 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
     ];
     for (f, need) in out.iter_mut().zip(needs) {
         if need.iter().any(|ps| ps.is_empty()) {
-            f.holds = None;
+            f.verdict = Verdict::NotRun;
             f.evidence = "not run: its figures were left out (`--figures`)".into();
         }
     }
@@ -847,10 +1176,17 @@ fn report(
     );
     let _ = writeln!(
         s,
-        "{} runs at l0 = {} m, {} s simulated each; solver `{}`.",
+        "{} runs at l0 = {} m, {} each; solver `{}`.",
         total,
         o.spacing,
-        o.end_time,
+        if o.waves > 0 {
+            format!(
+                "{} wave periods measured one by one (after one skipped, the paddle absorbing)",
+                o.waves
+            )
+        } else {
+            format!("{} s simulated", o.end_time)
+        },
         overtop_mps::SOLVER_VERSION
     );
     let _ = writeln!(
@@ -871,6 +1207,13 @@ fn report(
             "Every point ran {} times (`solver.replicate` 0 … {}: the fluid's initial positions moved by at most 10⁻⁶ l0, what round-off does). Each finding is decided on every replicate set alone; it **holds** or **does not hold** only when all sets agree, and is **undecided** otherwise.\n",
             o.replicates,
             o.replicates - 1
+        );
+    }
+    if o.waves > 0 {
+        let _ = writeln!(
+            s,
+            "Every run measured {} wave periods one by one after one skipped, the paddle absorbing what comes back (`measurement`, `wave.absorption`); each Q/HL is the mean over those waves with its 95 % interval (Student's t over the waves, which treats them as independent). The findings are decided from the intervals: a > b **holds** when a's interval lies wholly above b's, **does not hold** when wholly below, and is **undecided** when they overlap; a point overtops when its interval's lower end is above zero and does not when every measured wave stayed dry; a sum or mean of points has the sums or means of their interval ends; a finding holds when all its comparisons hold, does not when one fails, and is undecided otherwise.\n",
+            o.waves
         );
     }
     let _ = writeln!(
@@ -928,11 +1271,19 @@ fn report(
         let _ = writeln!(s);
     }
     let _ = writeln!(s, "## How to read this\n");
-    let _ = writeln!(
-        s,
-        "* Q = (B/d)(V/n_w) per wave; d counts the crests at the toe gauge (x_t − 0.1 m) over the whole run, so in {} s a T = 3 s wave gives d = 1–2: each point rests on one or two waves. Values within one particle (the grey band, l0²/(HL)) of each other are not distinguishable.",
-        o.end_time
-    );
+    if o.waves > 0 {
+        let _ = writeln!(
+            s,
+            "* Q = (B/d)(V/n_w) with d = {} measured wave periods and B the particles that entered the reservoir in them: the mean volume per wave; each wave's own B and volume are in the run's `overtopping.per_wave`, and the study's single window (B over the whole run, d the crests at the toe gauge) beside it in `overtopping.single_window`.",
+            o.waves
+        );
+    } else {
+        let _ = writeln!(
+            s,
+            "* Q = (B/d)(V/n_w) per wave; d counts the crests at the toe gauge (x_t − 0.1 m) over the whole run, so in {} s a T = 3 s wave gives d = 1–2: each point rests on one or two waves. Values within one particle (the grey band, l0²/(HL)) of each other are not distinguishable. `--waves 10` measures ten wave periods per point with a 95 % interval each and decides the findings from the intervals (about 35 minutes on two cores at l0 = 0.02 m).",
+            o.end_time
+        );
+    }
     let _ = writeln!(
         s,
         "* H and L come from gauges at 1 m and 2 m, in the window before the structure's reflection returns (see `overtop_mps::flume`); with a one-period ramp and T = 3 s the measured wave is the first full crest after the ramp. \"(theory)\" marks a value the gauges could not measure (no full wave in the windows for H; for L, no crest that travelled from one gauge to the other at a plausible speed), replaced by the piston or linear theory's."
@@ -947,9 +1298,14 @@ fn report(
     );
     let _ = writeln!(
         s,
-        "\nRegenerate: `overtop reproduce --out {}{}{}`.",
+        "\nRegenerate: `overtop reproduce --out {}{}{}{}`.",
         o.out.display(),
         if o.quick { " --quick" } else { "" },
+        if o.waves > 0 {
+            format!(" --waves {}", o.waves)
+        } else {
+            String::new()
+        },
         if o.replicates > 1 {
             format!(" --replicates {}", o.replicates)
         } else {
@@ -957,4 +1313,97 @@ fn report(
         }
     );
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(case: u8, tan_theta: f64, steepness: f64, q: f64, half: f64) -> Point {
+        Point {
+            replicate: 0,
+            case,
+            toe_depth: 0.0,
+            state: "succeeded".into(),
+            b: 0.0,
+            d: 10.0,
+            q: 0.0,
+            q_hl: q,
+            quantum: 0.0005,
+            h: 0.1,
+            l: 4.5,
+            c: 1.5,
+            h_measured: true,
+            c_measured: true,
+            steepness,
+            tan_theta,
+            wall: 1.0,
+            eurotop_q_hl: 0.0,
+            first_entry: None,
+            end_time: 40.0,
+            q_hl_ci: Some([q - half, q + half]),
+        }
+    }
+
+    #[test]
+    fn three_valued_logic() {
+        assert_eq!(all_of([Some(true), Some(true)]), Some(true));
+        assert_eq!(all_of([Some(true), None]), None);
+        assert_eq!(all_of([None, Some(false)]), Some(false));
+        assert_eq!(any_of([Some(false), None]), None);
+        assert_eq!(any_of([None, Some(true)]), Some(true));
+        assert_eq!(any_of([Some(false), Some(false)]), Some(false));
+        let band = |lo, hi| Band {
+            lo,
+            mean: 0.5 * (lo + hi),
+            hi,
+        };
+        assert_eq!(band(0.2, 0.3).above(band(0.0, 0.1)), Some(true));
+        assert_eq!(band(0.0, 0.1).above(band(0.2, 0.3)), Some(false));
+        assert_eq!(band(0.0, 0.25).above(band(0.2, 0.3)), None);
+        assert_eq!(band(0.0, 0.0).at_least(band(0.0, 0.0)), Some(true));
+        assert_eq!(band(0.0, 0.0).overtops(), Some(false));
+        assert_eq!(band(-0.01, 0.02).overtops(), None);
+        assert_eq!(band(0.001, 0.02).overtops(), Some(true));
+    }
+
+    #[test]
+    fn findings_are_decided_from_the_intervals() {
+        let dry = |case, steepness| point(case, 0.067, steepness, 0.0, 0.0);
+        let f3 = vec![
+            dry(1, 0.08),
+            dry(3, 0.05),
+            point(8, 0.067, 0.021, 0.01, 0.002),
+        ];
+        let f5 = vec![
+            point(3, 0.2, 0.012, 0.004, 0.001),
+            point(8, 0.2, 0.021, 0.03, 0.005),
+        ];
+        let rising = |qs: &[f64], half: f64| -> Vec<Point> {
+            qs.iter()
+                .enumerate()
+                .map(|(k, &q)| point(8, 0.1 + 0.1 * k as f64, 0.021, q, half))
+                .collect()
+        };
+        let f7 = rising(&[0.01, 0.02, 0.03, 0.04], 0.002);
+        let f9 = rising(&[0.0, 0.005, 0.01, 0.015], 0.001);
+        let f10 = rising(&[0.004, 0.008, 0.012, 0.012], 0.002);
+        let f12 = rising(&[0.0, 0.0, 0.0, 0.0], 0.0);
+        let verdicts = |f7: &[Point]| -> Vec<Verdict> {
+            interval_findings([&f3, &f5, f7, &f9, &f10, &f12])
+                .into_iter()
+                .map(|(v, _)| v)
+                .collect()
+        };
+        assert_eq!(verdicts(&f7), [Verdict::Holds; 6]);
+        // Figure 7's top point within the noise of the one below: growth is undecided.
+        let mut close = f7.clone();
+        close[3] = point(8, 0.4, 0.021, 0.031, 0.004);
+        close[0] = point(8, 0.1, 0.021, 0.01, 0.025);
+        assert_eq!(verdicts(&close)[2], Verdict::Undecided);
+        // Wholly falling from one point to the next: it does not hold.
+        let mut falling = f7.clone();
+        falling[2] = point(8, 0.3, 0.021, 0.001, 0.0005);
+        assert_eq!(verdicts(&falling)[2], Verdict::Fails);
+    }
 }

@@ -413,11 +413,19 @@ fn an_absorbing_flume_is_bit_identical_on_one_and_two_threads() {
             let mut run = FlumeRun::new(&case).unwrap();
             run.run(|_| true).unwrap();
             let mut result = serde_json::to_value(run.result()).unwrap();
-            for volatile in ["wall_seconds", "particle_steps_per_second", "stage_seconds", "threads"]
-            {
+            for volatile in [
+                "wall_seconds",
+                "particle_steps_per_second",
+                "stage_seconds",
+                "threads",
+            ] {
                 result["run"][volatile] = serde_json::Value::Null;
             }
-            (bits(&run.series().paddle), bits(&run.simulation().particles().x), result)
+            (
+                bits(&run.series().paddle),
+                bits(&run.simulation().particles().x),
+                result,
+            )
         })
     };
     let (one, two) = (run(1), run(2));
@@ -425,5 +433,8 @@ fn an_absorbing_flume_is_bit_identical_on_one_and_two_threads() {
     assert_eq!(one.1, two.1, "the particles");
     assert_eq!(one.2, two.2, "the results");
     let absorption = &one.2["waves"]["absorption"];
-    assert!(absorption["largest_correction"].as_f64().unwrap() > 0.0, "{absorption}");
+    assert!(
+        absorption["largest_correction"].as_f64().unwrap() > 0.0,
+        "{absorption}"
+    );
 }
