@@ -515,6 +515,14 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         .collect();
     println!("{}", table.join("\n"));
     println!("wrote {}", args.out.join("REPORT.md").display());
+    if args.waves == 0 && !args.quick {
+        println!(
+            "each point rests on one or two waves: for error bars run \
+             `overtop reproduce --waves 10` (ten measured waves per point with 95 % intervals, \
+             the findings decided from them; about 35 minutes on two cores), or add \
+             `--replicates N`"
+        );
+    }
     Ok(())
 }
 

@@ -517,13 +517,18 @@ fn write_outputs(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)]) -> Result<
         let replicated = o.replicates > 1;
         let mut csv = String::from(if replicated { "replicate," } else { "" });
         csv.push_str(
-            "case,toe_depth_m,tan_theta,H_over_L,H_m,L_m,C_m_s,B,d,Q_m2_per_wave,Q_over_HL,quantum_Q_over_HL,EurOtop_Q_over_HL,wall_seconds,state\n",
+            "case,toe_depth_m,tan_theta,H_over_L,H_m,L_m,C_m_s,B,d,Q_m2_per_wave,Q_over_HL,quantum_Q_over_HL,EurOtop_Q_over_HL,wall_seconds,state",
         );
+        csv.push_str(if o.waves > 0 {
+            ",Q_over_HL_ci95_low,Q_over_HL_ci95_high\n"
+        } else {
+            "\n"
+        });
         for p in points {
             if replicated {
                 let _ = write!(csv, "{},", p.replicate);
             }
-            let _ = writeln!(
+            let _ = write!(
                 csv,
                 "{},{},{:.4},{:.5},{:.5},{:.4},{:.4},{},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.2},{}",
                 p.case,
@@ -542,6 +547,13 @@ fn write_outputs(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)]) -> Result<
                 p.wall,
                 p.state
             );
+            match (o.waves > 0, p.q_hl_ci) {
+                (true, Some([lo, hi])) => {
+                    let _ = writeln!(csv, ",{lo:.6e},{hi:.6e}");
+                }
+                (true, None) => csv.push_str(",,\n"),
+                _ => csv.push('\n'),
+            }
         }
         std::fs::write(o.out.join(format!("{}.csv", f.id)), csv)?;
         let quantum = points
@@ -764,25 +776,24 @@ impl Band {
         }
     }
 
-    /// The sum of the points' bands (its ends the sums of theirs), or their mean with `mean`.
+    /// The sum of the points' values, or their mean with `mean`, with the half-widths of their
+    /// intervals added in quadrature (the runs are independent experiments).
     fn total(points: &[Point], mean: bool) -> Self {
         let n = if mean {
             points.len().max(1) as f64
         } else {
             1.0
         };
-        points.iter().map(Self::of).fold(
-            Self {
-                lo: 0.0,
-                mean: 0.0,
-                hi: 0.0,
-            },
-            |a, b| Self {
-                lo: a.lo + b.lo / n,
-                mean: a.mean + b.mean / n,
-                hi: a.hi + b.hi / n,
-            },
-        )
+        let (sum, squares) = points.iter().map(Self::of).fold((0.0, 0.0), |(s, q), b| {
+            let half = 0.5 * (b.hi - b.lo);
+            (s + b.mean, q + half * half)
+        });
+        let (centre, half) = (sum / n, squares.sqrt() / n);
+        Self {
+            lo: centre - half,
+            mean: centre,
+            hi: centre + half,
+        }
     }
 
     /// self > other: wholly above it, wholly below, or overlapping (`None`).
@@ -853,8 +864,8 @@ fn bands(points: &[Point], x: impl Fn(&Point) -> String) -> String {
 /// 3, 5, 7, 9, 10, 12 in that order). The rule: a > b holds when a's interval lies wholly above
 /// b's, fails when wholly below, and is undecided when they overlap; a point overtops when its
 /// interval's lower end is above zero and does not when every wave stayed dry; a sum or mean of
-/// points has the sums or means of their ends; a finding holds when all its comparisons hold,
-/// fails when one fails, and is undecided otherwise.
+/// points has their intervals' half-widths added in quadrature (independent runs); a finding
+/// holds when all its comparisons hold, fails when one fails, and is undecided otherwise.
 fn interval_findings(figures: [&[Point]; 6]) -> Vec<(Verdict, String)> {
     let [f3, f5, f7, f9, f10, f12] = figures;
     let sorted = |ps: &[Point]| {
@@ -1212,7 +1223,7 @@ fn report(
     if o.waves > 0 {
         let _ = writeln!(
             s,
-            "Every run measured {} wave periods one by one after one skipped, the paddle absorbing what comes back (`measurement`, `wave.absorption`); each Q/HL is the mean over those waves with its 95 % interval (Student's t over the waves, which treats them as independent). The findings are decided from the intervals: a > b **holds** when a's interval lies wholly above b's, **does not hold** when wholly below, and is **undecided** when they overlap; a point overtops when its interval's lower end is above zero and does not when every measured wave stayed dry; a sum or mean of points has the sums or means of their interval ends; a finding holds when all its comparisons hold, does not when one fails, and is undecided otherwise.\n",
+            "Every run measured {} wave periods one by one after one skipped, the paddle absorbing what comes back (`measurement`, `wave.absorption`); each Q/HL is the mean over those waves with its 95 % interval (Student's t over the waves, which treats them as independent). The findings are decided from the intervals: a > b **holds** when a's interval lies wholly above b's, **does not hold** when wholly below, and is **undecided** when they overlap; a point overtops when its interval's lower end is above zero and does not when every measured wave stayed dry; a sum or mean of points (independent runs) has their intervals' half-widths added in quadrature; a finding holds when all its comparisons hold, does not when one fails, and is undecided otherwise.\n",
             o.waves
         );
     }
@@ -1240,14 +1251,15 @@ fn report(
         let replicated = o.replicates > 1;
         let _ = writeln!(
             s,
-            "|{} case | h' (m) | tanθ | H/L | H (m) | L (m) | B | d | Q/HL | one particle | EurOtop Q/HL |\n|{}---|---|---|---|---|---|---|---|---|---|---|",
+            "|{} case | h' (m) | tanθ | H/L | H (m) | L (m) | B | d | Q/HL{} | one particle | EurOtop Q/HL |\n|{}---|---|---|---|---|---|---|---|---|---|---|",
             if replicated { " replicate |" } else { "" },
+            if o.waves > 0 { " [95 %]" } else { "" },
             if replicated { "---|" } else { "" }
         );
         for p in points {
             let _ = writeln!(
                 s,
-                "|{} {} | {} | {:.3} | {:.4} | {:.4}{} | {:.3}{} | {} | {} | {:.4} | {:.4} | {:.4} |",
+                "|{} {} | {} | {:.3} | {:.4} | {:.4}{} | {:.3}{} | {} | {} | {} | {:.4} | {:.4} |",
                 if replicated {
                     format!(" {} |", p.replicate)
                 } else {
@@ -1263,7 +1275,10 @@ fn report(
                 if p.c_measured { "" } else { " (theory)" },
                 p.b,
                 p.d,
-                p.q_hl,
+                match p.q_hl_ci {
+                    Some(_) => Band::of(p).show(),
+                    None => format!("{:.4}", p.q_hl),
+                },
                 p.quantum,
                 p.eurotop_q_hl
             );
