@@ -84,9 +84,16 @@ struct ReproduceArgs {
     /// SQLite file of the embedded server (default: <out>/reproduce.db, so a rerun resumes).
     #[arg(long)]
     database: Option<std::path::PathBuf>,
-    /// Particle spacing l0 in m (the study's 0.02; the quick set uses 0.04).
-    #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
-    spacing: f64,
+    /// Particle spacing l0 in m (the study's 0.02; the quick set uses 0.04). A list
+    /// (`0.02,0.01,0.005`) runs every level and writes the convergence table over them (observed
+    /// order and Richardson extrapolation from three levels); the report's figures are the finest.
+    #[arg(
+        long,
+        default_value = "0.02",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
+    spacing: Vec<f64>,
     /// Simulated time per run in s.
     #[arg(long, default_value_t = 8.0, allow_negative_numbers = true)]
     end_time: f64,
@@ -499,7 +506,15 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         token: args.token,
         out: args.out.clone(),
         database: args.database,
-        spacing: args.spacing,
+        spacing: args.spacing.iter().copied().fold(f64::INFINITY, f64::min),
+        ladder: {
+            let finest = args.spacing.iter().copied().fold(f64::INFINITY, f64::min);
+            args.spacing
+                .iter()
+                .copied()
+                .filter(|&s| s != finest)
+                .collect()
+        },
         end_time: args.end_time,
         waves: args.waves,
         quick: args.quick,

@@ -23,8 +23,11 @@ pub struct ReproduceOptions {
     pub out: PathBuf,
     /// Database of the embedded server (default `<out>/reproduce.db`, so a rerun resumes).
     pub database: Option<PathBuf>,
-    /// Particle spacing l0 (m).
+    /// Particle spacing l0 (m) of the report's runs.
     pub spacing: f64,
+    /// Coarser spacings (m) run beside it for the convergence table (each from the cache when
+    /// run before); empty: l0 = 0.02 m when `spacing` is another.
+    pub ladder: Vec<f64>,
     /// Simulated time (s), when `waves` is 0.
     pub end_time: f64,
     /// Wave periods measured one by one at every point (`measurement.waves`; the end time then
@@ -281,17 +284,20 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
     if figs.is_empty() {
         bail!("--figures names none of fig3, fig5, fig7, fig9, fig10, fig12");
     }
-    // At another spacing than the study's, the study's resolution runs too (from the cache when
-    // it was run before) for the convergence table.
-    let reference = (!o.quick && (o.spacing - 0.02).abs() > 1e-12).then(|| ReproduceOptions {
-        spacing: 0.02,
-        ..o.clone()
-    });
+    // The coarser levels of the convergence table run too (from the cache when run before): by
+    // default the study's resolution, at another spacing than it.
+    let levels: Vec<ReproduceOptions> = ladder(&o)?
+        .into_iter()
+        .map(|spacing| ReproduceOptions {
+            spacing,
+            ..o.clone()
+        })
+        .collect();
     let (sweeps, mut hits) = submit_sweeps(&client, &figs, &o).await?;
-    let mut reference_sweeps = Vec::new();
-    if let Some(r) = &reference {
-        let (ids, h) = submit_sweeps(&client, &figs, r).await?;
-        reference_sweeps = ids;
+    let mut level_sweeps = Vec::new();
+    for level in &levels {
+        let (ids, h) = submit_sweeps(&client, &figs, level).await?;
+        level_sweeps.push(ids);
         hits += h;
     }
     let per_set: u64 = figs
@@ -299,8 +305,12 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
         .map(|f| (f.cases.len() * f.toe_depths.len()) as u64)
         .sum::<u64>()
         * u64::from(o.replicates);
-    let total = per_set * if reference.is_some() { 2 } else { 1 };
-    let all_sweeps: Vec<i64> = sweeps.iter().chain(&reference_sweeps).copied().collect();
+    let total = per_set * (1 + levels.len() as u64);
+    let all_sweeps: Vec<i64> = sweeps
+        .iter()
+        .chain(level_sweeps.iter().flatten())
+        .copied()
+        .collect();
     if o.progress {
         eprintln!(
             "overtop reproduce: {total} runs in {} sweeps on {base_url} ({hits} from the cache)",
@@ -348,15 +358,28 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
         eprintln!();
     }
     let data = fetch_points(&client, &figs, &sweeps).await?;
-    let reference_data = fetch_points(&client, &figs, &reference_sweeps).await?;
+    let mut level_data = Vec::new();
+    for ids in &level_sweeps {
+        level_data.push(replicate(&fetch_points(&client, &figs, ids).await?, 0));
+    }
     let wall = started.elapsed().as_secs_f64();
     write_outputs(&o, &data)?;
     // The snapshots and the convergence table are of the plain runs (replicate 0).
     let plain = replicate(&data, 0);
     snapshots(&o, &plain).await?;
     let mut report = report(&o, &data, wall, hits, total, &base_url);
-    if !reference_data.is_empty() {
-        report.push_str(&convergence(&o, &plain, &replicate(&reference_data, 0))?);
+    if !level_data.is_empty() {
+        let spacings: Vec<f64> = levels
+            .iter()
+            .map(|l| l.spacing)
+            .chain([o.spacing])
+            .collect();
+        let sets: Vec<&[(Figure, Vec<Point>)]> = level_data
+            .iter()
+            .map(Vec::as_slice)
+            .chain([plain.as_slice()])
+            .collect();
+        report.push_str(&convergence(&o, &spacings, &sets)?);
     }
     std::fs::write(o.out.join("REPORT.md"), &report)?;
     let _ = stop_tx.send(true);
@@ -658,55 +681,166 @@ async fn snapshots(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)]) -> Resul
     Ok(())
 }
 
-/// The convergence table (Q/HL per point at l0 = 0.02 m and at the run's spacing) and its CSV.
+/// The coarser spacings of the convergence table, coarsest first: the `ladder` given (each
+/// coarser than `spacing`), or l0 = 0.02 m when `spacing` is another and none is given.
+fn ladder(o: &ReproduceOptions) -> Result<Vec<f64>> {
+    if o.quick {
+        return Ok(Vec::new());
+    }
+    if o.ladder.is_empty() {
+        return Ok(if (o.spacing - 0.02).abs() > 1e-12 {
+            vec![0.02]
+        } else {
+            Vec::new()
+        });
+    }
+    let mut levels = o.ladder.clone();
+    levels.sort_by(|a, b| b.total_cmp(a));
+    levels.dedup();
+    if let Some(bad) = levels.iter().find(|&&l| !(l > o.spacing * (1.0 + 1e-9))) {
+        bail!(
+            "--spacing: every level must be coarser than the finest ({} m), got {bad}",
+            o.spacing
+        );
+    }
+    Ok(levels)
+}
+
+/// Observed order and Richardson extrapolation from three levels of a ladder with constant ratio
+/// `ratio` = h₁/h₂ = h₂/h₃ (coarse to fine values `q`): p = ln((q₁ − q₂)/(q₂ − q₃)) / ln r and
+/// q∞ = q₃ + (q₃ − q₂)/(r^p − 1). `None` when the differences change sign or vanish (no
+/// monotone convergence to extrapolate).
+pub fn richardson(q: [f64; 3], ratio: f64) -> Option<(f64, f64)> {
+    let (d1, d2) = (q[0] - q[1], q[1] - q[2]);
+    if d1 == 0.0 || d2 == 0.0 || d1.signum() != d2.signum() || ratio <= 1.0 {
+        return None;
+    }
+    let order = (d1 / d2).ln() / ratio.ln();
+    if !order.is_finite() || order <= 0.0 {
+        return None;
+    }
+    Some((order, q[2] + (q[2] - q[1]) / (ratio.powf(order) - 1.0)))
+}
+
+/// The convergence table over the levels `spacings` (coarse to fine, the report's runs last) of
+/// `sets`, and its CSV: Q/HL at every level, the last step's change, and with three levels or
+/// more the observed order of the finest three, the Richardson-extrapolated value and whether
+/// the finest run is within 20 % of it (with two levels, or where nothing can be extrapolated:
+/// a last step above 20 % is not converged, one below it converged with two levels and
+/// undecided with three).
 fn convergence(
     o: &ReproduceOptions,
-    fine: &[(Figure, Vec<Point>)],
-    coarse: &[(Figure, Vec<Point>)],
+    spacings: &[f64],
+    sets: &[&[(Figure, Vec<Point>)]],
 ) -> Result<String> {
+    let names: Vec<String> = spacings.iter().map(|s| format!("{s}")).collect();
+    let three = spacings.len() >= 3;
     let mut md = format!(
-        "\n## Convergence: l0 = 0.02 m against l0 = {} m\n\n| figure | case | h' (m) | tanθ | Q/HL (0.02) | Q/HL ({}) | relative change | B (0.02 → {}) | d |\n|---|---|---|---|---|---|---|---|---|\n",
-        o.spacing, o.spacing, o.spacing
+        "\n## Convergence over l0 = {} m\n\n| figure | case | h' (m) | tanθ |{} last change |{} converged within 20 % |\n|---|---|---|---|{}---|{}---|\n",
+        names.join(", "),
+        names
+            .iter()
+            .map(|n| format!(" Q/HL ({n}) |"))
+            .collect::<String>(),
+        if three {
+            " order p | Q/HL extrapolated |"
+        } else {
+            ""
+        },
+        "---|".repeat(spacings.len()),
+        if three { "---|---|" } else { "" },
     );
-    let mut csv = String::from(
-        "figure,case,toe_depth_m,tan_theta,Q_over_HL_coarse,Q_over_HL_fine,relative_change,B_coarse,B_fine,d_coarse,d_fine\n",
-    );
-    for ((f, fp), (_, cp)) in fine.iter().zip(coarse) {
+    let mut csv = String::from("figure,case,toe_depth_m,tan_theta");
+    for n in &names {
+        let _ = write!(csv, ",Q_over_HL_{n},B_{n}");
+    }
+    csv.push_str(",last_change,order,Q_over_HL_extrapolated,converged_20\n");
+    let finest = sets[sets.len() - 1];
+    for (k, (f, fp)) in finest.iter().enumerate() {
         for p in fp {
-            let Some(c) = cp
+            let at: Vec<Option<&Point>> = sets
                 .iter()
-                .find(|c| c.case == p.case && (c.toe_depth - p.toe_depth).abs() < 1e-12)
+                .map(|set| {
+                    set.get(k).and_then(|(_, ps)| {
+                        ps.iter()
+                            .find(|c| c.case == p.case && (c.toe_depth - p.toe_depth).abs() < 1e-12)
+                    })
+                })
+                .collect();
+            let Some(values) = at
+                .iter()
+                .map(|c| c.map(|c| c.q_hl))
+                .collect::<Option<Vec<f64>>>()
             else {
                 continue;
             };
-            let change = if c.q_hl > 0.0 {
-                format!("{:+.0} %", 100.0 * (p.q_hl / c.q_hl - 1.0))
+            let n = values.len();
+            let (prev, last) = (values[n - 2], values[n - 1]);
+            let change = (prev > 0.0).then(|| last / prev - 1.0);
+            let extrapolated = three
+                .then(|| {
+                    let r = spacings[n - 2] / spacings[n - 1];
+                    richardson([values[n - 3], prev, last], r)
+                })
+                .flatten();
+            // Without an extrapolation, a last step above 20 % is not converged either way.
+            let converged = match (three, extrapolated, change) {
+                (true, Some((_, q)), _) => Some(q != 0.0 && ((last - q) / q).abs() <= 0.2),
+                (_, _, Some(c)) if c.abs() > 0.2 => Some(false),
+                (false, _, c) => c.map(|c| c.abs() <= 0.2),
+                (true, None, _) => None,
+            };
+            let (d1, d2) = if three {
+                (values[n - 3] - prev, prev - last)
             } else {
-                "—".into()
+                (0.0, 0.0)
+            };
+            let why = if d1 * d2 <= 0.0 {
+                "not monotone"
+            } else {
+                "the steps grow"
             };
             let _ = writeln!(
                 md,
-                "| {} | {} | {} | {:.3} | {:.4} | {:.4} | {} | {} → {} | {} → {} |",
-                f.id, p.case, p.toe_depth, p.tan_theta, c.q_hl, p.q_hl, change, c.b, p.b, c.d, p.d
-            );
-            let _ = writeln!(
-                csv,
-                "{},{},{},{:.4},{:.6e},{:.6e},{},{},{},{},{}",
+                "| {} | {} | {} | {:.3} |{} {} |{} {} |",
                 f.id,
                 p.case,
                 p.toe_depth,
                 p.tan_theta,
-                c.q_hl,
-                p.q_hl,
-                if c.q_hl > 0.0 {
-                    format!("{:.4}", p.q_hl / c.q_hl - 1.0)
+                values
+                    .iter()
+                    .map(|v| format!(" {v:.4} |"))
+                    .collect::<String>(),
+                change.map_or("—".into(), |c| format!("{:+.0} %", 100.0 * c)),
+                if three {
+                    match extrapolated {
+                        Some((order, q)) => format!(" {order:.2} | {q:.4} |"),
+                        None => format!(" — | — ({why}) |"),
+                    }
                 } else {
                     String::new()
                 },
-                c.b,
-                p.b,
-                c.d,
-                p.d
+                match converged {
+                    Some(true) => "yes",
+                    Some(false) => "no",
+                    None => "undecided",
+                }
+            );
+            let _ = write!(
+                csv,
+                "{},{},{},{:.4}",
+                f.id, p.case, p.toe_depth, p.tan_theta
+            );
+            for c in at.iter().flatten() {
+                let _ = write!(csv, ",{:.6e},{}", c.q_hl, c.b);
+            }
+            let _ = writeln!(
+                csv,
+                ",{},{},{},{}",
+                change.map_or(String::new(), |c| format!("{c:.4}")),
+                extrapolated.map_or(String::new(), |(p, _)| format!("{p:.4}")),
+                extrapolated.map_or(String::new(), |(_, q)| format!("{q:.6e}")),
+                converged.map_or(String::new(), |c| c.to_string())
             );
         }
     }
@@ -1420,5 +1554,30 @@ mod tests {
         let mut falling = f7.clone();
         falling[2] = point(8, 0.3, 0.021, 0.001, 0.0005);
         assert_eq!(verdicts(&falling)[2], Verdict::Fails);
+    }
+}
+
+#[cfg(test)]
+mod convergence_tests {
+    use super::richardson;
+
+    #[test]
+    fn richardson_recovers_the_order_and_the_limit() {
+        // q(h) = 0.03 − 20 h² at h = 0.02, 0.01, 0.005: order 2, limit 0.03.
+        let q = |h: f64| 0.03 - 20.0 * h * h;
+        let (order, limit) = richardson([q(0.02), q(0.01), q(0.005)], 2.0).unwrap();
+        assert!(
+            (order - 2.0).abs() < 1e-9 && (limit - 0.03).abs() < 1e-12,
+            "{order} {limit}"
+        );
+        // First order from above.
+        let q = |h: f64| 0.01 + 0.5 * h;
+        let (order, limit) = richardson([q(0.04), q(0.02), q(0.01)], 2.0).unwrap();
+        assert!((order - 1.0).abs() < 1e-9 && (limit - 0.01).abs() < 1e-12);
+        // Oscillating or stalled sequences have no order.
+        assert_eq!(richardson([0.01, 0.02, 0.015], 2.0), None);
+        assert_eq!(richardson([0.01, 0.01, 0.02], 2.0), None);
+        // Diverging (growing steps): a negative order is refused too.
+        assert_eq!(richardson([0.01, 0.011, 0.015], 2.0), None);
     }
 }

@@ -338,13 +338,22 @@ mod tests {
         assert!(worst < 0.02 * g / 0.8 * 0.01, "{worst}");
         // The correction stops at its stroke reserve.
         let limit = STROKE_RESERVE * w.amplitude;
+        // No fit (nothing read before 0 s): Biesel's wave is the target, and the gauge reads it.
         let mut held = Absorber::new(&w, 0.2, 9.81, 0.02, 0.0);
+        let biesel = |t: f64| w.speed(t - x_g / c) / g;
         for k in 1..3000 {
-            held.velocity(&w, k as f64 * dt, x_g, 0.0, limit);
+            let t = k as f64 * dt;
+            held.velocity(&w, t, x_g, biesel(t), limit);
         }
         // A trough arriving would pull the paddle further out: it stays; a crest pushes it back.
-        let mut back = held.clone();
-        assert_eq!(held.velocity(&w, 3.0, x_g, -0.05, limit), 0.0);
-        assert!(back.velocity(&w, 3.0, x_g, 0.05, limit) < 0.0);
+        let (mut out, mut back) = (held.clone(), held);
+        let (mut v_out, mut v_back) = (0.0, 0.0);
+        for k in 3000..3200 {
+            let t = k as f64 * dt;
+            v_out = out.velocity(&w, t, x_g, biesel(t) - 0.01, limit);
+            v_back = back.velocity(&w, t, x_g, biesel(t) + 0.01, limit);
+        }
+        assert_eq!(v_out, 0.0);
+        assert!(v_back < -0.5 * g * 0.01, "{v_back}");
     }
 }
