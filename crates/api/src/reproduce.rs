@@ -697,7 +697,8 @@ fn ladder(o: &ReproduceOptions) -> Result<Vec<f64>> {
     let mut levels = o.ladder.clone();
     levels.sort_by(|a, b| b.total_cmp(a));
     levels.dedup();
-    if let Some(bad) = levels.iter().find(|&&l| !(l > o.spacing * (1.0 + 1e-9))) {
+    let coarser = |l: f64| l.is_finite() && l > o.spacing * (1.0 + 1e-9);
+    if let Some(bad) = levels.iter().find(|&&l| !coarser(l)) {
         bail!(
             "--spacing: every level must be coarser than the finest ({} m), got {bad}",
             o.spacing
