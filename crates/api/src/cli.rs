@@ -165,6 +165,10 @@ enum BenchKind {
     Flume,
     /// The job queue: claims + completions per second, on the store and over HTTP.
     Queue,
+    /// Case 8 for --scaling-end-time at each of --spacings, on 1 and all cores: the cost per
+    /// particle-step and per stage as the particle count grows (not part of `all`).
+    Scaling,
+    /// Dam break, flume and queue.
     All,
 }
 
@@ -357,6 +361,13 @@ struct BenchArgs {
     /// Simulated time of the flume (s); 8 is the study's whole experiment.
     #[arg(long, default_value_t = 8.0, allow_negative_numbers = true)]
     flume_end_time: f64,
+    /// Particle spacings of the scaling benchmark (m); 0.0035 (about 100 k particles) and 0.0025
+    /// (about 200 k) when asked.
+    #[arg(long, value_delimiter = ',', default_value = "0.02,0.01,0.005")]
+    spacings: Vec<f64>,
+    /// Simulated time of each scaling run (s).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    scaling_end_time: f64,
     /// PPE linear solver.
     #[arg(long, value_enum)]
     pressure_solver: Option<Solver>,
@@ -812,6 +823,81 @@ fn print_independent(
     }
 }
 
+/// The process's peak resident memory so far (bytes; Linux `VmHWM`), `None` elsewhere.
+fn peak_rss() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024.0)
+}
+
+/// `bench --case scaling`: case 8 at each spacing (coarse to fine) and thread count, the cost
+/// per particle-step and per stage against the coarsest one-thread run, and the process's peak
+/// memory per particle after each run (a high-water mark: the runs go from small to large).
+fn scaling(args: &BenchArgs, params: &SolverParams, thread_counts: &[usize]) -> Result<()> {
+    let mut spacings = args.spacings.clone();
+    anyhow::ensure!(
+        spacings.iter().all(|s| s.is_finite() && *s > 0.0),
+        "--spacings must be positive, got {spacings:?}"
+    );
+    spacings.sort_by(|a, b| b.total_cmp(a));
+    let mut reports = Vec::new();
+    let mut reference: Option<f64> = None;
+    for &l0 in &spacings {
+        let params = SolverParams {
+            particle_spacing: l0,
+            ..params.clone()
+        };
+        for &threads in thread_counts {
+            let report = overtop_mps::bench::run_flume(args.scaling_end_time, &params, threads)?;
+            let rss = peak_rss();
+            let ns = |seconds: f64| 1e9 * seconds / (report.particles as f64 * report.steps as f64);
+            let per_particle_step = ns(report.wall_seconds);
+            if threads == 1 && reference.is_none() {
+                reference = Some(per_particle_step);
+            }
+            let s = &report.stages;
+            if !args.json {
+                println!(
+                    "case 8, l0 = {l0} m, {} particles, {} steps, {threads} thread(s): {:.0} particle-steps/s, \
+                     {per_particle_step:.0} ns per particle-step ({:.2}× the coarsest on one thread), \
+                     {:.1} CG iterations/step (0: envelope solves), wall {:.1} s",
+                    report.particles,
+                    report.steps,
+                    report.particle_steps_per_second,
+                    reference.map_or(f64::NAN, |r| per_particle_step / r),
+                    report.ppe_iterations_per_step,
+                    report.wall_seconds
+                );
+                println!(
+                    "  ns per particle-step: neighbours {:.0}, explicit {:.0}, PPE assembly {:.0}, PPE solve {:.0} ({:.0} %), correction {:.0}; peak memory {}",
+                    ns(s.neighbours),
+                    ns(s.explicit),
+                    ns(s.ppe_assembly),
+                    ns(s.ppe_solve),
+                    100.0 * s.ppe_solve / report.wall_seconds,
+                    ns(s.correction),
+                    rss.map_or("unknown".into(), |b| format!(
+                        "{:.0} MB ({:.0} bytes per particle)",
+                        b / 1e6,
+                        b / report.particles as f64
+                    ))
+                );
+            }
+            reports.push(serde_json::json!({
+                "case": "scaling", "spacing": l0, "report": report,
+                "ns_per_particle_step": per_particle_step,
+                "relative_to_coarsest_one_thread": reference.map(|r| per_particle_step / r),
+                "peak_rss_bytes": rss,
+            }));
+        }
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&reports)?);
+    }
+    Ok(())
+}
+
 fn bench(args: BenchArgs) -> Result<()> {
     let cores = std::thread::available_parallelism()
         .map(|n| n.get())
@@ -851,6 +937,9 @@ fn bench(args: BenchArgs) -> Result<()> {
             }
             return Ok(());
         }
+    }
+    if args.case == BenchKind::Scaling {
+        return scaling(&args, &params, &thread_counts);
     }
     let mut runs: Vec<(&str, usize)> = Vec::new();
     for &threads in &thread_counts {
