@@ -39,3 +39,45 @@ fn bench_json_reports_each_run_and_the_independent_runs() {
     let total = independent["particle_steps_per_second"].as_f64().unwrap();
     assert!((total - sum).abs() <= 1e-9 * sum, "{total} against {sum}");
 }
+
+/// `bench --case scaling`: one report per spacing (coarse to fine) and thread count, each with
+/// its particles, its cost per particle-step against the coarsest one-thread run, and the peak
+/// memory; a bad spacing is refused.
+#[test]
+fn the_scaling_bench_reports_each_spacing() {
+    let reports = overtop_json(&[
+        "bench",
+        "--case",
+        "scaling",
+        "--spacings",
+        "0.025,0.04",
+        "--scaling-end-time",
+        "0.02",
+        "--threads",
+        "1",
+        "--json",
+    ]);
+    let reports = reports.as_array().expect("an array of reports");
+    let spacings: Vec<f64> = reports
+        .iter()
+        .map(|r| r["spacing"].as_f64().unwrap())
+        .collect();
+    assert_eq!(spacings, [0.04, 0.025]);
+    let particles: Vec<u64> = reports
+        .iter()
+        .map(|r| r["report"]["particles"].as_u64().unwrap())
+        .collect();
+    assert!(particles[1] > 2 * particles[0], "{particles:?}");
+    assert_eq!(reports[0]["relative_to_coarsest_one_thread"], 1.0);
+    for r in reports {
+        assert!(r["ns_per_particle_step"].as_f64().unwrap() > 0.0, "{r}");
+        assert!(r["report"]["steps"].as_u64().unwrap() > 0);
+    }
+    let out = overtop_e2e::overtop()
+        .args(["bench", "--case", "scaling", "--spacings", "-0.01"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("--spacings must be positive"), "{stderr}");
+}

@@ -363,7 +363,12 @@ struct BenchArgs {
     flume_end_time: f64,
     /// Particle spacings of the scaling benchmark (m); 0.0035 (about 100 k particles) and 0.0025
     /// (about 200 k) when asked.
-    #[arg(long, value_delimiter = ',', default_value = "0.02,0.01,0.005")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0.02,0.01,0.005",
+        allow_negative_numbers = true
+    )]
     spacings: Vec<f64>,
     /// Simulated time of each scaling run (s).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
