@@ -20,6 +20,19 @@ fn submit(addr: &str, spec: Value) -> i64 {
     v["job"]["id"].as_i64().unwrap()
 }
 
+/// A sweep's results CSV, which must answer 200.
+fn results_csv(addr: &str, sweep: i64) -> String {
+    let (status, csv) = http(
+        addr,
+        "GET",
+        &format!("/api/v1/sweeps/{sweep}/results.csv"),
+        None,
+    )
+    .unwrap();
+    assert_eq!(status, 200, "{csv}");
+    csv
+}
+
 fn events(addr: &str, id: i64) -> Vec<Value> {
     get_json(addr, &format!("/api/v1/jobs/{id}/events"))["events"]
         .as_array()
@@ -43,14 +56,7 @@ fn a_sweep_runs_on_a_worker_process_and_reports_csv() {
         (s["sweep"]["counts"]["succeeded"] == 6).then_some(())
     });
     let results = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}/results"));
-    let (status, csv) = http(
-        &server.addr,
-        "GET",
-        &format!("/api/v1/sweeps/{sweep}/results.csv"),
-        None,
-    )
-    .unwrap();
-    assert_eq!(status, 200);
+    let csv = results_csv(&server.addr, sweep);
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), 7, "{csv}");
     let header: Vec<&str> = lines[0].split(',').collect();
@@ -110,13 +116,7 @@ fn a_sweep_measures_overtopping_wave_by_wave() {
     });
     let results = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}/results"));
     let rows = results["results"].as_array().unwrap();
-    let (_, csv) = http(
-        &server.addr,
-        "GET",
-        &format!("/api/v1/sweeps/{sweep}/results.csv"),
-        None,
-    )
-    .unwrap();
+    let csv = results_csv(&server.addr, sweep);
     let lines: Vec<&str> = csv.lines().collect();
     let header: Vec<&str> = lines[0].split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
@@ -235,14 +235,7 @@ fn a_sweep_with_replicates_reports_each_points_spread() {
         );
         assert!(spread["ci95"].is_array(), "{spread}");
     }
-    let (status, csv) = http(
-        &server.addr,
-        "GET",
-        &format!("/api/v1/sweeps/{sweep}/results.csv"),
-        None,
-    )
-    .unwrap();
-    assert_eq!(status, 200);
+    let csv = results_csv(&server.addr, sweep);
     let lines: Vec<&str> = csv.lines().collect();
     let header: Vec<&str> = lines[0].split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();

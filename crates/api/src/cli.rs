@@ -517,20 +517,20 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     if std::env::var_os("OVERTOP_LOG").is_some() {
         init_tracing();
     }
+    // The report's runs are the finest level; the others are its convergence ladder.
+    let finest = args.spacing.iter().copied().fold(f64::INFINITY, f64::min);
     let options = overtop_api::reproduce::ReproduceOptions {
         server: args.server,
         token: args.token,
         out: args.out.clone(),
         database: args.database,
-        spacing: args.spacing.iter().copied().fold(f64::INFINITY, f64::min),
-        ladder: {
-            let finest = args.spacing.iter().copied().fold(f64::INFINITY, f64::min);
-            args.spacing
-                .iter()
-                .copied()
-                .filter(|&s| s != finest)
-                .collect()
-        },
+        spacing: finest,
+        ladder: args
+            .spacing
+            .iter()
+            .copied()
+            .filter(|&s| s != finest)
+            .collect(),
         end_time: args.end_time,
         waves: args.waves,
         quick: args.quick,

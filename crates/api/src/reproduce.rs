@@ -893,6 +893,19 @@ fn list(points: &[Point], x: impl Fn(&Point) -> String) -> String {
         .join(", ")
 }
 
+/// Finding 1's "around H/L ≈ 0.02".
+const STEEPNESS_AROUND_0_02: std::ops::RangeInclusive<f64> = 0.015..=0.03;
+
+/// Finding 5's "up to tanθ ≈ 0.3": the points at or below it rise, those above level off.
+const RISES_UP_TO: f64 = 0.32;
+
+/// The points in order of their slope tanθ.
+fn by_slope(points: &[Point]) -> Vec<Point> {
+    let mut v = points.to_vec();
+    v.sort_by(|a, b| a.tan_theta.total_cmp(&b.tan_theta));
+    v
+}
+
 /// Q/HL of a point with its 95 % interval over the measured waves.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Band {
@@ -1003,11 +1016,6 @@ fn bands(points: &[Point], x: impl Fn(&Point) -> String) -> String {
 /// holds when all its comparisons hold, fails when one fails, and is undecided otherwise.
 fn interval_findings(figures: [&[Point]; 6]) -> Vec<(Verdict, String)> {
     let [f3, f5, f7, f9, f10, f12] = figures;
-    let sorted = |ps: &[Point]| {
-        let mut v = ps.to_vec();
-        v.sort_by(|a, b| a.tan_theta.total_cmp(&b.tan_theta));
-        v
-    };
     let case = |ps: &[Point], c: u8| ps.iter().find(|p| p.case == c).map(Band::of);
     // Rising: no step wholly down, and the last wholly above the first.
     let grows = |ps: &[Point]| match (ps.first(), ps.last()) {
@@ -1018,7 +1026,7 @@ fn interval_findings(figures: [&[Point]; 6]) -> Vec<(Verdict, String)> {
         ),
         _ => Some(false),
     };
-    let band = 0.015..=0.03;
+    let band = STEEPNESS_AROUND_0_02;
     let one = all_of([
         all_of(
             f3.iter()
@@ -1047,7 +1055,7 @@ fn interval_findings(figures: [&[Point]; 6]) -> Vec<(Verdict, String)> {
             _ => Some(false),
         },
     ]);
-    let (s7, s10) = (sorted(f7), sorted(f10));
+    let (s7, s10) = (by_slope(f7), by_slope(f10));
     let three = grows(&s7);
     let (sum7, sum9, sum10, sum12) = (
         Band::total(f7, false),
@@ -1056,8 +1064,10 @@ fn interval_findings(figures: [&[Point]; 6]) -> Vec<(Verdict, String)> {
         Band::total(f12, false),
     );
     let four = all_of([sum7.above(sum9), sum10.above(sum12)]);
-    let (up, rest): (Vec<Point>, Vec<Point>) =
-        s10.iter().cloned().partition(|p| p.tan_theta <= 0.32);
+    let (up, rest): (Vec<Point>, Vec<Point>) = s10
+        .iter()
+        .cloned()
+        .partition(|p| p.tan_theta <= RISES_UP_TO);
     let five = match up.last() {
         Some(top) if !rest.is_empty() => all_of([
             grows(&up),
@@ -1123,7 +1133,7 @@ fn interval_findings(figures: [&[Point]; 6]) -> Vec<(Verdict, String)> {
         (
             five.into(),
             format!(
-                "fig. 10 (tanθ → Q/HL [95 %]): {} (levelling = the intervals beyond 0.32 overlap the last one below)",
+                "fig. 10 (tanθ → Q/HL [95 %]): {} (levelling = the intervals beyond {RISES_UP_TO} overlap the last one below)",
                 bands(&s10, |p| format!("{:.3}", p.tan_theta))
             ),
         ),
@@ -1162,11 +1172,6 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
             .filter(|v| v.is_finite())
             .fold(0.0, |a, b| a + b)
     };
-    let sorted = |ps: &[Point]| {
-        let mut v = ps.to_vec();
-        v.sort_by(|a, b| a.tan_theta.total_cmp(&b.tan_theta));
-        v
-    };
     let quantum = |ps: &[Point]| {
         ps.iter()
             .map(|p| p.quantum)
@@ -1177,8 +1182,11 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
     let o3 = over(&f3);
     let f1 = Finding {
         text: "With l = 0.60 m (tanθ = 0.067) overtopping appears only around H/L ≈ 0.02 (case 8).",
-        verdict: (!o3.is_empty() && o3.iter().all(|p| (0.015..=0.03).contains(&p.steepness)))
-            .into(),
+        verdict: (!o3.is_empty()
+            && o3
+                .iter()
+                .all(|p| STEEPNESS_AROUND_0_02.contains(&p.steepness)))
+        .into(),
         evidence: format!(
             "l = 0.60 m, Q/HL by case (H/L): {}; one particle ≈ {:.4}",
             f3.iter()
@@ -1215,7 +1223,7 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
         ),
     };
     // 3. Reflective grows with tanθ up to 0.4.
-    let s7 = sorted(&f7);
+    let s7 = by_slope(&f7);
     let q7 = quantum(&f7);
     let grows = |ps: &[Point], q: f64| {
         ps.len() >= 2
@@ -1243,10 +1251,12 @@ fn findings(data: &[(Figure, Vec<Point>)]) -> Vec<Finding> {
         ),
     };
     // 5. Transmissive grows to 0.3, then levels off.
-    let s10 = sorted(&f10);
+    let s10 = by_slope(&f10);
     let q10 = quantum(&f10);
-    let (up, rest): (Vec<Point>, Vec<Point>) =
-        s10.iter().cloned().partition(|p| p.tan_theta <= 0.32);
+    let (up, rest): (Vec<Point>, Vec<Point>) = s10
+        .iter()
+        .cloned()
+        .partition(|p| p.tan_theta <= RISES_UP_TO);
     let level = up.last().is_some_and(|top| {
         rest.iter()
             .all(|p| (p.q_hl - top.q_hl).abs() <= q10.max(0.25 * top.q_hl))
