@@ -84,6 +84,14 @@ pub use simulation::{Departure, RunStats, Simulation, StageTimes};
 /// Version of the solver's numerics. Part of every result and of the spec hash: bump it whenever a
 /// change can alter results.
 ///
+/// `numerics.6`: the PPE's conjugate gradient stops at a relative residual of 1e-6 instead of
+/// 1e-8 ([`params::PRESSURE_TOLERANCE`]: 27 % fewer iterations at 40 k unknowns, the
+/// validations within the spread of replicates; 1e-5 made the gentle wave decay faster).
+/// Results that the conjugate gradient computes change at the level of round-off (the dam
+/// break; the flume from l0 = 0.005 m, where `auto` leaves the envelope solver); those of the
+/// envelope solver do not. `solver.pressure_tolerance: 1e-8` gives `numerics.5`'s results bit
+/// for bit.
+///
 /// `numerics.5`: every wall particle of the flume gets its full dummy support (before, the wall
 /// particles at concave corners — the paddle's bottom corner, the end wall, the reflective front
 /// face's foot — lacked one or two dummies, and under the transmissive plate's foot several); the
@@ -92,4 +100,4 @@ pub use simulation::{Departure, RunStats, Simulation, StageTimes};
 /// step that ends above `courant_limit` (0.5) is taken again with half the Δt; spray above the
 /// side walls stays in the domain (its top is at four times their height). Flume results change;
 /// the dam break and still water do not.
-pub const SOLVER_VERSION: &str = concat!("overtop-mps ", env!("CARGO_PKG_VERSION"), "+numerics.5");
+pub const SOLVER_VERSION: &str = concat!("overtop-mps ", env!("CARGO_PKG_VERSION"), "+numerics.6");

@@ -162,7 +162,8 @@ pub struct SolverParams {
     pub pressure_solver: PressureSolver,
     /// Preconditioner of the conjugate gradient. Default `multigrid` (aggregation multigrid W-cycle).
     pub pressure_preconditioner: crate::linear::Preconditioner,
-    /// Relative residual ‖b − Ax‖ / ‖b‖ at which the conjugate gradient stops. Default 1.0e-8.
+    /// Relative residual ‖b − Ax‖ / ‖b‖ at which the conjugate gradient stops. Default
+    /// [`PRESSURE_TOLERANCE`] (1.0e-6; 1.0e-8 until `numerics.5`, whose results it reproduces bit for bit).
     pub pressure_tolerance: f64,
     /// Iteration cap of the conjugate gradient. Default 5000.
     pub pressure_max_iterations: usize,
@@ -178,6 +179,25 @@ pub struct SolverParams {
     #[serde(skip_serializing_if = "is_zero")]
     pub replicate: u32,
 }
+
+/// Default relative residual of the PPE solve ([`SolverParams::pressure_tolerance`]): as loose
+/// as the results allow, not at round-off. Measured with `numerics.5`'s scheme, 1e-8 against
+/// looser tolerances (`examples/ppe_flume.rs`; replicates, mean ± standard deviation, in
+/// `docs/numerics/pressure-tolerance.md`):
+/// * case 8's matrix at l0 = 0.005 m (40 419 unknowns), warm started as in a run: 22
+///   multigrid-CG iterations at 1e-8, 16 at 1e-6, 14 at 1e-5; the pressure differs from the 1e-8
+///   solution by at most 1.5e-7 (1e-6) or 8.6e-7 (1e-5) of the largest pressure;
+/// * the dam break, case 8 at l0 = 0.02 m (with the conjugate gradient forced) and the still
+///   water do not move beyond the spread of replicates at 1e-6, 1e-5 or 1e-4;
+/// * the gentle wave at l0 = 0.02 m does: at 1e-5 it decays by 0.48 ± 0.10 per metre against
+///   0.38 ± 0.07 at 1e-8 (8 replicates each, 2.4 standard errors), while at 1e-6 it decays by
+///   0.35 ± 0.08 (likely because a relative residual leaves its error in the smoothest pressure
+///   modes, which are the wave's, and a run carries it from step to step through the warm start).
+///
+/// So 1e-6: 27 % fewer iterations at 40 k unknowns (22 % in the dam break, 24 % on case 8 at
+/// 0.02 m), no measured change. Where `auto` picks the envelope solver (the flume up to
+/// l0 = 0.01 m) nothing changes at all.
+pub const PRESSURE_TOLERANCE: f64 = 1.0e-6;
 
 /// Largest initial displacement of a replicate (as a multiple of l0): see
 /// [`SolverParams::replicate`].
@@ -210,7 +230,7 @@ impl Default for SolverParams {
             dt_fixed: None,
             pressure_solver: PressureSolver::default(),
             pressure_preconditioner: crate::linear::Preconditioner::default(),
-            pressure_tolerance: 1.0e-8,
+            pressure_tolerance: PRESSURE_TOLERANCE,
             pressure_max_iterations: 5000,
             numerics: Numerics::default(),
             replicate: 0,

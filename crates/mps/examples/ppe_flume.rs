@@ -1,0 +1,160 @@
+//! Times the pressure solve on the flume's own PPE systems: the study's case 8 (reflective, l = 0.6,
+//! h' = 0.05, hc = 0.04) at a chosen spacing, run to a chosen time; then, on the last step's system,
+//! the multigrid's setup, one cycle, and conjugate-gradient solves to several tolerances, warm
+//! started from the step before's pressure as the solver does.
+//! `cargo run --release -p overtop-mps --example ppe_flume -- [spacing (m), default 0.005] [time (s), default 0.5] [threads, default 1]`
+//! Every time printed is the fastest of several repeats (the machine's noise only ever adds).
+
+use std::time::Instant;
+
+use overtop_mps::SolverParams;
+use overtop_mps::linear::{self, CgWorkspace, MultigridWorkspace, Preconditioner};
+
+/// Fastest wall time of `f` over `repeats` calls (s).
+fn fastest(repeats: usize, mut f: impl FnMut()) -> f64 {
+    (0..repeats)
+        .map(|_| {
+            let started = Instant::now();
+            f();
+            started.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let spacing: f64 = args
+        .next()
+        .map_or(0.005, |s| s.parse().expect("spacing (m)"));
+    let time: f64 = args.next().map_or(0.5, |t| t.parse().expect("time (s)"));
+    let threads: usize = args.next().map_or(1, |t| t.parse().expect("threads"));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool");
+    pool.install(|| measure(spacing, time));
+}
+
+fn measure(spacing: f64, time: f64) {
+    let params = SolverParams {
+        particle_spacing: spacing,
+        ..SolverParams::default()
+    };
+    let case = overtop_mps::bench::flume_case_8(time, &params);
+    let mut run = overtop_mps::flume::FlumeRun::new(&case).expect("flume");
+    // The pressure of every particle after the step before the last one: the last solve's warm start.
+    let (mut before, mut last) = (Vec::new(), Vec::new());
+    run.run(|r| {
+        std::mem::swap(&mut before, &mut last);
+        last.clone_from(&r.simulation().particles().pressure);
+        true
+    })
+    .expect("run");
+    let sim = run.simulation();
+    let system = sim.pressure_system().clone();
+    let unknowns = sim.pressure_unknowns();
+    let n = system.len();
+    let warm: Vec<f64> = unknowns.iter().map(|&i| before[i as usize]).collect();
+    let solved: Vec<f64> = unknowns.iter().map(|&i| last[i as usize]).collect();
+    println!(
+        "case 8, l0 = {spacing} m, t = {:.3} s: {} particles, {n} unknowns, {} off-diagonal entries",
+        sim.time(),
+        sim.particles().len(),
+        system.columns.len()
+    );
+    let x = vec![1.0; n];
+    let mut y = vec![0.0; n];
+    let matvec = fastest(50, || system.multiply(&x, &mut y));
+    let mut mg = MultigridWorkspace::default();
+    let setup = fastest(10, || mg.setup(&system).expect("setup"));
+    let cycle = fastest(50, || mg.apply(&system, &x, &mut y));
+    println!(
+        "matvec {:.1} µs; multigrid setup {:.1} µs ({:.1} matvecs), levels {:?}, entries {:?}; \
+         W-cycle {:.1} µs ({:.1} matvecs)",
+        1e6 * matvec,
+        1e6 * setup,
+        setup / matvec,
+        mg.level_sizes(&system),
+        mg.level_entries(&system),
+        1e6 * cycle,
+        cycle / matvec
+    );
+    let scale = solved.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let zero = vec![0.0; n];
+    for (start, tolerance) in [
+        (&warm, 1e-8),
+        (&zero, 1e-8),
+        (&warm, 1e-7),
+        (&warm, 1e-6),
+        (&zero, 1e-6),
+        (&warm, 1e-5),
+        (&warm, 1e-4),
+        (&warm, 1e-3),
+    ] {
+        let from = if std::ptr::eq(start, &zero) {
+            "zero"
+        } else {
+            "the step before"
+        };
+        let mut work = CgWorkspace::default();
+        let mut stats = None;
+        let mut x = start.clone();
+        let seconds = fastest(5, || {
+            x.clone_from(start);
+            stats = Some(
+                linear::conjugate_gradient(
+                    &system,
+                    &mut x,
+                    tolerance,
+                    5000,
+                    Preconditioner::Multigrid,
+                    &mut work,
+                )
+                .expect("solve"),
+            );
+        });
+        let stats = stats.expect("solved");
+        let difference = x
+            .iter()
+            .zip(&solved)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        println!(
+            "from {from}, tolerance {tolerance:.0e}: {} iterations, {:.2} ms ({:.0} ns per unknown), largest \
+             difference from the step's pressure {:.1e} of the largest |p| ({scale:.1} Pa)",
+            stats.iterations,
+            1e3 * seconds,
+            1e9 * seconds / n as f64,
+            difference / scale
+        );
+    }
+    let warm_residual = {
+        system.multiply(&warm, &mut y);
+        let r: f64 = y
+            .iter()
+            .zip(&system.rhs)
+            .map(|(a, b)| (b - a) * (b - a))
+            .sum();
+        (r / linear::dot(&system.rhs, &system.rhs)).sqrt()
+    };
+    println!("warm start leaves {warm_residual:.3} of ‖b‖");
+    // The envelope solver, which `auto` weighs against the conjugate gradient by their estimates.
+    let p = sim.particles();
+    let key_x: Vec<f64> = unknowns.iter().map(|&i| p.x[i as usize]).collect();
+    let key_y: Vec<f64> = unknowns.iter().map(|&i| p.y[i as usize]).collect();
+    let mut envelope = linear::EnvelopeWorkspace::default();
+    let mut sum_b2 = 0.0;
+    let analyse = fastest(3, || sum_b2 = envelope.analyse(&system, &key_x, &key_y));
+    let mut x = vec![0.0; n];
+    let factor = fastest(3, || {
+        envelope.factor_and_solve(&system, &mut x).expect("factor")
+    });
+    println!(
+        "envelope: Σb² = {sum_b2:.3e}, analyse {:.2} ms, factor and solve {:.2} ms ({:.0} ns per \
+         unknown); estimates: envelope {:.2} ms, conjugate gradient {:.2} ms",
+        1e3 * analyse,
+        1e3 * factor,
+        1e9 * (analyse + factor) / n as f64,
+        1e-6 * linear::envelope_cost(sum_b2, n),
+        1e-6 * linear::conjugate_gradient_cost(Preconditioner::Multigrid, &system)
+    );
+}
