@@ -87,7 +87,9 @@ pub async fn run(jobs: usize) -> Result<Vec<QueueBench>> {
             tasks.push(tokio::spawn(async move {
                 let mut n = 0usize;
                 while let Some(l) = store.claim(&format!("bench-{w}"), 60_000).await? {
-                    store.complete(&l.token, &result, &artifacts).await?;
+                    store
+                        .complete(&l.token, &l.worker, &result, &artifacts)
+                        .await?;
                     n += 1;
                 }
                 anyhow::Ok(n)

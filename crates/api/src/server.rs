@@ -1133,7 +1133,10 @@ async fn heartbeat(
     s.authorize(&headers, Some(Role::Work))?;
     let request: HeartbeatRequest = typed(json_body(&headers, body)?)?;
     let progress = serde_json::to_value(request.progress).unwrap_or(Value::Null);
-    let reply = s.store.heartbeat(&token, &progress, s.lease_ms()).await?;
+    let reply = s
+        .store
+        .heartbeat(&token, &request.worker_id, &progress, s.lease_ms())
+        .await?;
     ok(
         StatusCode::OK,
         serde_json::to_value(reply).unwrap_or(Value::Null),
@@ -1191,7 +1194,7 @@ async fn complete(
     }
     let id = s
         .store
-        .complete(&token, &request.result, &artifacts)
+        .complete(&token, &request.worker_id, &request.result, &artifacts)
         .await?;
     s.metrics.completions.fetch_add(1, Ordering::Relaxed);
     if let Some(w) = request
@@ -1215,7 +1218,10 @@ async fn fail(
 ) -> ApiResult {
     s.authorize(&headers, Some(Role::Work))?;
     let request: FailRequest = typed(json_body(&headers, body)?)?;
-    let state = s.store.fail(&token, request.kind, &request.message).await?;
+    let state = s
+        .store
+        .fail(&token, &request.worker_id, request.kind, &request.message)
+        .await?;
     s.metrics.failures.fetch_add(1, Ordering::Relaxed);
     if state == JobState::Queued {
         s.queued.notify_waiters();

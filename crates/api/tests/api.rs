@@ -118,7 +118,53 @@ async fn job_lifecycle_through_every_route() {
     let token = lease["token"].as_str().unwrap().to_string();
     let (st, _) = post(&s, "/api/v1/leases", None, &worker("w2")).await;
     assert_eq!(st, StatusCode::NO_CONTENT);
-    let progress = json!({"progress": {"time": 0.02, "end_time": 0.05, "fraction": 0.4, "steps": 10, "wall_seconds": 0.1, "eta_seconds": 0.15}});
+    let progress = json!({"worker_id": "w1", "progress": {"time": 0.02, "end_time": 0.05, "fraction": 0.4, "steps": 10, "wall_seconds": 0.1, "eta_seconds": 0.15}});
+    // A lease is its token and its worker: another worker holding the token is refused, for
+    // heartbeats, results and failures alike, and the job stays w1's.
+    let mut stolen = progress.clone();
+    stolen["worker_id"] = json!("w2");
+    let (st, v) = post(
+        &s,
+        &format!("/api/v1/leases/{token}/heartbeat"),
+        None,
+        &stolen,
+    )
+    .await;
+    assert_eq!(
+        (st, v["status"].as_str()),
+        (StatusCode::OK, Some("lost")),
+        "{v}"
+    );
+    let (st, v, _) = call(
+        &s,
+        "PUT",
+        &format!("/api/v1/leases/{token}/result"),
+        None,
+        Some(Body::from(
+            json!({"worker_id": "w2", "result": result_with_b(7)}).to_string(),
+        )),
+        Some("application/json"),
+    )
+    .await;
+    assert_eq!(
+        (st, v["error"]["code"].as_str()),
+        (StatusCode::CONFLICT, Some("lease_lost")),
+        "{v}"
+    );
+    let (st, v) = post(
+        &s,
+        &format!("/api/v1/leases/{token}/fail"),
+        None,
+        &json!({"worker_id": "w2", "kind": "final", "message": "not mine"}),
+    )
+    .await;
+    assert_eq!(
+        (st, v["error"]["code"].as_str()),
+        (StatusCode::CONFLICT, Some("lease_lost")),
+        "{v}"
+    );
+    let (_, v, _) = call(&s, "GET", &format!("/api/v1/jobs/{id}"), None, None, None).await;
+    assert_eq!(v["job"]["state"], "running", "{v}");
     let (st, v) = post(
         &s,
         &format!("/api/v1/leases/{token}/heartbeat"),
@@ -137,11 +183,14 @@ async fn job_lifecycle_through_every_route() {
     let mut other_version = result_with_b(4);
     other_version["run"]["solver_version"] = json!("overtop-mps 0.0.1+numerics.1");
     for (bad, field) in [
-        (json!({"result": "hello"}), "result"),
-        (json!({"result": {}}), "result"),
-        (json!({"result": {"overtopping": {"B": 4}}}), "result"),
+        (json!({"worker_id": "w1", "result": "hello"}), "result"),
+        (json!({"worker_id": "w1", "result": {}}), "result"),
         (
-            json!({"result": other_version}),
+            json!({"worker_id": "w1", "result": {"overtopping": {"B": 4}}}),
+            "result",
+        ),
+        (
+            json!({"worker_id": "w1", "result": other_version}),
             "result.run.solver_version",
         ),
     ] {
@@ -159,7 +208,7 @@ async fn job_lifecycle_through_every_route() {
         let (_, v, _) = call(&s, "GET", &format!("/api/v1/jobs/{id}"), None, None, None).await;
         assert_eq!(v["job"]["state"], "running");
     }
-    let done = json!({"result": result_with_b(4), "artifacts": {"series.csv": "dCxCCjAsMAo="}});
+    let done = json!({"worker_id": "w1", "result": result_with_b(4), "artifacts": {"series.csv": "dCxCCjAsMAo="}});
     let (st, v, _) = call(
         &s,
         "PUT",

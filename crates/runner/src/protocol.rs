@@ -1,6 +1,8 @@
 //! The worker protocol (DESIGN §5, worker side), shared by the API server and the worker:
 //! `POST /api/v1/leases` (claim, long-poll), `POST /api/v1/leases/{token}/heartbeat`,
-//! `PUT /api/v1/leases/{token}/result`, `POST /api/v1/leases/{token}/fail`.
+//! `PUT /api/v1/leases/{token}/result`, `POST /api/v1/leases/{token}/fail`. A lease is the pair of
+//! its token and the claimant's worker id: every call about it carries both (`worker_id`), and a
+//! token with another worker's id is answered as one that does not exist.
 
 use std::collections::BTreeMap;
 
@@ -27,6 +29,8 @@ pub struct ClaimRequest {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HeartbeatRequest {
+    /// The worker that claimed the lease.
+    pub worker_id: String,
     /// Progress of the run.
     pub progress: Progress,
 }
@@ -35,6 +39,8 @@ pub struct HeartbeatRequest {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CompleteRequest {
+    /// The worker that claimed the lease.
+    pub worker_id: String,
     /// The run's result (FlumeResult as JSON).
     pub result: serde_json::Value,
     /// File name → base64 content.
@@ -46,6 +52,8 @@ pub struct CompleteRequest {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FailRequest {
+    /// The worker that claimed the lease.
+    pub worker_id: String,
     /// final, retryable or shutdown.
     pub kind: FailureKind,
     /// What went wrong.

@@ -220,8 +220,11 @@ pub struct JobEvent {
 pub struct Lease {
     /// The job.
     pub job_id: i64,
-    /// The fencing token: every later call about this run carries it.
+    /// The fencing token: every later call about this run carries it, with the worker's id.
     pub token: String,
+    /// The worker that claimed it: the only one whose heartbeats, result and failure count.
+    #[serde(default)]
+    pub worker: String,
     /// The spec to run.
     pub spec: Value,
     /// This attempt's number (1 for the first).
@@ -737,18 +740,26 @@ impl Store {
     }
 
     /// The job holding `token`; a fenced refusal when no job does (any more).
+    /// The job of the lease `token` held by `worker`. A token that another worker holds is
+    /// answered as one that does not exist: a lease is the pair, not the token alone.
     async fn lease_row(
         tx: &mut sqlx::SqliteConnection,
         token: &str,
+        worker: &str,
     ) -> Result<LeaseRow, StoreError> {
         let row = sqlx::query(
-            "SELECT id, state, lease_owner, attempts, max_attempts, lease_expires_at FROM jobs WHERE lease_token = ?",
+            "SELECT id, state, lease_owner, attempts, max_attempts, lease_expires_at FROM jobs \
+             WHERE lease_token = ? AND lease_owner = ?",
         )
         .bind(token)
+        .bind(worker)
         .fetch_optional(&mut *tx)
         .await?
         .ok_or_else(|| {
-            StoreError::Fenced("this lease expired and the job was handed to another worker".into())
+            StoreError::Fenced(format!(
+                "worker `{worker}` holds no such lease (it expired and went to another worker, or \
+                 it was never this worker's)"
+            ))
         })?;
         Ok(LeaseRow {
             id: row.try_get("id")?,
@@ -798,6 +809,7 @@ impl Store {
         Ok(Some(Lease {
             job_id: row.try_get("id")?,
             token,
+            worker: worker.to_string(),
             spec: serde_json::from_str(&spec).unwrap_or(Value::Null),
             attempt: row.try_get("attempts")?,
             expires_at,
@@ -805,11 +817,12 @@ impl Store {
         }))
     }
 
-    /// Renews the lease of `token` and stores `progress`; tells the worker to go on, stop (cancelled)
-    /// or that the lease is lost.
+    /// Renews the lease `token` of `worker` and stores `progress`; tells the worker to go on, stop
+    /// (cancelled) or that the lease is lost (also when another worker holds `token`).
     pub async fn heartbeat(
         &self,
         token: &str,
+        worker: &str,
         progress: &Value,
         lease_ms: i64,
     ) -> Result<HeartbeatReply, StoreError> {
@@ -817,12 +830,13 @@ impl Store {
         let expires_at = now + lease_ms;
         let renewed = sqlx::query(
             "UPDATE jobs SET lease_expires_at = ?, progress = ?, updated_at = ? \
-             WHERE lease_token = ? AND state = 'running' AND lease_expires_at >= ?",
+             WHERE lease_token = ? AND lease_owner = ? AND state = 'running' AND lease_expires_at >= ?",
         )
         .bind(expires_at)
         .bind(progress.to_string())
         .bind(now)
         .bind(token)
+        .bind(worker)
         .bind(now)
         .execute(&self.pool)
         .await?
@@ -831,8 +845,9 @@ impl Store {
             return Ok(HeartbeatReply::Continue { expires_at });
         }
         let state: Option<String> =
-            sqlx::query_scalar("SELECT state FROM jobs WHERE lease_token = ?")
+            sqlx::query_scalar("SELECT state FROM jobs WHERE lease_token = ? AND lease_owner = ?")
                 .bind(token)
+                .bind(worker)
                 .fetch_optional(&self.pool)
                 .await?;
         Ok(match state.as_deref() {
@@ -849,12 +864,14 @@ impl Store {
         })
     }
 
-    /// Stores the result of the run holding `token` and marks the job succeeded. A stale token is
-    /// refused ([`StoreError::Fenced`]) and changes nothing; repeating a completion that already
+    /// Stores the result of the run of `worker` holding `token` and marks the job succeeded. A stale
+    /// token, or one that `worker` does not hold, is refused ([`StoreError::Fenced`]) and changes
+    /// nothing; repeating a completion that already
     /// went through (a retried upload) is accepted and changes nothing either.
     pub async fn complete(
         &self,
         token: &str,
+        worker: &str,
         result: &Value,
         artifacts: &[(String, Vec<u8>)],
     ) -> Result<i64, StoreError> {
@@ -863,8 +880,9 @@ impl Store {
         // marks the job succeeded and `jobs_log_transition` logs it. With artifacts, the same
         // statement and their inserts share one transaction.
         const STORE_RESULT: &str = "INSERT INTO results (job_id, result, worker_id, created_at) \
-             SELECT id, ?, COALESCE(lease_owner, '?'), ? FROM jobs \
-             WHERE lease_token = ? AND state = 'running' AND lease_expires_at >= ? RETURNING job_id";
+             SELECT id, ?, lease_owner, ? FROM jobs \
+             WHERE lease_token = ? AND lease_owner = ? AND state = 'running' AND lease_expires_at >= ? \
+             RETURNING job_id";
         let text = result.to_string();
         if artifacts.is_empty() {
             let _writer = self.writer.clone().lock_owned().await;
@@ -872,6 +890,7 @@ impl Store {
                 .bind(&text)
                 .bind(now)
                 .bind(token)
+                .bind(worker)
                 .bind(now)
                 .fetch_optional(&self.pool)
                 .await?;
@@ -887,12 +906,13 @@ impl Store {
                 .bind(&text)
                 .bind(now)
                 .bind(token)
+                .bind(worker)
                 .bind(now)
                 .fetch_optional(&mut *tx)
                 .await?
         };
         let Some(stored) = stored else {
-            let lease = Self::lease_row(&mut tx, token).await?;
+            let lease = Self::lease_row(&mut tx, token, worker).await?;
             if lease.state == "succeeded" {
                 // A retried upload of a completion that went through: accepted, nothing changes.
                 return Ok(lease.id);
@@ -918,17 +938,19 @@ impl Store {
         Ok(id)
     }
 
-    /// Records the failure of the run holding `token`: final → failed; retryable → queued while
+    /// Records the failure of the run of `worker` holding `token` (refused like a completion when
+    /// `worker` does not hold it): final → failed; retryable → queued while
     /// attempts are left; shutdown → queued without counting the attempt.
     pub async fn fail(
         &self,
         token: &str,
+        worker: &str,
         kind: FailureKind,
         message: &str,
     ) -> Result<JobState, StoreError> {
         let now = now_ms();
         let (_writer, mut tx) = self.write().await?;
-        let lease = Self::lease_row(&mut tx, token).await?;
+        let lease = Self::lease_row(&mut tx, token, worker).await?;
         lease.check_live(now)?;
         let (id, attempts, max, owner) =
             (lease.id, lease.attempts, lease.max_attempts, lease.owner);

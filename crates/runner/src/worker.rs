@@ -286,7 +286,7 @@ async fn run_lease_in_span(
     let spec = match RunSpec::from_value(lease.spec.clone()) {
         Ok(s) => s,
         Err(e) => {
-            report_failure(client, &token, FailureKind::Final, &e.to_string()).await;
+            report_failure(client, lease, FailureKind::Final, &e.to_string()).await;
             return SlotOutcome::Failed;
         }
     };
@@ -316,7 +316,7 @@ async fn run_lease_in_span(
             joined = &mut handle => break joined,
             _ = ticker.tick() => {
                 let p = *progress.lock().expect("lock");
-                let body = serde_json::to_value(HeartbeatRequest { progress: p }).expect("serialisable");
+                let body = serde_json::to_value(HeartbeatRequest { worker_id: lease.worker.clone(), progress: p }).expect("serialisable");
                 let path = format!("/api/v1/leases/{token}/heartbeat");
                 match client.request("POST", &path, Some(&body), Some(period)).await {
                     Ok(r) if r.status == 200 => match r.json::<HeartbeatReply>() {
@@ -361,12 +361,14 @@ async fn run_lease_in_span(
             let artifacts = collect_artifacts(&outcome, &dir);
             let result = serde_json::to_value(&outcome.result).expect("serialisable");
             let body = serde_json::to_value(CompleteRequest {
+                worker_id: lease.worker.clone(),
                 result: result.clone(),
                 artifacts,
             })
             .expect("serialisable");
             // Too large for the server: the result and the series alone, which always fit.
             let slim = serde_json::to_value(CompleteRequest {
+                worker_id: lease.worker.clone(),
                 result,
                 artifacts: BTreeMap::from([(
                     "series.csv".to_string(),
@@ -382,13 +384,7 @@ async fn run_lease_in_span(
         }
         Ok(Err(RunError::Stopped { .. })) => match reason {
             StopReason::Shutdown => {
-                report_failure(
-                    client,
-                    &token,
-                    FailureKind::Shutdown,
-                    "worker shutting down",
-                )
-                .await;
+                report_failure(client, lease, FailureKind::Shutdown, "worker shutting down").await;
                 SlotOutcome::HandedBack
             }
             _ => SlotOutcome::Stopped,
@@ -400,13 +396,13 @@ async fn run_lease_in_span(
                 FailureKind::Retryable
             };
             tracing::warn!(error = %e, ?kind, "run failed");
-            report_failure(client, &token, kind, &e.to_string()).await;
+            report_failure(client, lease, kind, &e.to_string()).await;
             SlotOutcome::Failed
         }
         Err(join) => {
             report_failure(
                 client,
-                &token,
+                lease,
                 FailureKind::Retryable,
                 &format!("the run crashed: {join}"),
             )
@@ -509,8 +505,10 @@ async fn upload(
     }
 }
 
-async fn report_failure(client: &Client, token: &str, kind: FailureKind, message: &str) {
+async fn report_failure(client: &Client, lease: &Lease, kind: FailureKind, message: &str) {
+    let token = &lease.token;
     let body = serde_json::to_value(FailRequest {
+        worker_id: lease.worker.clone(),
         kind,
         message: message.to_string(),
     })

@@ -44,7 +44,12 @@ async fn lifecycle_with_results_written_once_and_cache() {
         "one job, one lease"
     );
     let reply = s
-        .heartbeat(&lease.token, &json!({"fraction": 0.5}), 10_000)
+        .heartbeat(
+            &lease.token,
+            &lease.worker,
+            &json!({"fraction": 0.5}),
+            10_000,
+        )
         .await
         .unwrap();
     assert!(matches!(reply, HeartbeatReply::Continue { .. }));
@@ -55,15 +60,21 @@ async fn lifecycle_with_results_written_once_and_cache() {
     assert!(matches!(s.result(id).await, Err(StoreError::Conflict(_))));
     s.complete(
         &lease.token,
+        &lease.worker,
         &json!({"overtopping": {"B": 3}}),
         &[("series.csv".into(), b"t\n".to_vec())],
     )
     .await
     .unwrap();
     // A repeated upload (the reply was lost) is accepted and changes nothing.
-    s.complete(&lease.token, &json!({"overtopping": {"B": 999}}), &[])
-        .await
-        .unwrap();
+    s.complete(
+        &lease.token,
+        &lease.worker,
+        &json!({"overtopping": {"B": 999}}),
+        &[],
+    )
+    .await
+    .unwrap();
     assert_eq!(
         s.result(id).await.unwrap(),
         json!({"overtopping": {"B": 3}})
@@ -85,6 +96,49 @@ async fn lifecycle_with_results_written_once_and_cache() {
     assert_eq!(states, ["queued", "running", "succeeded"]);
 }
 
+/// A lease is the pair of its token and its worker (issue 18, item 2): a worker that learns
+/// another's token can neither renew, complete nor fail that lease, and the job stays its
+/// claimant's.
+#[tokio::test]
+async fn a_lease_belongs_to_the_worker_that_claimed_it() {
+    let s = store("owner").await;
+    let id = id_of(s.submit(job(0.1), true).await.unwrap());
+    let lease = s.claim("w1", 10_000).await.unwrap().unwrap();
+    assert_eq!(lease.worker, "w1");
+    assert!(matches!(
+        s.heartbeat(&lease.token, "w2", &json!({}), 10_000)
+            .await
+            .unwrap(),
+        HeartbeatReply::Lost { .. }
+    ));
+    let err = s
+        .complete(&lease.token, "w2", &json!({"by": "w2"}), &[])
+        .await
+        .unwrap_err();
+    assert!(
+        matches!(err, StoreError::Fenced(ref m) if m.contains("`w2` holds no such lease")),
+        "{err}"
+    );
+    let err = s
+        .fail(&lease.token, "w2", FailureKind::Final, "not mine")
+        .await
+        .unwrap_err();
+    assert!(matches!(err, StoreError::Fenced(_)), "{err}");
+    assert_eq!(s.job(id).await.unwrap().state, JobState::Running);
+    assert!(matches!(
+        s.heartbeat(&lease.token, "w1", &json!({}), 10_000)
+            .await
+            .unwrap(),
+        HeartbeatReply::Continue { .. }
+    ));
+    s.complete(&lease.token, "w1", &json!({"by": "w1"}), &[])
+        .await
+        .unwrap();
+    let job = s.job(id).await.unwrap();
+    assert_eq!(job.state, JobState::Succeeded);
+    assert_eq!(s.result(id).await.unwrap()["by"], "w1");
+}
+
 #[tokio::test]
 async fn an_expired_lease_is_fenced_and_the_job_runs_again() {
     let s = store("fencing").await;
@@ -93,7 +147,7 @@ async fn an_expired_lease_is_fenced_and_the_job_runs_again() {
     tokio::time::sleep(std::time::Duration::from_millis(80)).await;
     // Expired but not reaped yet: already refused, and nothing changes.
     let err = s
-        .complete(&stale.token, &json!({"x": 1}), &[])
+        .complete(&stale.token, &stale.worker, &json!({"x": 1}), &[])
         .await
         .unwrap_err();
     assert!(
@@ -101,23 +155,26 @@ async fn an_expired_lease_is_fenced_and_the_job_runs_again() {
         "{err}"
     );
     assert!(matches!(
-        s.heartbeat(&stale.token, &json!({}), 50).await.unwrap(),
+        s.heartbeat(&stale.token, &stale.worker, &json!({}), 50)
+            .await
+            .unwrap(),
         HeartbeatReply::Lost { .. }
     ));
     // The next claim reaps it and hands it to another worker.
     let fresh = s.claim("w2", 10_000).await.unwrap().unwrap();
     assert_eq!((fresh.job_id, fresh.attempt), (id, 2));
     let err = s
-        .complete(&stale.token, &json!({"x": 1}), &[])
+        .complete(&stale.token, &stale.worker, &json!({"x": 1}), &[])
         .await
         .unwrap_err();
     assert!(matches!(err, StoreError::Fenced(_)), "{err}");
     assert!(matches!(
-        s.fail(&stale.token, FailureKind::Final, "late").await,
+        s.fail(&stale.token, &stale.worker, FailureKind::Final, "late")
+            .await,
         Err(StoreError::Fenced(_))
     ));
     assert_eq!(s.result_count().await.unwrap(), 0);
-    s.complete(&fresh.token, &json!({"x": 2}), &[])
+    s.complete(&fresh.token, &fresh.worker, &json!({"x": 2}), &[])
         .await
         .unwrap();
     assert_eq!(s.result(id).await.unwrap(), json!({"x": 2}));
@@ -136,7 +193,7 @@ async fn failure_kinds_and_exhausted_attempts() {
     let a = id_of(s.submit(job(0.3), true).await.unwrap());
     let l = s.claim("w", 10_000).await.unwrap().unwrap();
     assert_eq!(
-        s.fail(&l.token, FailureKind::Final, "bad input")
+        s.fail(&l.token, &l.worker, FailureKind::Final, "bad input")
             .await
             .unwrap(),
         JobState::Failed
@@ -146,7 +203,7 @@ async fn failure_kinds_and_exhausted_attempts() {
     let b = id_of(s.submit(job(0.4), true).await.unwrap());
     let l = s.claim("w", 10_000).await.unwrap().unwrap();
     assert_eq!(
-        s.fail(&l.token, FailureKind::Retryable, "crash")
+        s.fail(&l.token, &l.worker, FailureKind::Retryable, "crash")
             .await
             .unwrap(),
         JobState::Queued
@@ -154,7 +211,7 @@ async fn failure_kinds_and_exhausted_attempts() {
     let l = s.claim("w", 10_000).await.unwrap().unwrap();
     assert_eq!(l.attempt, 2);
     assert_eq!(
-        s.fail(&l.token, FailureKind::Retryable, "crash")
+        s.fail(&l.token, &l.worker, FailureKind::Retryable, "crash")
             .await
             .unwrap(),
         JobState::Failed
@@ -166,7 +223,7 @@ async fn failure_kinds_and_exhausted_attempts() {
         let l = s.claim("w", 10_000).await.unwrap().unwrap();
         assert_eq!(l.job_id, c);
         assert_eq!(
-            s.fail(&l.token, FailureKind::Shutdown, "SIGTERM")
+            s.fail(&l.token, &l.worker, FailureKind::Shutdown, "SIGTERM")
                 .await
                 .unwrap(),
             JobState::Queued
@@ -199,11 +256,13 @@ async fn cancel_queued_and_running_jobs() {
     assert_eq!(l.job_id, running, "a cancelled job is never claimed");
     s.cancel(running, "user").await.unwrap();
     assert_eq!(
-        s.heartbeat(&l.token, &json!({}), 10_000).await.unwrap(),
+        s.heartbeat(&l.token, &l.worker, &json!({}), 10_000)
+            .await
+            .unwrap(),
         HeartbeatReply::Cancel
     );
     assert!(matches!(
-        s.complete(&l.token, &json!({}), &[]).await,
+        s.complete(&l.token, &l.worker, &json!({}), &[]).await,
         Err(StoreError::Fenced(_))
     ));
     assert!(matches!(
@@ -227,9 +286,13 @@ async fn sweeps_retry_and_resume_from_the_cache() {
         .unwrap();
     assert_eq!(hits, 0);
     let l1 = s.claim("w", 10_000).await.unwrap().unwrap();
-    s.complete(&l1.token, &json!({"r": 1}), &[]).await.unwrap();
+    s.complete(&l1.token, &l1.worker, &json!({"r": 1}), &[])
+        .await
+        .unwrap();
     let l2 = s.claim("w", 10_000).await.unwrap().unwrap();
-    s.fail(&l2.token, FailureKind::Final, "no").await.unwrap();
+    s.fail(&l2.token, &l2.worker, FailureKind::Final, "no")
+        .await
+        .unwrap();
     assert_eq!(s.cancel_sweep(sweep).await.unwrap(), 1);
     let view = s.sweep(sweep).await.unwrap();
     assert_eq!(
@@ -276,7 +339,9 @@ async fn concurrent_claims_never_share_a_job() {
         tasks.push(tokio::spawn(async move {
             while let Some(l) = s.claim(&format!("w{w}"), 60_000).await.unwrap() {
                 seen.lock().unwrap().push(l.job_id);
-                s.complete(&l.token, &json!({"by": w}), &[]).await.unwrap();
+                s.complete(&l.token, &l.worker, &json!({"by": w}), &[])
+                    .await
+                    .unwrap();
             }
         }));
     }
