@@ -23,9 +23,9 @@ fn transmissive(toe_depth: f64) -> FlumeCase {
     ))
 }
 
-/// Closest pair distance, by brute force over a cell sort on x.
-fn closest_pair(p: &Particles) -> f64 {
-    let mut order: Vec<usize> = (0..p.len()).collect();
+/// Closest pair distance but for the particles `skip`, by brute force over a sort on x.
+fn closest_pair(p: &Particles, skip: &[usize]) -> f64 {
+    let mut order: Vec<usize> = (0..p.len()).filter(|i| !skip.contains(i)).collect();
     order.sort_by(|&a, &b| p.x[a].total_cmp(&p.x[b]));
     let mut best = f64::INFINITY;
     for (k, &i) in order.iter().enumerate() {
@@ -40,9 +40,9 @@ fn closest_pair(p: &Particles) -> f64 {
 }
 
 /// Checks that every fluid particle below the surface layers sees a complete lattice neighbourhood
-/// (12 particles within 2.1 l0) and that its 8 nearest lattice neighbours are fluid or wall, never
+/// (12 particles within 2.1 l0, besides the particles `skip`) and that its 8 nearest lattice neighbours are fluid or wall, never
 /// dummy or missing: wall layers complete, no gaps at corners, slopes closed.
-fn check_supports(p: &Particles, l0: f64, depth: f64) -> usize {
+fn check_supports(p: &Particles, skip: &[usize], l0: f64, depth: f64) -> usize {
     let mut checked = 0;
     for i in 0..p.len() {
         if p.kind[i] != ParticleKind::Fluid || p.y[i] > depth - 2.5 * l0 {
@@ -51,7 +51,7 @@ fn check_supports(p: &Particles, l0: f64, depth: f64) -> usize {
         let mut within = 0;
         for j in 0..p.len() {
             let r = ((p.x[i] - p.x[j]).powi(2) + (p.y[i] - p.y[j]).powi(2)).sqrt();
-            if j != i && r < 2.1 * l0 {
+            if j != i && !skip.contains(&j) && r < 2.1 * l0 {
                 within += 1;
                 if r < 1.5 * l0 {
                     assert_ne!(
@@ -83,14 +83,34 @@ fn geometry_is_complete_and_free_of_overlaps() {
         ("transmissive h'=0.05", transmissive(0.05)),
         ("transmissive h'=0.20", transmissive(0.20)),
         ("transmissive h'=0", transmissive(0.0)),
+        ("reflective h'=0.05 with the paddle's foot", {
+            let mut c = reflective();
+            c.flume.paddle_foot = true;
+            c
+        }),
     ] {
         c.validate().unwrap();
         let g = geometry::build(&c).unwrap();
         let p = &g.particles;
         let counts = p.counts();
         let l0 = g.spacing;
-        let closest = closest_pair(p);
-        let checked = check_supports(p, l0, c.flume.depth);
+        // The paddle's foot, where asked for, sits half a spacing over the bottom; every other
+        // pair is a lattice spacing apart at least.
+        let foot: Vec<usize> = (0..p.len())
+            .filter(|&i| p.group[i] == geometry::PADDLE && p.y[i] < 0.75 * l0)
+            .collect();
+        if c.flume.paddle_foot {
+            assert_eq!(foot.len(), 1, "{name}");
+            let f = foot[0];
+            assert_eq!(
+                (p.x[f], p.y[f], p.kind[f]),
+                (0.0, geometry::PADDLE_FOOT * l0, ParticleKind::Wall)
+            );
+        } else {
+            assert!(foot.is_empty(), "{name}: a foot nobody asked for");
+        }
+        let closest = closest_pair(p, &foot);
+        let checked = check_supports(p, &foot, l0, c.flume.depth);
         println!(
             "{name}: {} particles ({} fluid, {} wall, {} dummy), closest pair {:.4} l0, {checked} supports complete, \
              V/n_w = {:.4} l0²",
@@ -619,4 +639,58 @@ fn overtopping_is_measured_wave_by_wave() {
         near_edge * 10 <= entries.len(),
         "{near_edge} of {entries:?}"
     );
+}
+
+/// Case 8 at l0 = 0.01 m for 3 s, and every fluid particle that is ever behind the paddle's face.
+fn water_behind_the_paddle(paddle_foot: bool) -> Vec<(f64, u32, f64, f64)> {
+    let mut c = reflective();
+    c.solver.params.particle_spacing = 0.01;
+    c.solver.end_time = 3.0;
+    c.flume.paddle_foot = paddle_foot;
+    let mut run = FlumeRun::new(&c).unwrap();
+    let face: Vec<usize> = {
+        let p = run.simulation().particles();
+        (0..p.len())
+            .filter(|&i| p.group[i] == geometry::PADDLE && p.kind[i] == ParticleKind::Wall)
+            .collect()
+    };
+    let mut behind = Vec::new();
+    let outcome = run.run(|r| {
+        let p = r.simulation().particles();
+        let x_face = p.x[face[0]];
+        behind.extend(
+            (0..p.len())
+                .filter(|&i| p.kind[i] == ParticleKind::Fluid && p.x[i] < x_face)
+                .map(|i| (r.simulation().time(), p.id[i], p.x[i] - x_face, p.y[i])),
+        );
+        behind.is_empty()
+    });
+    let r = run.result();
+    println!(
+        "paddle foot {paddle_foot}: {} steps to {:.3} s, largest Courant number {:.3}, {} redone, \
+         {} left the domain; behind the face: {behind:?}",
+        r.run.steps, r.run.end_time, r.run.max_courant, r.run.redone_steps, r.particles.left_domain
+    );
+    assert!(outcome.is_ok() || !behind.is_empty(), "{outcome:?}");
+    behind
+}
+
+/// Issue 15, item 3, with `flume.paddle_foot`: at l0 = 0.01 m no fluid particle of case 8 ever
+/// gets behind the paddle's face (without the foot one does at 2.85 s, below).
+#[test]
+fn the_paddle_foot_keeps_water_from_slipping_under_the_paddle() {
+    assert_eq!(water_behind_the_paddle(true), []);
+}
+
+/// Issue 15, item 3, on the default paddle: at l0 = 0.01 m case 8's water slips under it. A
+/// fluid particle sinks into the corner under the face's lowest particle (one spacing over the
+/// bottom) while the paddle retreats and is crushed there when it advances: particle 1572 goes
+/// behind the face at t = 2.847 s (0.06 l0 behind it, 0.64 l0 over the bottom) and leaves the
+/// flume at 5.15 s; every 0.01 m run of the resolution ladder lost one or two particles this way.
+/// The foot that closes the corner lowers the wave in a short flume at l0 = 0.025 m by 9 %
+/// ([`geometry::PADDLE_FOOT`]), so it is not the default, and this is not met.
+#[test]
+#[ignore = "not met by the default paddle: a particle slips under it at t = 2.847 s (l0 = 0.01 m, case 8); flume.paddle_foot keeps it, at a price"]
+fn no_water_slips_under_the_default_paddle_at_l0_0_01() {
+    assert_eq!(water_behind_the_paddle(false), []);
 }

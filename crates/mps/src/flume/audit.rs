@@ -16,12 +16,13 @@
 //! * a q in the paddle's columns (x = 0 … −(layers − 1) l0 above the bottom) must hold a paddle
 //!   particle, its wall particle on the face x = 0.
 //!
-//! It also checks that every particle sits on the lattice, that no two share a lattice point and
-//! that no fluid particle starts inside a solid.
+//! It also checks that every particle but the paddle's foot ([`super::geometry::PADDLE_FOOT`])
+//! sits on the lattice, that no two share a lattice point and that no fluid particle starts
+//! inside a solid.
 
 use serde::{Deserialize, Serialize};
 
-use super::geometry::{Layout, PADDLE};
+use super::geometry::{Layout, PADDLE, PADDLE_FOOT};
 use crate::particles::{ParticleKind, Particles, STATIC};
 
 /// What a lattice point is missing.
@@ -171,6 +172,10 @@ pub(super) fn audit(
     };
     for k in 0..particles.len() {
         let (x, y) = (particles.x[k], particles.y[k]);
+        if particles.group[k] == PADDLE && x == 0.0 && y == PADDLE_FOOT * l0 {
+            // The paddle's foot, off the lattice by design.
+            continue;
+        }
         let (i, j) = (to_lattice(x), to_lattice(y));
         let kind = particles.kind[k];
         let Some(c) = lattice.index(i, j) else {

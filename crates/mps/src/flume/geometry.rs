@@ -11,7 +11,9 @@
 //!
 //! Because every point is visited once there are neither overlaps nor gaps. The paddle is sampled
 //! apart (one wall column and its dummy columns, moving as motion group 1) and the static walls
-//! leave the region it sweeps free.
+//! leave the region it sweeps free. The paddle slides over the bottom's wall row, so its lowest
+//! lattice particle is one spacing above it; with `flume.paddle_foot` a [`PADDLE_FOOT`] particle,
+//! the flume's one point off the lattice, closes the gap between them.
 
 use super::audit::GeometryAudit;
 use super::spec::{BreakwaterKind, FlumeCase};
@@ -27,6 +29,33 @@ pub const SPRAY_CEILING: f64 = 4.0;
 
 /// Motion group of the paddle's particles.
 pub const PADDLE: MotionGroup = 1;
+
+/// Height of the paddle's foot over the bottom, in spacings (`flume.paddle_foot`, off by
+/// default): a wall particle on the face at (0, l0/2), between the face's lowest lattice particle
+/// (0, l0) and the bottom's wall row (y = 0), which the paddle slides over. Without it the corner
+/// under the face is open: a fluid particle at about l0/2 above the bottom is half a spacing from
+/// both, where the collision guard (α_c = 0.5) does not reach it and the pressure, clipped at 0
+/// while the paddle retreats, does not hold it; the advancing face then crushes it against the
+/// bottom. At l0 = 0.01 m, case 8 (reflective, l = 0.6, h' = 0.05, hc = 0.04 m, 8 s), every run
+/// of the resolution ladder lost one or two particles this way (one at t = 2.85 s: 0.06 l0 in
+/// front of the face at 0.64 l0, at 95 kPa and then 39 MPa within a step, thrown through the
+/// bottom); at 0.005 m the first went at 0.43 s. Measured without and with the foot (replicates,
+/// mean ± standard deviation):
+/// * case 8 at 0.01 m (3 replicates): lost 1, 1, 1 particles without it, 0, 0, 0 with it;
+///   B 102 ± 6 against 99 ± 1, H at the toe 0.099 ± 0.002 against 0.101 ± 0.002 m;
+/// * case 8 at 0.005 m, 1 s: lost 1 without, 0 with;
+/// * case 8 at 0.02 m (4 replicates): B 10.8 ± 2.9 against 11.0 ± 2.2, H 0.097 ± 0.005 against
+///   0.097 ± 0.002 m; the largest Courant number 0.21–0.28 against 0.27–0.40;
+/// * the gentle wave at 0.02 m (4 replicates): decay 0.38 ± 0.16 against 0.38 ± 0.17 per metre;
+/// * but a short flume (toe at 2.5 m, A = 0.08 m, T = 1.5 s, l0 = 0.025 m, six waves measured; 3
+///   replicates) makes a lower wave with it: H 0.089 ± 0.004 against 0.081 ± 0.002 m, B 22.3 ±
+///   0.6 against 17.0 ± 3.6. The foot is a wall particle half a spacing from its neighbours, so
+///   its number density and pressure stay high, and it pushes the water off the paddle's foot;
+///   a dummy foot (no pressure of its own) did the same (H 0.083 ± 0.004 m, B 16.0 ± 4.0).
+///
+/// So it is an option, not the default: it keeps every particle at fine resolutions, at the
+/// price of a lower wave at coarse ones.
+pub const PADDLE_FOOT: f64 = 0.5;
 
 /// A closed polygon (vertices in order, m).
 #[derive(Debug, Clone, PartialEq)]
@@ -372,6 +401,9 @@ pub fn sample(case: &FlumeCase) -> Result<FlumeGeometry> {
             };
             particles.push(-(c as f64) * l0, j as f64 * l0, kind, PADDLE);
         }
+    }
+    if case.flume.paddle_foot {
+        particles.push(0.0, PADDLE_FOOT * l0, ParticleKind::Wall, PADDLE);
     }
     if particles.len() > MAX_PARTICLES {
         return Err(MpsError::parameter(

@@ -198,6 +198,11 @@ pub struct FlumeSpec {
     pub breakwater_x: f64,
     /// Height of the side walls above the bottom (m), at least 2 h. Default 0.6.
     pub wall_height: f64,
+    /// A foot under the paddle's face that keeps water from slipping under it at fine
+    /// resolutions ([`super::geometry::PADDLE_FOOT`], with what it costs). Default false, left out
+    /// of the serialised spec while false (so the specs and hashes without it stay).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub paddle_foot: bool,
 }
 
 impl Default for FlumeSpec {
@@ -207,6 +212,7 @@ impl Default for FlumeSpec {
             depth: 0.2,
             breakwater_x: 5.0,
             wall_height: 0.6,
+            paddle_foot: false,
         }
     }
 }
