@@ -863,14 +863,20 @@ fn scaling(args: &BenchArgs, params: &SolverParams, thread_counts: &[usize]) -> 
             }
             let s = &report.stages;
             if !args.json {
+                // Without a one-thread run yet (--threads 2 alone) there is nothing to compare with.
+                let relative = reference.map_or(String::new(), |r| {
+                    format!(
+                        " ({:.2}× the coarsest on one thread)",
+                        per_particle_step / r
+                    )
+                });
                 println!(
                     "case 8, l0 = {l0} m, {} particles, {} steps, {threads} thread(s): {:.0} particle-steps/s, \
-                     {per_particle_step:.0} ns per particle-step ({:.2}× the coarsest on one thread), \
+                     {per_particle_step:.0} ns per particle-step{relative}, \
                      {:.1} CG iterations/step (0: envelope solves), wall {:.1} s",
                     report.particles,
                     report.steps,
                     report.particle_steps_per_second,
-                    reference.map_or(f64::NAN, |r| per_particle_step / r),
                     report.ppe_iterations_per_step,
                     report.wall_seconds
                 );
