@@ -67,6 +67,11 @@ pub async fn serve(
         tokio::spawn(async move {
             loop {
                 tokio::time::sleep(every).await;
+                // While writes fail (a full disk), try one each round: the store is ready again
+                // as soon as the space is back, whether or not anyone writes.
+                if store.write_failure().is_some() && store.probe_write().await {
+                    tracing::warn!("writes work again");
+                }
                 match store.reap().await {
                     Ok(0) => {}
                     Ok(n) => {

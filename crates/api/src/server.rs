@@ -202,7 +202,12 @@ fn role_name(r: Role) -> &'static str {
 /// one is served.
 pub const ROUTES: &[(&str, &str, &str, &str)] = &[
     ("get", "/healthz", "none", "Liveness"),
-    ("get", "/readyz", "none", "Readiness: the database answers"),
+    (
+        "get",
+        "/readyz",
+        "none",
+        "Readiness: the database answers and takes writes",
+    ),
     ("get", "/metrics", "none", "Prometheus metrics"),
     ("get", "/api/v1/openapi.json", "read", "This document"),
     (
@@ -478,15 +483,22 @@ fn ok(status: StatusCode, v: Value) -> ApiResult {
 }
 
 async fn readyz(State(s): State<AppState>) -> Response {
-    if s.store.ping().await {
-        (StatusCode::OK, axum::Json(json!({"status": "ready"}))).into_response()
-    } else {
-        ApiError::new(
+    if !s.store.ping().await {
+        return ApiError::new(
             StatusCode::SERVICE_UNAVAILABLE,
             "unavailable",
             "the database does not answer",
         )
-        .into_response()
+        .into_response();
+    }
+    match s.store.write_failure() {
+        None => (StatusCode::OK, axum::Json(json!({"status": "ready"}))).into_response(),
+        Some(failure) => ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "unavailable",
+            format!("writes to the database fail ({failure}); ready again once one succeeds"),
+        )
+        .into_response(),
     }
 }
 
@@ -1102,6 +1114,14 @@ async fn claim(
             format!("wait_seconds must be in [0, {MAX_WAIT_SECONDS}]"),
         )
         .field(Some("wait_seconds".into())));
+    }
+    if let Some(failure) = s.store.write_failure() {
+        // A job handed out now could not be handed back: its result would not fit either.
+        return Err(ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "unavailable",
+            format!("no work while writes to the database fail ({failure})"),
+        ));
     }
     s.store.register_worker(&request.worker).await?;
     let deadline = Instant::now() + Duration::from_secs_f64(request.wait_seconds);

@@ -336,6 +336,55 @@ impl LeaseRow {
     }
 }
 
+/// A write transaction on a pooled connection of its own, begun with `BEGIN IMMEDIATE` under the
+/// process's writer lock, which it holds until it ends.
+///
+/// It is not sqlx's `Transaction`, because of what SQLite does on some errors: on
+/// `SQLITE_FULL` ("database or disk is full") it rolls the transaction back by itself, sqlx's
+/// `ROLLBACK` then fails ("no transaction is active"), and sqlx keeps counting the connection as
+/// inside a transaction: back in the pool, every later `BEGIN` on it failed with "attempted to
+/// call begin_with at non-zero transaction depth", also after the space was freed, until a restart
+/// (issue 18, item 1). Here a transaction that does not commit — an error in it, a `COMMIT` that
+/// fails, a future dropped half-way — never goes back to the pool: its connection is closed
+/// (SQLite rolls back what is left of it) and the pool opens a fresh one.
+struct WriteTx {
+    _writer: tokio::sync::OwnedMutexGuard<()>,
+    conn: Option<sqlx::pool::PoolConnection<sqlx::Sqlite>>,
+}
+
+impl WriteTx {
+    /// Commits; the connection goes back to the pool only when that succeeded.
+    async fn commit(mut self) -> Result<(), StoreError> {
+        let conn = self.conn.as_mut().expect("open until it ends");
+        sqlx::query("COMMIT").execute(&mut **conn).await?;
+        drop(self.conn.take());
+        Ok(())
+    }
+}
+
+impl std::ops::Deref for WriteTx {
+    type Target = sqlx::SqliteConnection;
+
+    fn deref(&self) -> &Self::Target {
+        self.conn.as_ref().expect("open until it ends")
+    }
+}
+
+impl std::ops::DerefMut for WriteTx {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        self.conn.as_mut().expect("open until it ends")
+    }
+}
+
+impl Drop for WriteTx {
+    fn drop(&mut self) {
+        if let Some(mut conn) = self.conn.take() {
+            // Not committed: whatever state its transaction is in, the connection is closed.
+            conn.close_on_drop();
+        }
+    }
+}
+
 /// The SQLite job store.
 #[derive(Debug, Clone)]
 pub struct Store {
@@ -344,6 +393,21 @@ pub struct Store {
     /// (milliseconds each) would dominate under contention; other processes still meet the busy
     /// timeout.
     writer: std::sync::Arc<tokio::sync::Mutex<()>>,
+    /// The storage failure of the last write while it is unresolved ([`Store::write_failure`]).
+    write_failure: std::sync::Arc<std::sync::Mutex<Option<String>>>,
+}
+
+/// True for the errors of the storage itself (SQLITE_FULL, SQLITE_IOERR and its extended codes,
+/// an I/O error), as against those of the statement.
+fn is_storage_failure(e: &sqlx::Error) -> bool {
+    match e {
+        sqlx::Error::Io(_) => true,
+        sqlx::Error::Database(db) => db
+            .code()
+            .and_then(|c| c.parse::<i64>().ok())
+            .is_some_and(|c| matches!(c & 0xff, 10 | 13)),
+        _ => false,
+    }
 }
 
 static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");
@@ -396,22 +460,77 @@ impl Store {
         Ok(Self {
             pool,
             writer: Default::default(),
+            write_failure: Default::default(),
         })
     }
 
-    /// A `BEGIN IMMEDIATE` transaction, holding this process's writer lock.
-    async fn write(
+    /// A `BEGIN IMMEDIATE` transaction ([`WriteTx`]), holding this process's writer lock.
+    async fn write(&self) -> Result<WriteTx, StoreError> {
+        let writer = self.writer.clone().lock_owned().await;
+        let mut conn = self.pool.acquire().await?;
+        if let Err(e) = sqlx::query("BEGIN IMMEDIATE").execute(&mut *conn).await {
+            conn.close_on_drop();
+            return Err(e.into());
+        }
+        Ok(WriteTx {
+            _writer: writer,
+            conn: Some(conn),
+        })
+    }
+
+    /// Notes how a write ended: a storage failure (the disk full, an I/O error) marks the store
+    /// as failing writes until a later write succeeds ([`Store::write_failure`]).
+    /// `wrote` says whether a successful outcome wrote anything (a claim of an empty queue, a
+    /// reaper with nothing to reap, did not, and prove nothing).
+    fn track<T>(
         &self,
-    ) -> Result<
-        (
-            tokio::sync::OwnedMutexGuard<()>,
-            sqlx::Transaction<'static, sqlx::Sqlite>,
-        ),
-        StoreError,
-    > {
-        let guard = self.writer.clone().lock_owned().await;
-        let tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        Ok((guard, tx))
+        outcome: Result<T, StoreError>,
+        wrote: impl Fn(&T) -> bool,
+    ) -> Result<T, StoreError> {
+        let mut failure = self.write_failure.lock().unwrap_or_else(|e| e.into_inner());
+        match &outcome {
+            Ok(value) if wrote(value) => *failure = None,
+            Ok(_) => {}
+            Err(StoreError::Db(e)) if is_storage_failure(e) => *failure = Some(e.to_string()),
+            Err(_) => {}
+        }
+        outcome
+    }
+
+    /// The storage failure of the last write, while no write has succeeded since: the server is
+    /// then not ready and hands out no work that it could not take back.
+    pub fn write_failure(&self) -> Option<String> {
+        self.write_failure
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
+    }
+
+    /// While writes fail, tries one (rewriting the newest job's row in a transaction of its own)
+    /// and says whether writes work again. The reaper calls it, so that a store recovers when the
+    /// space comes back even if nobody writes. (On a disk that is still full a write of a page or
+    /// two can succeed in the write-ahead log's old frames; the next larger write that fails marks
+    /// the store again.)
+    pub async fn probe_write(&self) -> bool {
+        if self.write_failure().is_none() {
+            return true;
+        }
+        let outcome = async {
+            let mut tx = self.write().await?;
+            sqlx::query(
+                "UPDATE jobs SET updated_at = updated_at WHERE id = (SELECT MAX(id) FROM jobs)",
+            )
+            .execute(&mut *tx)
+            .await?;
+            tx.commit().await
+        }
+        .await;
+        self.track(outcome, |_| true).is_ok()
+    }
+
+    /// Closes every connection of this store (and of its clones), waiting for them to close.
+    pub async fn close(&self) {
+        self.pool.close().await;
     }
 
     /// True when the database answers.
@@ -468,22 +587,28 @@ impl Store {
     /// Queues `job`, or returns the job that already succeeded with the same spec hash when
     /// `use_cache` (a visible cache hit).
     pub async fn submit(&self, job: NewJob, use_cache: bool) -> Result<Submitted, StoreError> {
-        let (_writer, mut tx) = self.write().await?;
-        if use_cache {
-            let hit: Option<i64> = sqlx::query_scalar(
-                "SELECT id FROM jobs WHERE spec_hash = ? AND state = 'succeeded' ORDER BY id LIMIT 1",
-            )
-            .bind(job.spec.hash())
-            .fetch_optional(&mut *tx)
-            .await?;
-            if let Some(id) = hit {
+        self.track(
+            async {
+                let mut tx = self.write().await?;
+                if use_cache {
+                    let hit: Option<i64> = sqlx::query_scalar(
+                        "SELECT id FROM jobs WHERE spec_hash = ? AND state = 'succeeded' ORDER BY id LIMIT 1",
+                    )
+                    .bind(job.spec.hash())
+                    .fetch_optional(&mut *tx)
+                    .await?;
+                    if let Some(id) = hit {
+                        tx.commit().await?;
+                        return Ok(Submitted::CacheHit(self.job(id).await?));
+                    }
+                }
+                let id = Self::insert_job(&mut tx, None, &job).await?;
                 tx.commit().await?;
-                return Ok(Submitted::CacheHit(self.job(id).await?));
+                Ok(Submitted::Queued(self.job(id).await?))
             }
-        }
-        let id = Self::insert_job(&mut tx, None, &job).await?;
-        tx.commit().await?;
-        Ok(Submitted::Queued(self.job(id).await?))
+            .await,
+            |_| true,
+        )
     }
 
     /// Creates a sweep and all its jobs in one transaction (all or nothing). With `use_cache`, jobs
@@ -497,25 +622,31 @@ impl Store {
         jobs: &[NewJob],
         use_cache: bool,
     ) -> Result<(i64, usize), StoreError> {
-        let (_writer, mut tx) = self.write().await?;
-        let id: i64 = sqlx::query_scalar(
-            "INSERT INTO sweeps (name, base_spec, grid, created_at) VALUES (?, ?, ?, ?) RETURNING id",
-        )
-        .bind(name)
-        .bind(base_spec.to_string())
-        .bind(grid.to_string())
-        .bind(now_ms())
-        .fetch_one(&mut *tx)
-        .await?;
-        let mut hits = 0;
-        for job in jobs {
-            let job_id = Self::insert_job(&mut tx, Some(id), job).await?;
-            if use_cache && Self::fill_from_cache(&mut tx, job_id, &job.spec.hash()).await? {
-                hits += 1;
+        self.track(
+            async {
+                let mut tx = self.write().await?;
+                let id: i64 = sqlx::query_scalar(
+                    "INSERT INTO sweeps (name, base_spec, grid, created_at) VALUES (?, ?, ?, ?) RETURNING id",
+                )
+                .bind(name)
+                .bind(base_spec.to_string())
+                .bind(grid.to_string())
+                .bind(now_ms())
+                .fetch_one(&mut *tx)
+                .await?;
+                let mut hits = 0;
+                for job in jobs {
+                    let job_id = Self::insert_job(&mut tx, Some(id), job).await?;
+                    if use_cache && Self::fill_from_cache(&mut tx, job_id, &job.spec.hash()).await? {
+                        hits += 1;
+                    }
+                }
+                tx.commit().await?;
+                Ok((id, hits))
             }
-        }
-        tx.commit().await?;
-        Ok((id, hits))
+            .await,
+            |_| true,
+        )
     }
 
     /// When a job with the same hash already succeeded, copies its result into `job_id` and marks it
@@ -674,69 +805,81 @@ impl Store {
 
     /// Records (or refreshes) a worker.
     pub async fn register_worker(&self, w: &WorkerInfo) -> Result<(), StoreError> {
-        let now = now_ms();
-        sqlx::query(
-            "INSERT INTO workers (id, host, pid, slots, metadata, first_seen, last_seen) VALUES (?, ?, ?, ?, ?, ?, ?) \
-             ON CONFLICT (id) DO UPDATE SET last_seen = excluded.last_seen, slots = excluded.slots",
+        self.track(
+            async {
+                let now = now_ms();
+                sqlx::query(
+                    "INSERT INTO workers (id, host, pid, slots, metadata, first_seen, last_seen) VALUES (?, ?, ?, ?, ?, ?, ?) \
+                     ON CONFLICT (id) DO UPDATE SET last_seen = excluded.last_seen, slots = excluded.slots",
+                )
+                .bind(&w.id)
+                .bind(&w.host)
+                .bind(w.pid)
+                .bind(w.slots)
+                .bind(w.metadata.to_string())
+                .bind(now)
+                .bind(now)
+                .execute(&self.pool)
+                .await?;
+                Ok(())
+            }
+            .await,
+            |_| true,
         )
-        .bind(&w.id)
-        .bind(&w.host)
-        .bind(w.pid)
-        .bind(w.slots)
-        .bind(w.metadata.to_string())
-        .bind(now)
-        .bind(now)
-        .execute(&self.pool)
-        .await?;
-        Ok(())
     }
 
     /// Returns expired leases to the queue (attempts left) or fails them (exhausted), each with an
     /// event saying why. Returns how many it reaped.
     pub async fn reap(&self) -> Result<usize, StoreError> {
-        let now = now_ms();
-        // A read first (no write lock): claims call this every time.
-        let expired: bool = sqlx::query_scalar(
-            "SELECT EXISTS (SELECT 1 FROM jobs WHERE state = 'running' AND lease_expires_at < ?)",
+        self.track(
+            async {
+                let now = now_ms();
+                // A read first (no write lock): claims call this every time.
+                let expired: bool = sqlx::query_scalar(
+                    "SELECT EXISTS (SELECT 1 FROM jobs WHERE state = 'running' AND lease_expires_at < ?)",
+                )
+                .bind(now)
+                .fetch_one(&self.pool)
+                .await?;
+                if !expired {
+                    return Ok(0);
+                }
+                let mut tx = self.write().await?;
+                let rows = sqlx::query(
+                    "UPDATE jobs SET state = CASE WHEN attempts < max_attempts THEN 'queued' ELSE 'failed' END, \
+                     error_kind = 'lease_lost', error = 'lease of worker ' || COALESCE(lease_owner, '?') || ' expired', \
+                     lease_token = NULL, lease_expires_at = NULL, updated_at = ?1, \
+                     finished_at = CASE WHEN attempts < max_attempts THEN NULL ELSE ?1 END \
+                     WHERE state = 'running' AND lease_expires_at < ?1 RETURNING id, state, lease_owner, attempts, max_attempts",
+                )
+                .bind(now)
+                .fetch_all(&mut *tx)
+                .await?;
+                for r in &rows {
+                    let (id, state): (i64, String) = (r.try_get("id")?, r.try_get("state")?);
+                    let owner: Option<String> = r.try_get("lease_owner")?;
+                    let (attempts, max): (i64, i64) = (r.try_get("attempts")?, r.try_get("max_attempts")?);
+                    let reason = if state == "queued" {
+                        format!("lease lost: expired (attempt {attempts} of {max}); queued again")
+                    } else {
+                        format!("lease lost: expired on the last attempt ({attempts} of {max})")
+                    };
+                    Self::event(
+                        &mut tx,
+                        id,
+                        Some("running"),
+                        &state,
+                        &reason,
+                        owner.as_deref(),
+                    )
+                    .await?;
+                }
+                tx.commit().await?;
+                Ok(rows.len())
+            }
+            .await,
+            |reaped: &usize| *reaped > 0,
         )
-        .bind(now)
-        .fetch_one(&self.pool)
-        .await?;
-        if !expired {
-            return Ok(0);
-        }
-        let (_writer, mut tx) = self.write().await?;
-        let rows = sqlx::query(
-            "UPDATE jobs SET state = CASE WHEN attempts < max_attempts THEN 'queued' ELSE 'failed' END, \
-             error_kind = 'lease_lost', error = 'lease of worker ' || COALESCE(lease_owner, '?') || ' expired', \
-             lease_token = NULL, lease_expires_at = NULL, updated_at = ?1, \
-             finished_at = CASE WHEN attempts < max_attempts THEN NULL ELSE ?1 END \
-             WHERE state = 'running' AND lease_expires_at < ?1 RETURNING id, state, lease_owner, attempts, max_attempts",
-        )
-        .bind(now)
-        .fetch_all(&mut *tx)
-        .await?;
-        for r in &rows {
-            let (id, state): (i64, String) = (r.try_get("id")?, r.try_get("state")?);
-            let owner: Option<String> = r.try_get("lease_owner")?;
-            let (attempts, max): (i64, i64) = (r.try_get("attempts")?, r.try_get("max_attempts")?);
-            let reason = if state == "queued" {
-                format!("lease lost: expired (attempt {attempts} of {max}); queued again")
-            } else {
-                format!("lease lost: expired on the last attempt ({attempts} of {max})")
-            };
-            Self::event(
-                &mut tx,
-                id,
-                Some("running"),
-                &state,
-                &reason,
-                owner.as_deref(),
-            )
-            .await?;
-        }
-        tx.commit().await?;
-        Ok(rows.len())
     }
 
     /// The job holding `token`; a fenced refusal when no job does (any more).
@@ -773,15 +916,21 @@ impl Store {
 
     /// Leases the best queued job to `worker` for `lease_ms`, or `None` when nothing is queued.
     pub async fn claim(&self, worker: &str, lease_ms: i64) -> Result<Option<Lease>, StoreError> {
-        if let Some(lease) = self.try_claim(worker, lease_ms).await? {
-            return Ok(Some(lease));
-        }
-        // Nothing queued: leases that expired since the reaper last ran come back first. (While
-        // the queue is not empty the server's reaper task returns them within its interval.)
-        if self.reap().await? > 0 {
-            return self.try_claim(worker, lease_ms).await;
-        }
-        Ok(None)
+        self.track(
+            async {
+                if let Some(lease) = self.try_claim(worker, lease_ms).await? {
+                    return Ok(Some(lease));
+                }
+                // Nothing queued: leases that expired since the reaper last ran come back first. (While
+                // the queue is not empty the server's reaper task returns them within its interval.)
+                if self.reap().await? > 0 {
+                    return self.try_claim(worker, lease_ms).await;
+                }
+                Ok(None)
+            }
+            .await,
+            |lease: &Option<Lease>| lease.is_some(),
+        )
     }
 
     async fn try_claim(&self, worker: &str, lease_ms: i64) -> Result<Option<Lease>, StoreError> {
@@ -826,42 +975,48 @@ impl Store {
         progress: &Value,
         lease_ms: i64,
     ) -> Result<HeartbeatReply, StoreError> {
-        let now = now_ms();
-        let expires_at = now + lease_ms;
-        let renewed = sqlx::query(
-            "UPDATE jobs SET lease_expires_at = ?, progress = ?, updated_at = ? \
-             WHERE lease_token = ? AND lease_owner = ? AND state = 'running' AND lease_expires_at >= ?",
-        )
-        .bind(expires_at)
-        .bind(progress.to_string())
-        .bind(now)
-        .bind(token)
-        .bind(worker)
-        .bind(now)
-        .execute(&self.pool)
-        .await?
-        .rows_affected();
-        if renewed == 1 {
-            return Ok(HeartbeatReply::Continue { expires_at });
-        }
-        let state: Option<String> =
-            sqlx::query_scalar("SELECT state FROM jobs WHERE lease_token = ? AND lease_owner = ?")
+        self.track(
+            async {
+                let now = now_ms();
+                let expires_at = now + lease_ms;
+                let renewed = sqlx::query(
+                    "UPDATE jobs SET lease_expires_at = ?, progress = ?, updated_at = ? \
+                     WHERE lease_token = ? AND lease_owner = ? AND state = 'running' AND lease_expires_at >= ?",
+                )
+                .bind(expires_at)
+                .bind(progress.to_string())
+                .bind(now)
                 .bind(token)
                 .bind(worker)
-                .fetch_optional(&self.pool)
-                .await?;
-        Ok(match state.as_deref() {
-            Some("cancelled") => HeartbeatReply::Cancel,
-            Some("running") => HeartbeatReply::Lost {
-                reason: "the lease expired".into(),
-            },
-            Some(other) => HeartbeatReply::Lost {
-                reason: format!("the job is {other}"),
-            },
-            None => HeartbeatReply::Lost {
-                reason: "the lease expired or belongs to another worker now".into(),
-            },
-        })
+                .bind(now)
+                .execute(&self.pool)
+                .await?
+                .rows_affected();
+                if renewed == 1 {
+                    return Ok(HeartbeatReply::Continue { expires_at });
+                }
+                let state: Option<String> =
+                    sqlx::query_scalar("SELECT state FROM jobs WHERE lease_token = ? AND lease_owner = ?")
+                        .bind(token)
+                        .bind(worker)
+                        .fetch_optional(&self.pool)
+                        .await?;
+                Ok(match state.as_deref() {
+                    Some("cancelled") => HeartbeatReply::Cancel,
+                    Some("running") => HeartbeatReply::Lost {
+                        reason: "the lease expired".into(),
+                    },
+                    Some(other) => HeartbeatReply::Lost {
+                        reason: format!("the job is {other}"),
+                    },
+                    None => HeartbeatReply::Lost {
+                        reason: "the lease expired or belongs to another worker now".into(),
+                    },
+                })
+            }
+            .await,
+            |_| true,
+        )
     }
 
     /// Stores the result of the run of `worker` holding `token` and marks the job succeeded. A stale
@@ -875,67 +1030,73 @@ impl Store {
         result: &Value,
         artifacts: &[(String, Vec<u8>)],
     ) -> Result<i64, StoreError> {
-        let now = now_ms();
-        // One statement stores the result only for a live lease; `results_mark_succeeded` then
-        // marks the job succeeded and `jobs_log_transition` logs it. With artifacts, the same
-        // statement and their inserts share one transaction.
-        const STORE_RESULT: &str = "INSERT INTO results (job_id, result, worker_id, created_at) \
-             SELECT id, ?, lease_owner, ? FROM jobs \
-             WHERE lease_token = ? AND lease_owner = ? AND state = 'running' AND lease_expires_at >= ? \
-             RETURNING job_id";
-        let text = result.to_string();
-        if artifacts.is_empty() {
-            let _writer = self.writer.clone().lock_owned().await;
-            let stored = sqlx::query(STORE_RESULT)
-                .bind(&text)
-                .bind(now)
-                .bind(token)
-                .bind(worker)
-                .bind(now)
-                .fetch_optional(&self.pool)
-                .await?;
-            if let Some(row) = stored {
-                return Ok(row.try_get("job_id")?);
+        self.track(
+            async {
+                let now = now_ms();
+                // One statement stores the result only for a live lease; `results_mark_succeeded` then
+                // marks the job succeeded and `jobs_log_transition` logs it. With artifacts, the same
+                // statement and their inserts share one transaction.
+                const STORE_RESULT: &str = "INSERT INTO results (job_id, result, worker_id, created_at) \
+                     SELECT id, ?, lease_owner, ? FROM jobs \
+                     WHERE lease_token = ? AND lease_owner = ? AND state = 'running' AND lease_expires_at >= ? \
+                     RETURNING job_id";
+                let text = result.to_string();
+                if artifacts.is_empty() {
+                    let _writer = self.writer.clone().lock_owned().await;
+                    let stored = sqlx::query(STORE_RESULT)
+                        .bind(&text)
+                        .bind(now)
+                        .bind(token)
+                        .bind(worker)
+                        .bind(now)
+                        .fetch_optional(&self.pool)
+                        .await?;
+                    if let Some(row) = stored {
+                        return Ok(row.try_get("job_id")?);
+                    }
+                }
+                let mut tx = self.write().await?;
+                let stored = if artifacts.is_empty() {
+                    None
+                } else {
+                    sqlx::query(STORE_RESULT)
+                        .bind(&text)
+                        .bind(now)
+                        .bind(token)
+                        .bind(worker)
+                        .bind(now)
+                        .fetch_optional(&mut *tx)
+                        .await?
+                };
+                let Some(stored) = stored else {
+                    let lease = Self::lease_row(&mut tx, token, worker).await?;
+                    if lease.state == "succeeded" {
+                        // A retried upload of a completion that went through: accepted, nothing changes.
+                        return Ok(lease.id);
+                    }
+                    lease.check_live(now)?;
+                    return Err(StoreError::Conflict(format!(
+                        "job {} could not take its result",
+                        lease.id
+                    )));
+                };
+                let id: i64 = stored.try_get("job_id")?;
+                for (name, content) in artifacts {
+                    sqlx::query(
+                        "INSERT OR REPLACE INTO artifacts (job_id, name, content) VALUES (?, ?, ?)",
+                    )
+                    .bind(id)
+                    .bind(name)
+                    .bind(content)
+                    .execute(&mut *tx)
+                    .await?;
+                }
+                tx.commit().await?;
+                Ok(id)
             }
-        }
-        let (_writer, mut tx) = self.write().await?;
-        let stored = if artifacts.is_empty() {
-            None
-        } else {
-            sqlx::query(STORE_RESULT)
-                .bind(&text)
-                .bind(now)
-                .bind(token)
-                .bind(worker)
-                .bind(now)
-                .fetch_optional(&mut *tx)
-                .await?
-        };
-        let Some(stored) = stored else {
-            let lease = Self::lease_row(&mut tx, token, worker).await?;
-            if lease.state == "succeeded" {
-                // A retried upload of a completion that went through: accepted, nothing changes.
-                return Ok(lease.id);
-            }
-            lease.check_live(now)?;
-            return Err(StoreError::Conflict(format!(
-                "job {} could not take its result",
-                lease.id
-            )));
-        };
-        let id: i64 = stored.try_get("job_id")?;
-        for (name, content) in artifacts {
-            sqlx::query(
-                "INSERT OR REPLACE INTO artifacts (job_id, name, content) VALUES (?, ?, ?)",
-            )
-            .bind(id)
-            .bind(name)
-            .bind(content)
-            .execute(&mut *tx)
-            .await?;
-        }
-        tx.commit().await?;
-        Ok(id)
+            .await,
+            |_| true,
+        )
     }
 
     /// Records the failure of the run of `worker` holding `token` (refused like a completion when
@@ -948,103 +1109,121 @@ impl Store {
         kind: FailureKind,
         message: &str,
     ) -> Result<JobState, StoreError> {
-        let now = now_ms();
-        let (_writer, mut tx) = self.write().await?;
-        let lease = Self::lease_row(&mut tx, token, worker).await?;
-        lease.check_live(now)?;
-        let (id, attempts, max, owner) =
-            (lease.id, lease.attempts, lease.max_attempts, lease.owner);
-        let (next, attempts, label) = match kind {
-            FailureKind::Final => (JobState::Failed, attempts, "final"),
-            FailureKind::Retryable if attempts < max => (JobState::Queued, attempts, "retryable"),
-            FailureKind::Retryable => (JobState::Failed, attempts, "retryable"),
-            FailureKind::Shutdown => (JobState::Queued, (attempts - 1).max(0), "shutdown"),
-        };
-        sqlx::query(
-            "UPDATE jobs SET state = ?, attempts = ?, error_kind = ?, error = ?, lease_token = NULL, \
-             lease_expires_at = NULL, updated_at = ?, finished_at = ? WHERE id = ?",
+        self.track(
+            async {
+                let now = now_ms();
+                let mut tx = self.write().await?;
+                let lease = Self::lease_row(&mut tx, token, worker).await?;
+                lease.check_live(now)?;
+                let (id, attempts, max, owner) =
+                    (lease.id, lease.attempts, lease.max_attempts, lease.owner);
+                let (next, attempts, label) = match kind {
+                    FailureKind::Final => (JobState::Failed, attempts, "final"),
+                    FailureKind::Retryable if attempts < max => (JobState::Queued, attempts, "retryable"),
+                    FailureKind::Retryable => (JobState::Failed, attempts, "retryable"),
+                    FailureKind::Shutdown => (JobState::Queued, (attempts - 1).max(0), "shutdown"),
+                };
+                sqlx::query(
+                    "UPDATE jobs SET state = ?, attempts = ?, error_kind = ?, error = ?, lease_token = NULL, \
+                     lease_expires_at = NULL, updated_at = ?, finished_at = ? WHERE id = ?",
+                )
+                .bind(next.as_str())
+                .bind(attempts)
+                .bind(label)
+                .bind(message)
+                .bind(now)
+                .bind(next.is_finished().then_some(now))
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+                let reason = match kind {
+                    FailureKind::Shutdown => format!("handed back by a worker shutting down: {message}"),
+                    _ => format!("{label} failure: {message}"),
+                };
+                Self::event(
+                    &mut tx,
+                    id,
+                    Some("running"),
+                    next.as_str(),
+                    &reason,
+                    owner.as_deref(),
+                )
+                .await?;
+                tx.commit().await?;
+                Ok(next)
+            }
+            .await,
+            |_| true,
         )
-        .bind(next.as_str())
-        .bind(attempts)
-        .bind(label)
-        .bind(message)
-        .bind(now)
-        .bind(next.is_finished().then_some(now))
-        .bind(id)
-        .execute(&mut *tx)
-        .await?;
-        let reason = match kind {
-            FailureKind::Shutdown => format!("handed back by a worker shutting down: {message}"),
-            _ => format!("{label} failure: {message}"),
-        };
-        Self::event(
-            &mut tx,
-            id,
-            Some("running"),
-            next.as_str(),
-            &reason,
-            owner.as_deref(),
-        )
-        .await?;
-        tx.commit().await?;
-        Ok(next)
     }
 
     /// Cancels a queued or running job (a running job's worker learns it at its next heartbeat).
     pub async fn cancel(&self, id: i64, reason: &str) -> Result<Job, StoreError> {
-        let now = now_ms();
-        let (_writer, mut tx) = self.write().await?;
-        let state: Option<String> = sqlx::query_scalar("SELECT state FROM jobs WHERE id = ?")
-            .bind(id)
-            .fetch_optional(&mut *tx)
-            .await?;
-        let state = state.ok_or_else(|| StoreError::NotFound(format!("job {id}")))?;
-        if state != "queued" && state != "running" {
-            return Err(StoreError::Conflict(format!(
-                "job {id} is {state}: only queued and running jobs can be cancelled"
-            )));
-        }
-        sqlx::query(
-            "UPDATE jobs SET state = 'cancelled', finished_at = ?, updated_at = ?, lease_expires_at = NULL, \
-             error_kind = 'cancelled', error = ? WHERE id = ?",
+        self.track(
+            async {
+                let now = now_ms();
+                let mut tx = self.write().await?;
+                let state: Option<String> = sqlx::query_scalar("SELECT state FROM jobs WHERE id = ?")
+                    .bind(id)
+                    .fetch_optional(&mut *tx)
+                    .await?;
+                let state = state.ok_or_else(|| StoreError::NotFound(format!("job {id}")))?;
+                if state != "queued" && state != "running" {
+                    return Err(StoreError::Conflict(format!(
+                        "job {id} is {state}: only queued and running jobs can be cancelled"
+                    )));
+                }
+                sqlx::query(
+                    "UPDATE jobs SET state = 'cancelled', finished_at = ?, updated_at = ?, lease_expires_at = NULL, \
+                     error_kind = 'cancelled', error = ? WHERE id = ?",
+                )
+                .bind(now)
+                .bind(now)
+                .bind(reason)
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+                Self::event(&mut tx, id, Some(&state), "cancelled", reason, None).await?;
+                tx.commit().await?;
+                self.job(id).await
+            }
+            .await,
+            |_| true,
         )
-        .bind(now)
-        .bind(now)
-        .bind(reason)
-        .bind(id)
-        .execute(&mut *tx)
-        .await?;
-        Self::event(&mut tx, id, Some(&state), "cancelled", reason, None).await?;
-        tx.commit().await?;
-        self.job(id).await
     }
 
     /// Puts failed and cancelled jobs of a sweep back in the queue (history kept, attempts reset).
     pub async fn retry_sweep(&self, sweep: i64) -> Result<usize, StoreError> {
-        self.sweep(sweep).await?;
-        let now = now_ms();
-        let (_writer, mut tx) = self.write().await?;
-        let rows = sqlx::query(
-            "UPDATE jobs SET state = 'queued', attempts = 0, lease_token = NULL, lease_owner = NULL, \
-             lease_expires_at = NULL, finished_at = NULL, updated_at = ? \
-             WHERE sweep_id = ? AND state IN ('failed', 'cancelled') RETURNING id, error_kind",
+        self.track(
+            async {
+                self.sweep(sweep).await?;
+                let now = now_ms();
+                let mut tx = self.write().await?;
+                let rows = sqlx::query(
+                    "UPDATE jobs SET state = 'queued', attempts = 0, lease_token = NULL, lease_owner = NULL, \
+                     lease_expires_at = NULL, finished_at = NULL, updated_at = ? \
+                     WHERE sweep_id = ? AND state IN ('failed', 'cancelled') RETURNING id, error_kind",
+                )
+                .bind(now)
+                .bind(sweep)
+                .fetch_all(&mut *tx)
+                .await?;
+                for r in &rows {
+                    let id: i64 = r.try_get("id")?;
+                    let was: Option<String> = r.try_get("error_kind")?;
+                    let from = if was.as_deref() == Some("cancelled") {
+                        "cancelled"
+                    } else {
+                        "failed"
+                    };
+                    Self::event(&mut tx, id, Some(from), "queued", "sweep retried", None).await?;
+                }
+                tx.commit().await?;
+                Ok(rows.len())
+            }
+            .await,
+            |_| true,
         )
-        .bind(now)
-        .bind(sweep)
-        .fetch_all(&mut *tx)
-        .await?;
-        for r in &rows {
-            let id: i64 = r.try_get("id")?;
-            let was: Option<String> = r.try_get("error_kind")?;
-            let from = if was.as_deref() == Some("cancelled") {
-                "cancelled"
-            } else {
-                "failed"
-            };
-            Self::event(&mut tx, id, Some(from), "queued", "sweep retried", None).await?;
-        }
-        tx.commit().await?;
-        Ok(rows.len())
     }
 
     /// Cancels every queued and running job of a sweep.
