@@ -5,21 +5,11 @@
 //! `cargo run --release -p overtop-mps --example ppe_flume -- [spacing (m), default 0.005] [time (s), default 0.5] [threads, default 1]`
 //! Every time printed is the fastest of several repeats (the machine's noise only ever adds).
 
-use std::time::Instant;
-
 use overtop_mps::SolverParams;
 use overtop_mps::linear::{self, CgWorkspace, MultigridWorkspace, Preconditioner};
 
-/// Fastest wall time of `f` over `repeats` calls (s).
-fn fastest(repeats: usize, mut f: impl FnMut()) -> f64 {
-    (0..repeats)
-        .map(|_| {
-            let started = Instant::now();
-            f();
-            started.elapsed().as_secs_f64()
-        })
-        .fold(f64::INFINITY, f64::min)
-}
+mod common;
+use common::fastest;
 
 fn main() {
     let mut args = std::env::args().skip(1);

@@ -8,16 +8,8 @@ use overtop_mps::bench::BenchCase;
 use overtop_mps::linear::{self, CgWorkspace, MultigridWorkspace, Preconditioner};
 use overtop_mps::{Simulation, SolverParams};
 
-/// Fastest wall time of `f` over `repeats` calls (s).
-fn fastest(repeats: usize, mut f: impl FnMut()) -> f64 {
-    (0..repeats)
-        .map(|_| {
-            let started = Instant::now();
-            f();
-            started.elapsed().as_secs_f64()
-        })
-        .fold(f64::INFINITY, f64::min)
-}
+mod common;
+use common::fastest;
 
 fn main() {
     let mut args = std::env::args().skip(1);
