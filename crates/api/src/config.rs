@@ -160,6 +160,9 @@ impl Config {
                 let [name, role, secret] = parts[..] else {
                     bail!("OVERTOP_TOKENS entry `{entry}` is not name:role:secret");
                 };
+                if secret.trim().is_empty() {
+                    bail!("OVERTOP_TOKENS entry `{name}` has an empty secret");
+                }
                 let role: Role = serde_json::from_value(serde_json::Value::String(role.into()))
                     .map_err(|_| {
                         anyhow::anyhow!(
@@ -185,6 +188,20 @@ impl Config {
                 s.bind
             )
         })?;
+        for t in &self.tokens {
+            if t.sha256.len() != 64 || !t.sha256.bytes().all(|b| b.is_ascii_hexdigit()) {
+                bail!(
+                    "tokens `{}`: sha256 must be 64 hexadecimal digits (the SHA-256 of the secret)",
+                    t.name
+                );
+            }
+            if t.sha256.eq_ignore_ascii_case(&hash_secret("")) {
+                bail!(
+                    "tokens `{}`: its secret is empty; an empty bearer would pass as this token",
+                    t.name
+                );
+            }
+        }
         if self.tokens.is_empty() && !addr.ip().is_loopback() {
             bail!(
                 "server.bind = {} is not a loopback address but no tokens are configured: \
@@ -289,5 +306,31 @@ mod tests {
             c.apply_env(|k| (k == "OVERTOP_SLOTS").then(|| "many".to_string()))
                 .is_err()
         );
+    }
+
+    /// Issue 18, item 5: an empty secret would let an empty bearer in, and with a token
+    /// configured the server binds beyond loopback.
+    #[test]
+    fn an_empty_token_secret_is_refused() {
+        let mut c = Config::default();
+        c.server.bind = "0.0.0.0:8080".into();
+        let err = c
+            .apply_env(|k| (k == "OVERTOP_TOKENS").then(|| "ci:work:".to_string()))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("`ci` has an empty secret"), "{err}");
+        for (sha256, needle) in [
+            (hash_secret(""), "its secret is empty"),
+            ("abc".to_string(), "64 hexadecimal digits"),
+        ] {
+            let mut c = Config::default();
+            c.tokens.push(TokenConfig {
+                name: "lab".into(),
+                sha256,
+                roles: vec![Role::Submit],
+            });
+            let err = c.validate().unwrap_err().to_string();
+            assert!(err.contains(needle), "{err}");
+        }
     }
 }

@@ -873,6 +873,17 @@ async fn create_sweep(
         )
         .field(Some("name".into())));
     }
+    if !(-1000..=1000).contains(&request.priority) {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+            format!(
+                "priority must be in [-1000, 1000], got {}",
+                request.priority
+            ),
+        )
+        .field(Some("priority".into())));
+    }
     let grid = overtop_runner::sweep::with_replicates(&request.grid, request.replicates)?;
     let points = overtop_runner::sweep::expand(&request.base, &grid, s.config.limits.sweep_jobs)?;
     let jobs: Vec<NewJob> = points
@@ -1123,6 +1134,7 @@ async fn claim(
             format!("no work while writes to the database fail ({failure})"),
         ));
     }
+    check_worker(&request.worker)?;
     s.store.register_worker(&request.worker).await?;
     let deadline = Instant::now() + Duration::from_secs_f64(request.wait_seconds);
     loop {
@@ -1142,6 +1154,54 @@ async fn claim(
         // Woken by a submission, or every half second to see expired leases come back.
         let _ = tokio::time::timeout(left.min(Duration::from_millis(500)), notified).await;
     }
+}
+
+/// Most slots one worker may announce.
+const MAX_WORKER_SLOTS: i64 = 1024;
+
+/// A text a person reads back (a name, an id): no control characters (NUL included) and no
+/// bidirectional overrides or isolates, which can make a listing read other than it is.
+fn printable(text: &str) -> bool {
+    !text
+        .chars()
+        .any(|c| c.is_control() || matches!(c, '\u{202A}'..='\u{202E}' | '\u{2066}'..='\u{2069}'))
+}
+
+/// A claimant's registration: an id of 1–200 printable characters, a host of at most 255, a
+/// process id ≥ 1 and 1 to [`MAX_WORKER_SLOTS`] slots (issue 18, item 5).
+fn check_worker(w: &overtop_runner::store::WorkerInfo) -> Result<(), ApiError> {
+    let invalid = |field: &str, message: String| {
+        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_request", message)
+            .field(Some(field.into()))
+    };
+    if w.id.trim().is_empty() || w.id.chars().count() > 200 || !printable(&w.id) {
+        return Err(invalid(
+            "worker.id",
+            "worker.id must have 1 to 200 printable characters".into(),
+        ));
+    }
+    if w.host.chars().count() > 255 || !printable(&w.host) {
+        return Err(invalid(
+            "worker.host",
+            "worker.host must have at most 255 printable characters".into(),
+        ));
+    }
+    if w.pid < 1 {
+        return Err(invalid(
+            "worker.pid",
+            format!("worker.pid must be at least 1, got {}", w.pid),
+        ));
+    }
+    if !(1..=MAX_WORKER_SLOTS).contains(&w.slots) {
+        return Err(invalid(
+            "worker.slots",
+            format!(
+                "worker.slots must be in [1, {MAX_WORKER_SLOTS}], got {}",
+                w.slots
+            ),
+        ));
+    }
+    Ok(())
 }
 
 async fn heartbeat(
@@ -1198,15 +1258,21 @@ async fn complete(
     check_result(&request.result)?;
     let mut artifacts = Vec::with_capacity(request.artifacts.len());
     for (name, content) in &request.artifacts {
-        let valid_name =
-            !name.is_empty() && name.len() <= 200 && !name.contains("..") && !name.starts_with('/');
+        let valid_name = !name.is_empty()
+            && name.len() <= 200
+            && !name.contains("..")
+            && !name.starts_with('/')
+            && printable(name);
         let bytes = base64_decode(content)
             .filter(|_| valid_name)
             .ok_or_else(|| {
                 ApiError::new(
                     StatusCode::UNPROCESSABLE_ENTITY,
                     "invalid_request",
-                    format!("artifact `{name}`: bad name or not base64"),
+                    format!(
+                        "artifact {name:?}: bad name (1-200 printable characters, no `..`, not \
+                         absolute) or not base64"
+                    ),
                 )
                 .field(Some("artifacts".into()))
             })?;

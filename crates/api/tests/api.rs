@@ -190,6 +190,14 @@ async fn job_lifecycle_through_every_route() {
             "result",
         ),
         (
+            json!({"worker_id": "w1", "result": result_with_b(4), "artifacts": {"series\u{0}.csv": "dCxCCjAsMAo="}}),
+            "artifacts",
+        ),
+        (
+            json!({"worker_id": "w1", "result": result_with_b(4), "artifacts": {"\u{202E}vsc.sh": "dCxCCjAsMAo="}}),
+            "artifacts",
+        ),
+        (
             json!({"worker_id": "w1", "result": other_version}),
             "result.run.solver_version",
         ),
@@ -536,6 +544,11 @@ async fn bad_inputs_get_their_status_and_change_nothing() {
         ("DELETE", "/api/v1/jobs", vec![], None, StatusCode::METHOD_NOT_ALLOWED, "method"),
         ("PUT", "/api/v1/jobs/1/cancel", vec![], None, StatusCode::METHOD_NOT_ALLOWED, "method"),
         ("POST", "/api/v1/leases", b"{\"worker\": {\"id\": 1}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
+        ("POST", "/api/v1/leases", br#"{"worker": {"id": "", "host": "h", "pid": 1, "slots": 1, "metadata": {}}}"#.to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "worker.id must have 1 to 200"),
+        ("POST", "/api/v1/leases", "{\"worker\": {\"id\": \"w\u{202E}x\", \"host\": \"h\", \"pid\": 1, \"slots\": 1, \"metadata\": {}}}".as_bytes().to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "printable"),
+        ("POST", "/api/v1/leases", br#"{"worker": {"id": "w", "host": "h", "pid": 0, "slots": 1, "metadata": {}}}"#.to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "worker.pid must be at least 1"),
+        ("POST", "/api/v1/leases", br#"{"worker": {"id": "w", "host": "h", "pid": 1, "slots": 16000000000, "metadata": {}}}"#.to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "worker.slots must be in [1, 1024]"),
+        ("POST", "/api/v1/sweeps", br#"{"name": "s", "base": {"wave": {"case": 8}}, "grid": {"wave.case": [7, 8]}, "priority": 5000}"#.to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "priority must be in [-1000, 1000]"),
         ("POST", "/api/v1/leases/nope/heartbeat", b"{\"progress\": {}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "missing field"),
     ];
     let before = s.store.counts().await.unwrap();
