@@ -78,6 +78,10 @@ pub struct LimitsConfig {
     pub sweep_jobs: usize,
     /// Request timeout (s).
     pub request_timeout_seconds: f64,
+    /// Most particle-steps one job may take, by [`RunSpec::estimated_work`]
+    /// (`overtop_runner::spec::RunSpec`): 1e11 is about a day of a slot at 1 M particle-steps/s,
+    /// twice the study's case 8 at l0 = 0.0025 m (200 k particles) for 120 s.
+    pub job_particle_steps: f64,
 }
 
 impl Default for LimitsConfig {
@@ -86,6 +90,7 @@ impl Default for LimitsConfig {
             body_bytes: 4 * 1024 * 1024,
             sweep_jobs: 2000,
             request_timeout_seconds: 30.0,
+            job_particle_steps: 1.0e11,
         }
     }
 }
@@ -238,6 +243,12 @@ impl Config {
             bail!(
                 "limits.body_bytes must be in [1024, 2^30], got {}",
                 l.body_bytes
+            );
+        }
+        if !(l.job_particle_steps >= 1.0e6 && l.job_particle_steps <= 1.0e14) {
+            bail!(
+                "limits.job_particle_steps must be in [1e6, 1e14], got {}",
+                l.job_particle_steps
             );
         }
         if !(1..=100_000).contains(&l.sweep_jobs) {

@@ -669,6 +669,7 @@ async fn submit_job(
         100,
     )?;
     let spec = spec_from(value)?;
+    check_work(&spec, s.config.limits.job_particle_steps)?;
     let job = NewJob {
         spec,
         parameters: json!({}),
@@ -886,6 +887,9 @@ async fn create_sweep(
     }
     let grid = overtop_runner::sweep::with_replicates(&request.grid, request.replicates)?;
     let points = overtop_runner::sweep::expand(&request.base, &grid, s.config.limits.sweep_jobs)?;
+    for point in &points {
+        check_work(&point.spec, s.config.limits.job_particle_steps)?;
+    }
     let jobs: Vec<NewJob> = points
         .into_iter()
         .map(|p| NewJob {
@@ -1154,6 +1158,27 @@ async fn claim(
         // Woken by a submission, or every half second to see expired leases come back.
         let _ = tokio::time::timeout(left.min(Duration::from_millis(500)), notified).await;
     }
+}
+
+/// Refuses a job whose estimated work ([`RunSpec::estimated_work`]) exceeds `limit`
+/// particle-steps (`limits.job_particle_steps`), saying the estimate.
+fn check_work(spec: &RunSpec, limit: f64) -> Result<(), ApiError> {
+    let (particles, steps) = spec.estimated_work();
+    let work = particles * steps;
+    if work <= limit {
+        return Ok(());
+    }
+    Err(ApiError::new(
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "invalid_spec",
+        format!(
+            "this job would take about {work:.1e} particle-steps ({particles:.0} particles × {steps:.0} \
+             steps; about {:.0} hours at 1 M particle-steps/s), more than limits.job_particle_steps = \
+             {limit:.1e}: shorten solver.end_time, coarsen solver.particle_spacing or lengthen the time step",
+            work / 1e6 / 3600.0
+        ),
+    )
+    .field(Some("solver".into())))
 }
 
 /// Most slots one worker may announce.

@@ -549,6 +549,8 @@ async fn bad_inputs_get_their_status_and_change_nothing() {
         ("POST", "/api/v1/leases", br#"{"worker": {"id": "w", "host": "h", "pid": 0, "slots": 1, "metadata": {}}}"#.to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "worker.pid must be at least 1"),
         ("POST", "/api/v1/leases", br#"{"worker": {"id": "w", "host": "h", "pid": 1, "slots": 16000000000, "metadata": {}}}"#.to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "worker.slots must be in [1, 1024]"),
         ("POST", "/api/v1/sweeps", br#"{"name": "s", "base": {"wave": {"case": 8}}, "grid": {"wave.case": [7, 8]}, "priority": 5000}"#.to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "priority must be in [-1000, 1000]"),
+        ("POST", "/api/v1/jobs", br#"{"wave": {"case": 8}, "solver": {"end_time": 120, "dt_fixed": 1.1e-7}}"#.to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "more than limits.job_particle_steps"),
+        ("POST", "/api/v1/sweeps", br#"{"name": "s", "base": {"wave": {"case": 8}, "solver": {"end_time": 120}}, "grid": {"solver.particle_spacing": [0.02, 0.001]}}"#.to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "more than limits.job_particle_steps"),
         ("POST", "/api/v1/leases/nope/heartbeat", b"{\"progress\": {}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "missing field"),
     ];
     let before = s.store.counts().await.unwrap();

@@ -164,6 +164,23 @@ impl RunSpec {
         Ok(())
     }
 
+    /// A rough estimate of the run's work, as (particles, steps): the water of the flume at rest
+    /// (depth × length / l0²) and its walls (bottom and end walls, ⌈re_max / l0⌉ + 1 layers), and
+    /// `end_time` over the fixed Δt, or over the Courant rule's Δt for the shallow-water celerity
+    /// √(g h) (at most `dt_max`). It is for refusing the absurd (a fixed Δt of 1e-7 s over 120 s),
+    /// not for scheduling: a breaking wave takes smaller steps.
+    pub fn estimated_work(&self) -> (f64, f64) {
+        let p = &self.solver.params;
+        let (l0, f) = (p.particle_spacing, &self.flume);
+        let layers = (p.re_max() / l0).ceil() + 1.0;
+        let particles =
+            f.depth * f.length / (l0 * l0) + (f.length + 2.0 * f.wall_height) * layers / l0;
+        let dt = p
+            .dt_fixed
+            .unwrap_or_else(|| (p.courant * l0 / (p.gravity * f.depth).sqrt()).min(p.dt_max));
+        (particles, (self.solver.end_time / dt).ceil())
+    }
+
     /// The spec with every default filled in, as canonical JSON (keys sorted, shortest floats).
     pub fn canonical_json(&self) -> String {
         serde_json::to_string(&serde_json::to_value(self).expect("a spec always serialises"))
