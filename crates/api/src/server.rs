@@ -156,10 +156,13 @@ impl AppState {
         if self.tokens.is_empty() {
             return Ok(());
         }
+        // The scheme's name is case-insensitive (RFC 7235, §2.1).
         let bearer = headers
             .get(header::AUTHORIZATION)
             .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "));
+            .and_then(|v| v.trim_start().split_once(' '))
+            .filter(|(scheme, _)| scheme.eq_ignore_ascii_case("bearer"))
+            .map(|(_, secret)| secret);
         let Some(secret) = bearer else {
             if need.is_none() && self.config.server.read_without_token {
                 return Ok(());
@@ -208,7 +211,7 @@ pub const ROUTES: &[(&str, &str, &str, &str)] = &[
         "none",
         "Readiness: the database answers and takes writes",
     ),
-    ("get", "/metrics", "none", "Prometheus metrics"),
+    ("get", "/metrics", "read", "Prometheus metrics"),
     ("get", "/api/v1/openapi.json", "read", "This document"),
     (
         "post",
@@ -428,13 +431,16 @@ fn json_body(headers: &HeaderMap, body: Result<Bytes, BytesRejection>) -> Result
             )
         }
     })?;
+    // The media type itself, parameters (`; charset=utf-8`) aside: not `application/jsonx`.
     let json_type = headers
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
         .is_some_and(|v| {
-            v.trim()
-                .to_ascii_lowercase()
-                .starts_with("application/json")
+            v.split(';')
+                .next()
+                .unwrap_or_default()
+                .trim()
+                .eq_ignore_ascii_case("application/json")
         });
     if !json_type {
         return Err(ApiError::new(
@@ -502,7 +508,9 @@ async fn readyz(State(s): State<AppState>) -> Response {
     }
 }
 
-async fn metrics(State(s): State<AppState>) -> ApiResult {
+async fn metrics(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
+    // A read like any other: open only where reads need no token.
+    s.authorize(&headers, None)?;
     let m = &s.metrics;
     let mut out = String::new();
     out.push_str("# HELP overtop_jobs Jobs by state.\n# TYPE overtop_jobs gauge\n");

@@ -494,6 +494,31 @@ async fn roles_and_tokens() {
     // Reading is open by default configuration.
     let (st, _, _) = call(&s, "GET", "/api/v1/jobs/1", None, None, None).await;
     assert_eq!(st, StatusCode::OK);
+    // The scheme's name is case-insensitive (RFC 7235).
+    let spec = Body::from(SPEC);
+    let r = Request::builder()
+        .method("POST")
+        .uri("/api/v1/jobs")
+        .header("authorization", "bearer alice-secret")
+        .header("content-type", "application/json; charset=utf-8")
+        .body(spec)
+        .unwrap();
+    let response = app(s.clone()).oneshot(r).await.unwrap();
+    assert_eq!(
+        response.status(),
+        StatusCode::CREATED,
+        "alice's lower-case scheme"
+    );
+    // With reads closed, the metrics are closed too.
+    let mut closed = (*s.config).clone();
+    closed.server.read_without_token = false;
+    let c = AppState::new(s.store.clone(), closed, &[]);
+    for uri in ["/metrics", "/api/v1/jobs/1"] {
+        let (st, _, _) = call(&c, "GET", uri, None, None, None).await;
+        assert_eq!(st, StatusCode::UNAUTHORIZED, "{uri}");
+        let (st, _, _) = call(&c, "GET", uri, Some("bob"), None, None).await;
+        assert_eq!(st, StatusCode::OK, "{uri}");
+    }
 }
 
 /// (method, uri, body, content type, expected status, text the message or field must contain).
@@ -520,6 +545,7 @@ async fn bad_inputs_get_their_status_and_change_nothing() {
         ("POST", "/api/v1/jobs", vec![0xff, 0xfe, b'{', b'}'], Some("application/json"), StatusCode::BAD_REQUEST, "UTF-8"),
         ("POST", "/api/v1/jobs", spec.clone().into_bytes(), Some("text/plain"), StatusCode::UNSUPPORTED_MEDIA_TYPE, "Content-Type"),
         ("POST", "/api/v1/jobs", spec.clone().into_bytes(), None, StatusCode::UNSUPPORTED_MEDIA_TYPE, "Content-Type"),
+        ("POST", "/api/v1/jobs", spec.clone().into_bytes(), Some("application/jsonx"), StatusCode::UNSUPPORTED_MEDIA_TYPE, "Content-Type"),
         ("POST", "/api/v1/jobs", b"{\"wave\": {\"case\": \"8\"}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
         ("POST", "/api/v1/jobs", b"{\"wave\": {\"amplitude\": \"NaN\", \"period\": 2}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
         ("POST", "/api/v1/jobs", b"{\"wave\": {\"amplitude\": \"Infinity\", \"period\": 2}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
