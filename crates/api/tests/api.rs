@@ -535,6 +535,15 @@ type BadInput = (
 async fn bad_inputs_get_their_status_and_change_nothing() {
     let s = state("bad", false).await;
     let spec = SPEC.to_string();
+    // Job 1 exists, so that its other names (`+1`, `01`) are seen to be refused.
+    let (st, _) = post(
+        &s,
+        "/api/v1/jobs",
+        None,
+        &serde_json::from_str(SPEC).unwrap(),
+    )
+    .await;
+    assert_eq!(st, StatusCode::CREATED);
     let deep = format!("{}{}", "[".repeat(5000), "]".repeat(5000));
     let ten_mb = format!(
         "{{\"wave\": {{\"case\": 8}}, \"pad\": \"{}\"}}",
@@ -546,6 +555,10 @@ async fn bad_inputs_get_their_status_and_change_nothing() {
         ("POST", "/api/v1/jobs", spec.clone().into_bytes(), Some("text/plain"), StatusCode::UNSUPPORTED_MEDIA_TYPE, "Content-Type"),
         ("POST", "/api/v1/jobs", spec.clone().into_bytes(), None, StatusCode::UNSUPPORTED_MEDIA_TYPE, "Content-Type"),
         ("POST", "/api/v1/jobs", spec.clone().into_bytes(), Some("application/jsonx"), StatusCode::UNSUPPORTED_MEDIA_TYPE, "Content-Type"),
+        ("POST", "/api/v1/jobs", br#"{"wave": {"case": 8, "case": 2}}"#.to_vec(), Some("application/json"), StatusCode::BAD_REQUEST, "duplicate key `case`"),
+        ("POST", "/api/v1/jobs?priority=1", br#"[{"a": 1}, {"b": 1, "b": 2}]"#.to_vec(), Some("application/json"), StatusCode::BAD_REQUEST, "duplicate key `b`"),
+        ("GET", "/api/v1/jobs/+1", vec![], None, StatusCode::NOT_FOUND, "job +1 not found"),
+        ("GET", "/api/v1/jobs/01", vec![], None, StatusCode::NOT_FOUND, "job 01 not found"),
         ("POST", "/api/v1/jobs", b"{\"wave\": {\"case\": \"8\"}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
         ("POST", "/api/v1/jobs", b"{\"wave\": {\"amplitude\": \"NaN\", \"period\": 2}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
         ("POST", "/api/v1/jobs", b"{\"wave\": {\"amplitude\": \"Infinity\", \"period\": 2}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
@@ -605,5 +618,9 @@ async fn bad_inputs_get_their_status_and_change_nothing() {
         before,
         "a refused request stored something"
     );
-    assert!(before.is_empty());
+    assert_eq!(
+        before,
+        [("queued".to_string(), 1)],
+        "only the job made above"
+    );
 }
