@@ -559,6 +559,7 @@ async fn bad_inputs_get_their_status_and_change_nothing() {
         ("POST", "/api/v1/jobs?priority=1", br#"[{"a": 1}, {"b": 1, "b": 2}]"#.to_vec(), Some("application/json"), StatusCode::BAD_REQUEST, "duplicate key `b`"),
         ("GET", "/api/v1/jobs/+1", vec![], None, StatusCode::NOT_FOUND, "job +1 not found"),
         ("GET", "/api/v1/jobs/01", vec![], None, StatusCode::NOT_FOUND, "job 01 not found"),
+        ("GET", "/api/v1/jobs/%ff", vec![], None, StatusCode::BAD_REQUEST, "the path cannot be read"),
         ("POST", "/api/v1/jobs", b"{\"wave\": {\"case\": \"8\"}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
         ("POST", "/api/v1/jobs", b"{\"wave\": {\"amplitude\": \"NaN\", \"period\": 2}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
         ("POST", "/api/v1/jobs", b"{\"wave\": {\"amplitude\": \"Infinity\", \"period\": 2}}".to_vec(), Some("application/json"), StatusCode::UNPROCESSABLE_ENTITY, "invalid type"),
