@@ -149,3 +149,38 @@ fn geometry_prints_counts_and_the_audit_and_draws_the_flume() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("breakwater.toe_depth"), "{err}");
 }
+
+/// `--paddle-foot` sets `flume.paddle_foot`: the flume gets the one extra wall particle under
+/// the paddle's face, and the written spec says so.
+#[test]
+fn the_paddle_foot_flag_reaches_the_flume() {
+    let mut walls = Vec::new();
+    for foot in [false, true] {
+        let dir = std::env::temp_dir().join(format!("overtop-foot-{}-{foot}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut cmd = overtop();
+        cmd.args([
+            "run",
+            "--case",
+            "8",
+            "--spacing",
+            "0.04",
+            "--end-time",
+            "0.02",
+        ]);
+        if foot {
+            cmd.arg("--paddle-foot");
+        }
+        let out = cmd.arg("--out").arg(&dir).arg("--json").output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let result: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        walls.push(result["particles"]["wall"].as_u64().unwrap());
+        let spec = std::fs::read_to_string(dir.join("spec.json")).unwrap_or_default();
+        assert_eq!(spec.contains("paddle_foot"), foot, "{spec}");
+    }
+    assert_eq!(walls[1], walls[0] + 1, "{walls:?}");
+}

@@ -48,6 +48,10 @@ pub struct SpecArgs {
     /// Wave periods left out before the measured ones (measurement.skip_waves; default 1).
     #[arg(long, allow_negative_numbers = true)]
     skip_waves: Option<i64>,
+    /// Give the paddle a foot that keeps water from slipping under it at fine resolutions, at the
+    /// price of a lower wave at coarse ones (flume.paddle_foot).
+    #[arg(long)]
+    paddle_foot: bool,
 }
 
 impl SpecArgs {
@@ -75,7 +79,7 @@ impl SpecArgs {
                 v => Ok(v.map(|v| json!(v))),
             }
         };
-        let flags: [(&str, Option<Value>); 11] = [
+        let flags: [(&str, Option<Value>); 12] = [
             ("wave.case", self.case.map(|v| json!(v))),
             (
                 "wave.amplitude",
@@ -108,6 +112,7 @@ impl SpecArgs {
             ),
             ("measurement.waves", self.waves.map(|v| json!(v))),
             ("measurement.skip_waves", self.skip_waves.map(|v| json!(v))),
+            ("flume.paddle_foot", self.paddle_foot.then(|| json!(true))),
         ];
         for (path, v) in flags {
             if let Some(v) = v {
