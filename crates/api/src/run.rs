@@ -112,7 +112,7 @@ impl SpecArgs {
             ),
             ("measurement.waves", self.waves.map(|v| json!(v))),
             ("measurement.skip_waves", self.skip_waves.map(|v| json!(v))),
-            ("flume.paddle_foot", self.paddle_foot.then(|| json!(true))),
+            ("flume.paddle_foot", self.paddle_foot.then_some(json!(true))),
         ];
         for (path, v) in flags {
             if let Some(v) = v {
