@@ -286,6 +286,13 @@ pub fn envelope_cost(sum_b2: f64, unknowns: usize) -> f64 {
 /// benchmark (52 000 entries): the multigrid solve, setup included, about 70 ns per entry (14
 /// iterations, 3.6 ms; flume case 8: 76 ns); Jacobi about 180 ns (180 iterations at 0.8 ns per entry
 /// and iteration, 9.6 ms); the block incomplete Cholesky about 250 ns (103 iterations, 13 ms).
+///
+/// The estimate is still the one measured at 1e-8, although the default tolerance is 1e-6 since
+/// `numerics.6` (about a quarter fewer iterations): so `auto` picks between the two solvers as
+/// it did in `numerics.5`, and the envelope solver's results stay bit for bit. It now
+/// overestimates the conjugate gradient; on case 8 at l0 = 0.01 m the two are about even
+/// (envelope 6.3 ms, `examples/ppe_flume.rs`). Retuning it would move which systems each solver
+/// gets, a change of results to measure first.
 pub fn conjugate_gradient_cost(preconditioner: Preconditioner, system: &SparseSystem) -> f64 {
     let entries = (system.columns.len() + system.len()) as f64;
     let per_entry = match preconditioner {
