@@ -14,6 +14,9 @@ use sqlx::{Row, SqlitePool};
 
 use crate::spec::RunSpec;
 
+mod admin;
+pub use admin::{Contents, PruneCounts, TokenRecord, check_copy, restore};
+
 /// Milliseconds since the Unix epoch.
 pub fn now_ms() -> i64 {
     std::time::SystemTime::now()
@@ -395,6 +398,9 @@ pub struct Store {
     writer: std::sync::Arc<tokio::sync::Mutex<()>>,
     /// The storage failure of the last write while it is unresolved ([`Store::write_failure`]).
     write_failure: std::sync::Arc<std::sync::Mutex<Option<String>>>,
+    /// A shared lock on the file beside the database that says it is open ([`in_use_path`]):
+    /// [`restore`] takes it exclusively, so that it never replaces a database under a server.
+    _in_use: std::sync::Arc<std::fs::File>,
 }
 
 /// True for the errors of the storage itself (SQLITE_FULL, SQLITE_IOERR and its extended codes,
@@ -411,6 +417,11 @@ fn is_storage_failure(e: &sqlx::Error) -> bool {
 }
 
 static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../../migrations");
+
+/// The file beside the database `path` that every open [`Store`] holds a shared lock on.
+pub fn in_use_path(path: &std::path::Path) -> std::path::PathBuf {
+    sibling(path, ".in-use")
+}
 
 /// `path` with `suffix` appended to its file name.
 fn sibling(path: &std::path::Path, suffix: &str) -> std::path::PathBuf {
@@ -456,11 +467,19 @@ impl Store {
             .connect_with(options)
             .await?;
         MIGRATOR.run(&pool).await?;
+        let in_use = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(in_use_path(path))
+            .and_then(|file| file.lock_shared().map(|()| file))
+            .map_err(|e| StoreError::Db(sqlx::Error::Io(e)))?;
         drop(lock);
         Ok(Self {
             pool,
             writer: Default::default(),
             write_failure: Default::default(),
+            _in_use: std::sync::Arc::new(in_use),
         })
     }
 
