@@ -95,6 +95,42 @@ impl Default for LimitsConfig {
     }
 }
 
+/// `[retention]`: what the server prunes of finished jobs (off by default; results always stay).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RetentionConfig {
+    /// Event rows older than this many days, of jobs finished before then, are removed (None:
+    /// kept).
+    pub events_days: Option<f64>,
+    /// Artifacts of the jobs finished more than this many days ago are removed (None: kept).
+    pub artifacts_days: Option<f64>,
+    /// Seconds between two prunes (the first one runs at start).
+    pub interval_seconds: f64,
+}
+
+impl Default for RetentionConfig {
+    fn default() -> Self {
+        Self {
+            events_days: None,
+            artifacts_days: None,
+            interval_seconds: 3600.0,
+        }
+    }
+}
+
+impl RetentionConfig {
+    /// True when anything is pruned.
+    pub fn is_on(&self) -> bool {
+        self.events_days.is_some() || self.artifacts_days.is_some()
+    }
+
+    /// The cutoffs (Unix ms) for [`overtop_runner::store::Store::prune`] at `now_ms`.
+    pub fn cutoffs(&self, now_ms: i64) -> (Option<i64>, Option<i64>) {
+        let before = |days: Option<f64>| days.map(|d| now_ms - (d * 86_400_000.0) as i64);
+        (before(self.events_days), before(self.artifacts_days))
+    }
+}
+
 /// The whole configuration.
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -103,6 +139,8 @@ pub struct Config {
     pub server: ServerConfig,
     /// `[limits]`.
     pub limits: LimitsConfig,
+    /// `[retention]`.
+    pub retention: RetentionConfig,
     /// `[[tokens]]`.
     pub tokens: Vec<TokenConfig>,
 }
@@ -184,10 +222,31 @@ impl Config {
         Ok(())
     }
 
-    /// Checks ranges and the loopback rule.
+    /// The loopback rule: without any token (configured, or `stored_tokens` live ones made with
+    /// `overtop admin tokens create`) authentication is off, and the server may only listen on a
+    /// loopback address.
+    pub fn check_exposure(&self, stored_tokens: i64) -> Result<()> {
+        let addr: SocketAddr = self.server.bind.parse().with_context(|| {
+            format!(
+                "server.bind = `{}` is not an address like 127.0.0.1:8080",
+                self.server.bind
+            )
+        })?;
+        if self.tokens.is_empty() && stored_tokens == 0 && !addr.ip().is_loopback() {
+            bail!(
+                "server.bind = {} is not a loopback address but no tokens are configured: \
+                 configure [[tokens]] (or OVERTOP_TOKENS), or make one with `overtop admin \
+                 tokens create`, to serve beyond this machine",
+                self.server.bind
+            );
+        }
+        Ok(())
+    }
+
+    /// Checks ranges.
     pub fn validate(&self) -> Result<()> {
         let s = &self.server;
-        let addr: SocketAddr = s.bind.parse().with_context(|| {
+        let _: SocketAddr = s.bind.parse().with_context(|| {
             format!(
                 "server.bind = `{}` is not an address like 127.0.0.1:8080",
                 s.bind
@@ -207,11 +266,19 @@ impl Config {
                 );
             }
         }
-        if self.tokens.is_empty() && !addr.ip().is_loopback() {
+        let r = &self.retention;
+        for (key, days) in [
+            ("retention.events_days", r.events_days),
+            ("retention.artifacts_days", r.artifacts_days),
+        ] {
+            if let Some(d) = days.filter(|d| !(*d > 0.0 && *d <= 36_500.0)) {
+                bail!("{key} must be in (0, 36500] days, got {d}");
+            }
+        }
+        if !(r.interval_seconds >= 1.0 && r.interval_seconds <= 86_400.0) {
             bail!(
-                "server.bind = {} is not a loopback address but no tokens are configured: \
-                 configure [[tokens]] (or OVERTOP_TOKENS) to serve beyond this machine",
-                s.bind
+                "retention.interval_seconds must be in [1, 86400], got {}",
+                r.interval_seconds
             );
         }
         if !(s.lease_seconds >= 0.3 && s.lease_seconds <= 3600.0) {
@@ -299,10 +366,19 @@ mod tests {
         assert!(err.contains("lease_second"), "{err}");
         let mut c = Config::default();
         c.server.bind = "0.0.0.0:8080".into();
-        assert!(c.validate().unwrap_err().to_string().contains("loopback"));
+        c.validate().unwrap();
+        assert!(
+            c.check_exposure(0)
+                .unwrap_err()
+                .to_string()
+                .contains("loopback")
+        );
+        // A token made with `overtop admin tokens create` counts as one configured.
+        c.check_exposure(1).unwrap();
         c.apply_env(|k| (k == "OVERTOP_TOKENS").then(|| "ci:work:s3cret".to_string()))
             .unwrap();
         c.validate().unwrap();
+        c.check_exposure(0).unwrap();
         assert_eq!(c.tokens[0].sha256, hash_secret("s3cret"));
         let mut c = Config::default();
         c.server.lease_seconds = 0.0;
@@ -317,6 +393,24 @@ mod tests {
             c.apply_env(|k| (k == "OVERTOP_SLOTS").then(|| "many".to_string()))
                 .is_err()
         );
+        let c: Config = toml::from_str("[retention]\nevents_days = 0\n").unwrap();
+        let err = c.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("retention.events_days must be in (0, 36500]"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn retention_is_off_by_default_and_cuts_by_days() {
+        let c = Config::default();
+        assert!(!c.retention.is_on());
+        assert_eq!(c.retention.cutoffs(1_000), (None, None));
+        let c: Config = toml::from_str("[retention]\nartifacts_days = 2\n").unwrap();
+        c.validate().unwrap();
+        assert!(c.retention.is_on());
+        let now = 10 * 86_400_000;
+        assert_eq!(c.retention.cutoffs(now), (None, Some(8 * 86_400_000)));
     }
 
     /// Issue 18, item 5: an empty secret would let an empty bearer in, and with a token

@@ -8,7 +8,7 @@ use tokio::sync::watch;
 
 use crate::config::{Config, Role};
 use crate::server::{AppState, app};
-use overtop_runner::store::{Store, random_token};
+use overtop_runner::store::{Store, now_ms, random_token};
 use overtop_runner::worker::{self, WorkerConfig};
 
 /// A watch that turns true on SIGINT or SIGTERM.
@@ -43,18 +43,21 @@ pub async fn serve(
     let store = Store::open(&config.server.database)
         .await
         .with_context(|| format!("opening the database {}", config.server.database.display()))?;
+    let stored_tokens = store.live_tokens().await?;
+    config.check_exposure(stored_tokens)?;
     let secret = random_token();
-    let auth = !config.tokens.is_empty();
+    let state = AppState::open(
+        store.clone(),
+        config.clone(),
+        &[("local-workers".into(), secret.clone(), Role::Work)],
+    )
+    .await?;
+    let auth = state.auth;
     if !auth {
         tracing::warn!(
             "no tokens configured: authentication is OFF and the server listens on loopback only"
         );
     }
-    let state = AppState::new(
-        store.clone(),
-        config.clone(),
-        &[("local-workers".into(), secret.clone(), Role::Work)],
-    );
     let listener = tokio::net::TcpListener::bind(&config.server.bind)
         .await
         .with_context(|| format!("binding {}", config.server.bind))?;
@@ -64,8 +67,25 @@ pub async fn serve(
     let reaper = {
         let (store, queued) = (store.clone(), state.queued.clone());
         let every = Duration::from_secs_f64(config.server.reaper_interval_seconds);
+        let retention = config.retention.clone();
+        let prune_every = Duration::from_secs_f64(retention.interval_seconds);
         tokio::spawn(async move {
+            // The first prune runs at start.
+            let mut next_prune = tokio::time::Instant::now();
             loop {
+                if retention.is_on() && tokio::time::Instant::now() >= next_prune {
+                    next_prune += prune_every;
+                    let (events, artifacts) = retention.cutoffs(now_ms());
+                    match store.prune(events, artifacts).await {
+                        Ok(c) if c.events + c.artifacts > 0 => tracing::info!(
+                            events = c.events,
+                            artifacts = c.artifacts,
+                            "retention: pruned finished jobs' old events and artifacts"
+                        ),
+                        Ok(_) => {}
+                        Err(e) => tracing::error!(error = %e, "retention prune failed"),
+                    }
+                }
                 tokio::time::sleep(every).await;
                 // While writes fail (a full disk), try one each round: the store is ready again
                 // as soon as the space is back, whether or not anyone writes.
@@ -128,6 +148,12 @@ pub async fn serve(
         })
         .await?;
     reaper.abort();
+    // Everything in the database file itself: a copy of that file alone is then whole.
+    if let Err(e) = store.checkpoint().await {
+        tracing::warn!(error = %e, "the WAL checkpoint at shutdown did not finish");
+    }
+    store.close().await;
+    tracing::info!("stopped");
     Ok(())
 }
 

@@ -270,7 +270,13 @@ async fn run_lease(
     shutdown: &mut watch::Receiver<bool>,
 ) -> SlotOutcome {
     use tracing::Instrument;
-    let span = tracing::info_span!("job", id = lease.job_id, attempt = lease.attempt, slot);
+    let span = tracing::info_span!(
+        "job",
+        job = lease.job_id,
+        attempt = lease.attempt,
+        slot,
+        worker = %lease.worker
+    );
     run_lease_in_span(client, config, lease, shutdown)
         .instrument(span)
         .await

@@ -97,10 +97,7 @@ async fn a_backup_taken_while_jobs_run_restores_every_result_artifact_and_event(
     ));
     let r = Store::open(&fresh).await.unwrap();
     assert_eq!(r.job(done).await.unwrap().state, JobState::Succeeded);
-    assert_eq!(
-        r.result(done).await.unwrap(),
-        s.result(done).await.unwrap()
-    );
+    assert_eq!(r.result(done).await.unwrap(), s.result(done).await.unwrap());
     assert_eq!(
         r.artifact(done, "series.csv").await.unwrap(),
         b"t\n0.1\n".to_vec()
@@ -117,7 +114,11 @@ async fn a_backup_taken_while_jobs_run_restores_every_result_artifact_and_event(
         }
     };
     assert_eq!(events(&r, done).await, events(&s, done).await);
-    assert_eq!(events(&r, done).await.len(), 3, "queued, running, succeeded");
+    assert_eq!(
+        events(&r, done).await.len(),
+        3,
+        "queued, running, succeeded"
+    );
     // The running job comes back running with its lease: the reaper of the restored server
     // hands it back when the lease expires, as after any restart.
     assert_eq!(r.job(running).await.unwrap().state, JobState::Running);
@@ -182,10 +183,7 @@ async fn retention_prunes_old_events_and_artifacts_of_finished_jobs_only() {
     let done = finished_job(&s, 0.1).await;
     let queued = id_of(s.submit(job(0.3), false).await.unwrap());
     // Off (None) keeps everything, and so does a cutoff in the past.
-    assert_eq!(
-        s.prune(None, None).await.unwrap(),
-        PruneCounts::default()
-    );
+    assert_eq!(s.prune(None, None).await.unwrap(), PruneCounts::default());
     assert_eq!(s.events(done).await.unwrap().len(), 3);
     let past = now_ms() - 3_600_000;
     assert_eq!(

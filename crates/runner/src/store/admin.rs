@@ -52,9 +52,8 @@ fn io(e: std::io::Error) -> StoreError {
 }
 
 fn utf8(path: &Path) -> Result<&str, StoreError> {
-    path.to_str().ok_or_else(|| {
-        StoreError::Conflict(format!("`{}` is not a UTF-8 path", path.display()))
-    })
+    path.to_str()
+        .ok_or_else(|| StoreError::Conflict(format!("`{}` is not a UTF-8 path", path.display())))
 }
 
 /// Opens the database at `path` read-only and checks that it is a whole overtop database that
@@ -62,7 +61,10 @@ fn utf8(path: &Path) -> Result<&str, StoreError> {
 /// one this binary knows (a backup of a newer version is refused). Returns what it holds.
 pub async fn check_copy(path: &Path) -> Result<Contents, StoreError> {
     if !path.is_file() {
-        return Err(StoreError::NotFound(format!("database `{}`", path.display())));
+        return Err(StoreError::NotFound(format!(
+            "database `{}`",
+            path.display()
+        )));
     }
     let options = SqliteConnectOptions::new().filename(path).read_only(true);
     let mut conn = sqlx::ConnectOptions::connect(&options).await?;
@@ -298,7 +300,10 @@ impl Store {
     }
 
     /// The (name, role) of the live token whose secret hashes to `sha256`.
-    pub async fn token_by_hash(&self, sha256: &str) -> Result<Option<(String, String)>, StoreError> {
+    pub async fn token_by_hash(
+        &self,
+        sha256: &str,
+    ) -> Result<Option<(String, String)>, StoreError> {
         Ok(
             sqlx::query_as("SELECT name, role FROM tokens WHERE sha256 = ? AND revoked_at IS NULL")
                 .bind(sha256)

@@ -32,6 +32,8 @@ use overtop_runner::protocol::{
 use overtop_runner::spec::RunSpec;
 use overtop_runner::store::{Job, JobState, NewJob, Store, StoreError, Submitted};
 
+mod admin;
+
 /// A JSON error reply.
 #[derive(Debug)]
 pub struct ApiError {
@@ -117,8 +119,11 @@ pub struct AppState {
     pub store: Store,
     /// Configuration.
     pub config: Arc<Config>,
-    /// (sha256, name, roles) of every accepted token; empty: auth off.
+    /// (sha256, name, roles) of every configured token (and of the local workers' one).
     pub tokens: Arc<Vec<(String, String, Vec<Role>)>>,
+    /// Whether requests need a token: decided at start, on when any token is configured or
+    /// stored (`overtop admin tokens create`); it stays on when they are all revoked later.
+    pub auth: bool,
     /// Woken when jobs are queued (long-polling claims wait on it).
     pub queued: Arc<Notify>,
     /// Counters.
@@ -126,14 +131,36 @@ pub struct AppState {
 }
 
 impl AppState {
-    /// State over `store` with `config`'s tokens plus `extra` (name, secret, role) ones.
+    /// State over `store` with `config`'s tokens plus `extra` (name, secret, role) ones, and
+    /// those stored in `store`: auth is on when there is any.
+    pub async fn open(
+        store: Store,
+        config: Config,
+        extra: &[(String, String, Role)],
+    ) -> Result<Self, StoreError> {
+        let stored = store.live_tokens().await?;
+        Ok(Self::with_stored_tokens(store, config, extra, stored > 0))
+    }
+
+    /// State over `store` with `config`'s tokens plus `extra` (name, secret, role) ones; the
+    /// tokens stored in `store` are not looked at (auth is on only with configured ones).
     pub fn new(store: Store, config: Config, extra: &[(String, String, Role)]) -> Self {
+        Self::with_stored_tokens(store, config, extra, false)
+    }
+
+    fn with_stored_tokens(
+        store: Store,
+        config: Config,
+        extra: &[(String, String, Role)],
+        stored: bool,
+    ) -> Self {
         let mut tokens: Vec<(String, String, Vec<Role>)> = config
             .tokens
             .iter()
             .map(|t| (t.sha256.to_lowercase(), t.name.clone(), t.roles.clone()))
             .collect();
-        if !tokens.is_empty() {
+        let auth = stored || !tokens.is_empty();
+        if auth {
             for (name, secret, role) in extra {
                 tokens.push((hash_secret(secret), name.clone(), vec![*role]));
             }
@@ -142,6 +169,7 @@ impl AppState {
             store,
             config: Arc::new(config),
             tokens: Arc::new(tokens),
+            auth,
             queued: Arc::new(Notify::new()),
             metrics: Arc::new(Metrics::default()),
         }
@@ -151,9 +179,10 @@ impl AppState {
         (self.config.server.lease_seconds * 1000.0) as i64
     }
 
-    /// Checks the bearer token for `need` (None: a read).
-    fn authorize(&self, headers: &HeaderMap, need: Option<Role>) -> Result<(), ApiError> {
-        if self.tokens.is_empty() {
+    /// Checks the bearer token for `need` (None: a read): a configured one, or a live one of the
+    /// store (looked up on every request, so that a revocation holds from the next one on).
+    async fn authorize(&self, headers: &HeaderMap, need: Option<Role>) -> Result<(), ApiError> {
+        if !self.auth {
             return Ok(());
         }
         // The scheme's name is case-insensitive (RFC 7235, §2.1).
@@ -174,13 +203,20 @@ impl AppState {
             ));
         };
         let hash = hash_secret(secret.trim());
-        let Some((_, name, roles)) = self.tokens.iter().find(|(h, _, _)| *h == hash) else {
-            return Err(ApiError::new(
-                StatusCode::UNAUTHORIZED,
-                "unauthorized",
-                "unknown token",
-            ));
+        let (name, roles) = match self.tokens.iter().find(|(h, _, _)| *h == hash) {
+            Some((_, name, roles)) => (name.clone(), roles.clone()),
+            None => match self.store.token_by_hash(&hash).await? {
+                Some((name, role)) => (name, role_from_name(&role).into_iter().collect()),
+                None => {
+                    return Err(ApiError::new(
+                        StatusCode::UNAUTHORIZED,
+                        "unauthorized",
+                        "unknown token",
+                    ));
+                }
+            },
         };
+        tracing::Span::current().record("client", name.as_str());
         match need {
             None => Ok(()),
             Some(role) if roles.contains(&role) || roles.contains(&Role::Admin) => Ok(()),
@@ -215,12 +251,20 @@ impl<S: Send + Sync, T: serde::de::DeserializeOwned + Send> FromRequestParts<S> 
     }
 }
 
-fn role_name(r: Role) -> &'static str {
+/// The name of a role in the config, the store and the messages.
+pub fn role_name(r: Role) -> &'static str {
     match r {
         Role::Submit => "submit",
         Role::Work => "work",
         Role::Admin => "admin",
     }
+}
+
+/// The role named `name` ([`role_name`]).
+pub fn role_from_name(name: &str) -> Option<Role> {
+    [Role::Submit, Role::Work, Role::Admin]
+        .into_iter()
+        .find(|&r| role_name(r) == name)
 }
 
 /// The routes, for the OpenAPI document: (method, path, role, summary). A test checks that every
@@ -339,6 +383,12 @@ pub const ROUTES: &[(&str, &str, &str, &str)] = &[
         "work",
         "Report a failure",
     ),
+    (
+        "post",
+        "/api/v1/admin/backup",
+        "admin",
+        "A consistent copy of the whole database, taken while the server runs (application/vnd.sqlite3)",
+    ),
 ];
 
 /// The router over `state`.
@@ -369,6 +419,7 @@ pub fn app(state: AppState) -> Router {
         .route("/api/v1/leases/{token}/heartbeat", post(heartbeat))
         .route("/api/v1/leases/{token}/result", put(complete))
         .route("/api/v1/leases/{token}/fail", post(fail))
+        .route("/api/v1/admin/backup", post(admin::backup))
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "not_found", "no such route") })
         .method_not_allowed_fallback(|| async {
             ApiError::new(
@@ -401,14 +452,27 @@ fn logged_route(path: &str) -> std::borrow::Cow<'_, str> {
 async fn observe(State(state): State<AppState>, request: Request, next: Next) -> Response {
     let id = REQUEST_IDS.fetch_add(1, Ordering::Relaxed);
     let (method, path) = (request.method().clone(), request.uri().path().to_string());
-    let span = tracing::info_span!("request", id, %method, route = %logged_route(&path));
+    // `client` (the token's name), `job` and `worker` are filled in by the handlers that know them.
+    let span = tracing::info_span!(
+        "request",
+        id,
+        %method,
+        route = %logged_route(&path),
+        client = tracing::field::Empty,
+        job = tracing::field::Empty,
+        worker = tracing::field::Empty,
+    );
     let long_poll = path == "/api/v1/leases";
+    // A backup copies the whole database before it answers.
+    let backup = path == "/api/v1/admin/backup";
     let limit = Duration::from_secs_f64(if long_poll {
         state
             .config
             .limits
             .request_timeout_seconds
             .max(MAX_WAIT_SECONDS + 5.0)
+    } else if backup {
+        state.config.limits.request_timeout_seconds.max(3600.0)
     } else {
         state.config.limits.request_timeout_seconds
     });
@@ -585,6 +649,17 @@ fn parse_id(raw: &str, what: &str) -> Result<i64, ApiError> {
         })
 }
 
+/// Names the job and the worker of this request in its span (the log lines, `--log-format json`).
+fn log_fields(job: Option<i64>, worker: Option<&str>) {
+    let span = tracing::Span::current();
+    if let Some(job) = job {
+        span.record("job", job);
+    }
+    if let Some(worker) = worker {
+        span.record("worker", worker);
+    }
+}
+
 fn ok(status: StatusCode, v: Value) -> ApiResult {
     Ok((status, axum::Json(v)).into_response())
 }
@@ -611,7 +686,7 @@ async fn readyz(State(s): State<AppState>) -> Response {
 
 async fn metrics(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
     // A read like any other: open only where reads need no token.
-    s.authorize(&headers, None)?;
+    s.authorize(&headers, None).await?;
     let m = &s.metrics;
     let mut out = String::new();
     out.push_str("# HELP overtop_jobs Jobs by state.\n# TYPE overtop_jobs gauge\n");
@@ -671,7 +746,7 @@ async fn metrics(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
 }
 
 async fn openapi(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
-    s.authorize(&headers, None)?;
+    s.authorize(&headers, None).await?;
     let mut paths = serde_json::Map::new();
     for (method, path, role, summary) in ROUTES {
         let entry = paths.entry(path.to_string()).or_insert_with(|| json!({}));
@@ -763,7 +838,7 @@ async fn submit_job(
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Submit))?;
+    s.authorize(&headers, Some(Role::Submit)).await?;
     let (value, options) = split_options(
         json_body(&headers, body)?,
         &["cache", "priority", "max_attempts"],
@@ -813,7 +888,7 @@ async fn list_jobs(
     headers: HeaderMap,
     q: Result<Query<ListQuery>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult {
-    s.authorize(&headers, None)?;
+    s.authorize(&headers, None).await?;
     let Query(q) =
         q.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "bad_request", e.body_text()))?;
     let bad = |field: &str, m: String| {
@@ -868,8 +943,9 @@ async fn get_job(
     headers: HeaderMap,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, None)?;
+    s.authorize(&headers, None).await?;
     let job = s.store.job(parse_id(&id, "job")?).await?;
+    log_fields(Some(job.id), None);
     let result = if job.state == JobState::Succeeded {
         Some(s.store.result(job.id).await?)
     } else {
@@ -883,7 +959,7 @@ async fn get_result(
     headers: HeaderMap,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, None)?;
+    s.authorize(&headers, None).await?;
     ok(StatusCode::OK, s.store.result(parse_id(&id, "job")?).await?)
 }
 
@@ -892,7 +968,7 @@ async fn cancel_job(
     headers: HeaderMap,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Submit))?;
+    s.authorize(&headers, Some(Role::Submit)).await?;
     let job = s
         .store
         .cancel(parse_id(&id, "job")?, "cancelled by a user")
@@ -905,7 +981,7 @@ async fn job_events(
     headers: HeaderMap,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, None)?;
+    s.authorize(&headers, None).await?;
     ok(
         StatusCode::OK,
         json!({"events": s.store.events(parse_id(&id, "job")?).await?}),
@@ -917,7 +993,7 @@ async fn artifact_names(
     headers: HeaderMap,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, None)?;
+    s.authorize(&headers, None).await?;
     let id = parse_id(&id, "job")?;
     s.store.job(id).await?;
     ok(
@@ -931,7 +1007,7 @@ async fn artifact(
     headers: HeaderMap,
     Path((id, name)): Path<(String, String)>,
 ) -> ApiResult {
-    s.authorize(&headers, None)?;
+    s.authorize(&headers, None).await?;
     let bytes = s.store.artifact(parse_id(&id, "job")?, &name).await?;
     let kind = if name.ends_with(".csv") {
         "text/csv"
@@ -973,7 +1049,7 @@ async fn create_sweep(
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Submit))?;
+    s.authorize(&headers, Some(Role::Submit)).await?;
     let request: SweepRequest = typed(json_body(&headers, body)?)?;
     if request.name.trim().is_empty() || request.name.len() > 200 {
         return Err(ApiError::new(
@@ -1022,7 +1098,7 @@ async fn create_sweep(
 }
 
 async fn list_sweeps(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
-    s.authorize(&headers, None)?;
+    s.authorize(&headers, None).await?;
     ok(
         StatusCode::OK,
         json!({"sweeps": s.store.sweeps(1000).await?}),
@@ -1034,7 +1110,7 @@ async fn get_sweep(
     headers: HeaderMap,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, None)?;
+    s.authorize(&headers, None).await?;
     ok(
         StatusCode::OK,
         json!({"sweep": s.store.sweep(parse_id(&id, "sweep")?).await?}),
@@ -1046,7 +1122,7 @@ async fn sweep_results(
     headers: HeaderMap,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, None)?;
+    s.authorize(&headers, None).await?;
     let rows = s.store.sweep_results(parse_id(&id, "sweep")?).await?;
     let points = summarise(&rows);
     let rows: Vec<Value> = rows
@@ -1115,7 +1191,7 @@ async fn sweep_results_csv(
     headers: HeaderMap,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, None)?;
+    s.authorize(&headers, None).await?;
     let id = parse_id(&id, "sweep")?;
     let sweep = s.store.sweep(id).await?;
     let fields: Vec<String> = sweep
@@ -1206,7 +1282,7 @@ async fn retry_sweep(
     headers: HeaderMap,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Submit))?;
+    s.authorize(&headers, Some(Role::Submit)).await?;
     let n = s.store.retry_sweep(parse_id(&id, "sweep")?).await?;
     s.queued.notify_waiters();
     ok(StatusCode::OK, json!({"requeued": n}))
@@ -1217,7 +1293,7 @@ async fn cancel_sweep(
     headers: HeaderMap,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Submit))?;
+    s.authorize(&headers, Some(Role::Submit)).await?;
     ok(
         StatusCode::OK,
         json!({"cancelled": s.store.cancel_sweep(parse_id(&id, "sweep")?).await?}),
@@ -1229,7 +1305,7 @@ async fn claim(
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Work))?;
+    s.authorize(&headers, Some(Role::Work)).await?;
     let request: ClaimRequest = typed(json_body(&headers, body)?)?;
     if !(0.0..=MAX_WAIT_SECONDS).contains(&request.wait_seconds) {
         return Err(ApiError::new(
@@ -1254,6 +1330,7 @@ async fn claim(
         let notified = s.queued.notified();
         if let Some(lease) = s.store.claim(&request.worker.id, s.lease_ms()).await? {
             s.metrics.claims.fetch_add(1, Ordering::Relaxed);
+            log_fields(Some(lease.job_id), Some(&request.worker.id));
             return ok(
                 StatusCode::OK,
                 serde_json::to_value(lease).unwrap_or(Value::Null),
@@ -1344,8 +1421,9 @@ async fn heartbeat(
     Path(token): Path<String>,
     body: Result<Bytes, BytesRejection>,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Work))?;
+    s.authorize(&headers, Some(Role::Work)).await?;
     let request: HeartbeatRequest = typed(json_body(&headers, body)?)?;
+    log_fields(None, Some(&request.worker_id));
     let progress = serde_json::to_value(request.progress).unwrap_or(Value::Null);
     let reply = s
         .store
@@ -1387,8 +1465,9 @@ async fn complete(
     Path(token): Path<String>,
     body: Result<Bytes, BytesRejection>,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Work))?;
+    s.authorize(&headers, Some(Role::Work)).await?;
     let request: CompleteRequest = typed(json_body(&headers, body)?)?;
+    log_fields(None, Some(&request.worker_id));
     check_result(&request.result)?;
     let mut artifacts = Vec::with_capacity(request.artifacts.len());
     for (name, content) in &request.artifacts {
@@ -1416,6 +1495,7 @@ async fn complete(
         .store
         .complete(&token, &request.worker_id, &request.result, &artifacts)
         .await?;
+    log_fields(Some(id), None);
     s.metrics.completions.fetch_add(1, Ordering::Relaxed);
     if let Some(w) = request
         .result
@@ -1436,8 +1516,9 @@ async fn fail(
     Path(token): Path<String>,
     body: Result<Bytes, BytesRejection>,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Work))?;
+    s.authorize(&headers, Some(Role::Work)).await?;
     let request: FailRequest = typed(json_body(&headers, body)?)?;
+    log_fields(None, Some(&request.worker_id));
     let state = s
         .store
         .fail(&token, &request.worker_id, request.kind, &request.message)
