@@ -239,3 +239,46 @@ fn json_logs_carry_the_request_and_its_client() {
     assert_eq!(answered["span"]["client"], "ci");
     assert!(answered["span"]["id"].as_u64().is_some());
 }
+
+/// `[retention]` in the config: the server prunes the artifacts and old events of finished jobs
+/// on its own and keeps their results.
+#[test]
+fn the_server_prunes_what_retention_says_and_keeps_results() {
+    let dir = scratch("retention");
+    let config = dir.join("overtop.toml");
+    // About 0.9 s: a job finished a second ago is "old".
+    std::fs::write(
+        &config,
+        "[retention]\nartifacts_days = 1e-5\nevents_days = 1e-5\ninterval_seconds = 1\n",
+    )
+    .unwrap();
+    let server = Server::start(
+        "127.0.0.1:0",
+        &dir.join("q.db"),
+        &["--slots", "1", "--config", config.to_str().unwrap()],
+    );
+    let addr = server.addr.clone();
+    let (status, body) = overtop_e2e::post_json(
+        &addr,
+        "/api/v1/jobs",
+        &json!({"wave": {"case": 8}, "solver": {"end_time": 0.05}}),
+    );
+    assert_eq!(status, 201, "{body}");
+    let id = body["job"]["id"].as_i64().unwrap();
+    wait_for(MINUTE, "the job", || {
+        (state(&addr, id) == "succeeded").then_some(())
+    });
+    let result = get_json(&addr, &format!("/api/v1/jobs/{id}/result"));
+    wait_for(MINUTE, "the prune", || {
+        let names = get_json(&addr, &format!("/api/v1/jobs/{id}/artifacts"));
+        let events = get_json(&addr, &format!("/api/v1/jobs/{id}/events"));
+        (names["artifacts"].as_array().unwrap().is_empty()
+            && events["events"].as_array().unwrap().is_empty())
+        .then_some(())
+    });
+    assert_eq!(state(&addr, id), "succeeded");
+    assert_eq!(
+        get_json(&addr, &format!("/api/v1/jobs/{id}/result")),
+        result
+    );
+}

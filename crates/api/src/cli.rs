@@ -64,6 +64,15 @@ enum Command {
     Bench(BenchArgs),
     /// Operate on a server's database: backup, restore, tokens, retention's prune.
     Admin(crate::admin::AdminArgs),
+    /// Exit 0 when URL answers 200 in time, 1 otherwise: the containers' health check, with no
+    /// curl in the image (e.g. `overtop probe http://127.0.0.1:8080/readyz`).
+    Probe {
+        /// `http://host:port/path`.
+        url: String,
+        /// Seconds to wait for the answer.
+        #[arg(long, default_value_t = 5.0)]
+        timeout: f64,
+    },
 }
 
 #[derive(Debug, Args)]
@@ -485,6 +494,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Bench(args) => bench(args),
         Command::Admin(args) => crate::admin::admin(args),
+        Command::Probe { url, timeout } => probe(&url, timeout),
     }
 }
 
@@ -505,6 +515,36 @@ fn init_tracing() {
             .with_span_list(false)
             .try_init(),
     };
+}
+
+fn probe(url: &str, timeout: f64) -> Result<()> {
+    anyhow::ensure!(
+        timeout > 0.0 && timeout <= 3600.0,
+        "--timeout must be in (0, 3600] s, got {timeout}"
+    );
+    let rest = url
+        .strip_prefix("http://")
+        .with_context(|| format!("`{url}` is not an http:// URL"))?;
+    let (authority, path) = rest.split_at(rest.find('/').unwrap_or(rest.len()));
+    let path = if path.is_empty() { "/" } else { path };
+    let client = overtop_runner::http::Client::new(&format!("http://{authority}"), None)?;
+    let answer = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?
+        .block_on(client.request(
+            "GET",
+            path,
+            None,
+            Some(std::time::Duration::from_secs_f64(timeout)),
+        ))?;
+    anyhow::ensure!(
+        answer.status == 200,
+        "{url} answered {}: {}",
+        answer.status,
+        answer.error_message()
+    );
+    println!("{url}: {}", answer.status);
+    Ok(())
 }
 
 pub(crate) fn runtime() -> Result<tokio::runtime::Runtime> {

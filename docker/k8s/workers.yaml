@@ -1,4 +1,5 @@
-# Workers as a Kubernetes Deployment (the API stays a single replica while the queue is SQLite).
+# Workers as a Kubernetes Deployment, scaled at will (the API, api.yaml, stays a single replica
+# while the queue is SQLite). The token is the work-role one of the API's secret.
 #   kubectl create secret generic overtop-worker --from-literal=token=…
 apiVersion: apps/v1
 kind: Deployment
@@ -11,10 +12,12 @@ spec:
     metadata: { labels: { app: overtop-worker } }
     spec:
       terminationGracePeriodSeconds: 30   # SIGTERM: running jobs are handed back
+      securityContext: { runAsNonRoot: true, runAsUser: 10001, runAsGroup: 10001 }
       containers:
         - name: worker
           image: overtop:latest
-          args: ["worker", "--server", "http://overtop-api:8080", "--slots", "1", "--threads-per-slot", "2"]
+          args: ["worker", "--server", "http://overtop-api:8080", "--slots", "1", "--threads-per-slot", "2",
+                 "--log-format", "json"]
           env:
             - name: OVERTOP_WORKER_TOKEN
               valueFrom: { secretKeyRef: { name: overtop-worker, key: token } }
