@@ -100,3 +100,48 @@ fn the_readme_tour_runs_as_written() {
     let rows = stdout.lines().filter(|l| l.ends_with(",succeeded")).count();
     assert_eq!(rows, 2, "one CSV row per grid value: {stdout}");
 }
+
+/// Every request body in the README (`curl … /api/v1/PATH … -d '{…}'`) is valid JSON that the
+/// real server accepts at that route (a server without slots: nothing runs).
+#[test]
+fn every_request_body_in_the_readme_is_accepted() {
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../README.md"))
+            .unwrap();
+    // Join continued lines, then take each curl command with a -d body.
+    let joined = readme.replace("\\\n", " ");
+    let mut bodies = Vec::new();
+    let mut rest = joined.as_str();
+    while let Some(at) = rest.find("curl -s localhost:8080/api/v1/") {
+        let command = &rest[at..];
+        let route = command["curl -s localhost:8080".len()..]
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .to_string();
+        let end = command.find("\n```").unwrap_or(command.len());
+        let command = &command[..end];
+        let next = command[1..]
+            .find("curl -s ")
+            .map_or(command.len(), |k| k + 1);
+        let this = &command[..next];
+        if let Some(d) = this.find("-d '") {
+            let body = &this[d + 4..];
+            let body = &body[..body.find('\'').expect("a closing quote")];
+            bodies.push((route, body.to_string()));
+        }
+        rest = &rest[at + next..];
+    }
+    assert!(bodies.len() >= 3, "found {bodies:?}");
+    let dir = scratch("readme-bodies");
+    let server = overtop_e2e::Server::start("127.0.0.1:0", &dir.join("q.db"), &["--slots", "0"]);
+    for (route, body) in &bodies {
+        let value: serde_json::Value = serde_json::from_str(body)
+            .unwrap_or_else(|e| panic!("README body for {route} is not JSON ({e}): {body}"));
+        let (status, answer) = overtop_e2e::post_json(&server.addr, route, &value);
+        assert!(
+            status == 201 || status == 200,
+            "README body for {route} refused ({status}): {answer}"
+        );
+    }
+}
