@@ -111,6 +111,7 @@ pub async fn run(jobs: usize) -> Result<Vec<QueueBench>> {
         let state = AppState::new(store, Config::default(), &[]);
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let addr = listener.local_addr()?;
+        let listener = crate::server::wire::JsonErrorsListener(listener);
         let server = tokio::spawn(async move { axum::serve(listener, app(state)).await });
         let client = Arc::new(Client::new(&format!("http://{addr}"), None)?);
         let series64 = overtop_runner::protocol::base64_encode(&series[0].1);

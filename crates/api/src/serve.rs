@@ -7,6 +7,7 @@ use anyhow::{Context, Result};
 use tokio::sync::watch;
 
 use crate::config::{Config, Role};
+use crate::server::wire::JsonErrorsListener;
 use crate::server::{AppState, app};
 use overtop_runner::store::{Store, now_ms, random_token};
 use overtop_runner::worker::{self, WorkerConfig};
@@ -138,7 +139,7 @@ pub async fn serve(
         }
         let _ = server_stop.send(true);
     });
-    axum::serve(listener, app(state))
+    axum::serve(JsonErrorsListener(listener), app(state))
         .with_graceful_shutdown(async move {
             while !*server_rx.borrow() {
                 if server_rx.changed().await.is_err() {

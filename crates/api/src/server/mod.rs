@@ -33,6 +33,7 @@ use overtop_runner::spec::RunSpec;
 use overtop_runner::store::{Job, JobState, NewJob, Store, StoreError, Submitted};
 
 mod admin;
+pub mod wire;
 
 /// A JSON error reply.
 #[derive(Debug)]
@@ -477,7 +478,21 @@ async fn observe(State(state): State<AppState>, request: Request, next: Next) ->
         state.config.limits.request_timeout_seconds
     });
     let started = Instant::now();
-    let mut response =
+    let uri_bytes = request
+        .uri()
+        .path_and_query()
+        .map_or(0, |p| p.as_str().len());
+    let mut response = if uri_bytes > wire::MAX_URI_BYTES {
+        ApiError::new(
+            StatusCode::URI_TOO_LONG,
+            "uri_too_long",
+            format!(
+                "the URI has {uri_bytes} bytes; the API reads at most {}",
+                wire::MAX_URI_BYTES
+            ),
+        )
+        .into_response()
+    } else {
         match tokio::time::timeout(limit, next.run(request).instrument(span.clone())).await {
             Ok(r) => r,
             Err(_) => ApiError::new(
@@ -486,7 +501,8 @@ async fn observe(State(state): State<AppState>, request: Request, next: Next) ->
                 "the request took too long",
             )
             .into_response(),
-        };
+        }
+    };
     let micros = started.elapsed().as_micros() as u64;
     let status = response.status().as_u16();
     let m = &state.metrics;
@@ -641,10 +657,16 @@ fn parse_id(raw: &str, what: &str) -> Result<i64, ApiError> {
         .then(|| raw.parse::<i64>().ok())
         .flatten()
         .ok_or_else(|| {
+            // A long id is not echoed whole.
+            let shown = if raw.chars().count() > 40 {
+                format!("{}…", raw.chars().take(40).collect::<String>())
+            } else {
+                raw.to_string()
+            };
             ApiError::new(
                 StatusCode::NOT_FOUND,
                 "not_found",
-                format!("{what} {raw} not found"),
+                format!("{what} {shown} not found"),
             )
         })
 }
