@@ -81,3 +81,19 @@ fn the_scaling_bench_reports_each_spacing() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("--spacings must be positive"), "{stderr}");
 }
+
+/// The queue benchmark claims and completes every job on each path, the HTTP ones through the
+/// worker protocol as it is today (a worker id on every completion, a pid of at least 1): a
+/// benchmark that silently measured refusals would report nonsense.
+#[test]
+fn queue_bench_handles_every_job_on_every_path() {
+    let reports = overtop_json(&["bench", "--case", "queue", "--queue-jobs", "40", "--json"]);
+    let reports = reports.as_array().expect("an array of reports");
+    assert_eq!(reports.len(), 6, "{reports:?}");
+    for r in reports {
+        let q = &r["report"];
+        let expected = if q["path"] == "http" { 20 } else { 40 };
+        assert_eq!(q["jobs"], expected, "{q}");
+        assert!(q["jobs_per_second"].as_f64().unwrap() > 0.0, "{q}");
+    }
+}

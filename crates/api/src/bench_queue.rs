@@ -120,15 +120,18 @@ pub async fn run(jobs: usize) -> Result<Vec<QueueBench>> {
         for w in 0..workers {
             let (client, result, series64) = (client.clone(), result.clone(), series64.clone());
             tasks.push(tokio::spawn(async move {
-                let claim = json!({"worker": {"id": format!("bench-{w}"), "host": "bench", "pid": 0, "slots": 1, "metadata": {}}, "wait_seconds": 0});
+                let worker = format!("bench-{w}");
+                let claim = json!({"worker": {"id": worker, "host": "bench", "pid": std::process::id(), "slots": 1, "metadata": {}}, "wait_seconds": 0});
                 let mut n = 0usize;
                 loop {
                     let r = client.request("POST", "/api/v1/leases", Some(&claim), None).await?;
-                    if r.status != 200 {
+                    // 204: the queue is empty. Anything else but a lease is a broken benchmark.
+                    if r.status == 204 {
                         break;
                     }
+                    anyhow::ensure!(r.status == 200, "claim refused: {}", r.error_message());
                     let lease: Lease = r.json()?;
-                    let body = json!({"result": result, "artifacts": {"series.csv": series64}});
+                    let body = json!({"worker_id": worker, "result": result, "artifacts": {"series.csv": series64}});
                     let r = client
                         .request("PUT", &format!("/api/v1/leases/{}/result", lease.token), Some(&body), None)
                         .await?;

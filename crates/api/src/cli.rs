@@ -379,6 +379,9 @@ struct BenchArgs {
     /// Which benchmark: the dam break, the flume (study case 8, reflective), or both.
     #[arg(long, value_enum, default_value = "all")]
     case: BenchKind,
+    /// Jobs of each store run of the queue benchmark (the HTTP runs take half as many).
+    #[arg(long, default_value_t = 2000)]
+    queue_jobs: usize,
     /// Threads to measure; default: 1 and all cores.
     #[arg(long)]
     threads: Option<usize>,
@@ -1001,7 +1004,12 @@ fn bench(args: BenchArgs) -> Result<()> {
     }
     let mut reports = Vec::new();
     if matches!(args.case, BenchKind::Queue | BenchKind::All) {
-        let queue = runtime()?.block_on(overtop_api::bench_queue::run(2000))?;
+        anyhow::ensure!(
+            (2..=1_000_000).contains(&args.queue_jobs),
+            "--queue-jobs must be in [2, 1000000], got {}",
+            args.queue_jobs
+        );
+        let queue = runtime()?.block_on(overtop_api::bench_queue::run(args.queue_jobs))?;
         for q in &queue {
             if !args.json {
                 println!(
