@@ -51,6 +51,9 @@ pub struct ServerConfig {
     pub reaper_interval_seconds: f64,
     /// GET without a token.
     pub read_without_token: bool,
+    /// Longest a claim is held when nothing is queued (s): the shorter of this and the claim's
+    /// own `wait_seconds`.
+    pub max_claim_wait_seconds: f64,
 }
 
 impl Default for ServerConfig {
@@ -64,6 +67,7 @@ impl Default for ServerConfig {
             max_attempts: 3,
             reaper_interval_seconds: 2.0,
             read_without_token: true,
+            max_claim_wait_seconds: 60.0,
         }
     }
 }
@@ -297,6 +301,12 @@ impl Config {
             bail!(
                 "server.threads_per_slot must be in [1, 256], got {}",
                 s.threads_per_slot
+            );
+        }
+        if !(s.max_claim_wait_seconds > 0.0 && s.max_claim_wait_seconds <= 60.0) {
+            bail!(
+                "server.max_claim_wait_seconds must be in (0, 60], got {}",
+                s.max_claim_wait_seconds
             );
         }
         if !(s.reaper_interval_seconds > 0.0 && s.reaper_interval_seconds <= 600.0) {

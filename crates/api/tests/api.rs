@@ -4,7 +4,8 @@
 use axum::body::{Body, to_bytes};
 use axum::http::{Request, StatusCode};
 use overtop_api::config::{Config, Role, TokenConfig, hash_secret};
-use overtop_api::server::{AppState, ROUTES, app};
+use overtop_api::server::openapi::routes;
+use overtop_api::server::{AppState, app};
 use overtop_runner::store::Store;
 use serde_json::{Value, json};
 use tower::ServiceExt;
@@ -350,7 +351,8 @@ async fn job_lifecycle_through_every_route() {
 async fn every_documented_route_is_served() {
     let s = state("routes", false).await;
     let (_, doc, _) = call(&s, "GET", "/api/v1/openapi.json", None, None, None).await;
-    for (method, path, _, _) in ROUTES {
+    for route in routes() {
+        let (method, path) = (route.method, route.path);
         assert!(
             doc["paths"][path][method].is_object(),
             "{method} {path} missing from the document"
@@ -624,4 +626,86 @@ async fn bad_inputs_get_their_status_and_change_nothing() {
         [("queued".to_string(), 1)],
         "only the job made above"
     );
+}
+
+/// The served document is generated from the route table and the types (issue 18, item 7): every
+/// operation has its error schema, every JSON answer and body a schema, and every `$ref` in it
+/// names a schema in `components` (schemathesis, in `.ci/fuzz`, checks the answers against them).
+#[tokio::test]
+async fn the_openapi_document_has_a_schema_for_every_body_and_every_ref_resolves() {
+    let s = state("openapi", false).await;
+    let (st, doc, _) = call(&s, "GET", "/api/v1/openapi.json", None, None, None).await;
+    assert_eq!(st, StatusCode::OK);
+    let schemas = doc["components"]["schemas"].as_object().expect("schemas");
+    for name in [
+        "RunSpec",
+        "FlumeResult",
+        "Job",
+        "Sweep",
+        "Lease",
+        "ErrorBody",
+    ] {
+        assert!(schemas.contains_key(name), "{name} missing");
+    }
+    let mut operations = 0;
+    for route in routes() {
+        let op = &doc["paths"][route.path][route.method];
+        operations += 1;
+        assert_eq!(
+            op["responses"]["default"]["content"]["application/json"]["schema"]["$ref"],
+            "#/components/schemas/ErrorBody",
+            "{} {}",
+            route.method,
+            route.path
+        );
+        assert!(
+            route.body.is_none()
+                || op["requestBody"]["content"]["application/json"]["schema"].is_object(),
+            "{} {} has no body schema",
+            route.method,
+            route.path
+        );
+    }
+    assert_eq!(
+        operations,
+        doc["paths"]
+            .as_object()
+            .unwrap()
+            .values()
+            .map(|p| p.as_object().unwrap().len())
+            .sum::<usize>()
+    );
+    // The submission's schema carries the RunSpec's sections and the options beside them.
+    let submission = &schemas["JobSubmission"]["properties"];
+    for key in [
+        "wave",
+        "breakwater",
+        "solver",
+        "cache",
+        "priority",
+        "max_attempts",
+    ] {
+        assert!(submission[key].is_object(), "JobSubmission.{key}");
+    }
+    fn refs(v: &Value, out: &mut Vec<String>) {
+        match v {
+            Value::Object(m) => {
+                if let Some(Value::String(r)) = m.get("$ref") {
+                    out.push(r.clone());
+                }
+                m.values().for_each(|x| refs(x, out));
+            }
+            Value::Array(a) => a.iter().for_each(|x| refs(x, out)),
+            _ => {}
+        }
+    }
+    let mut all = Vec::new();
+    refs(&doc, &mut all);
+    assert!(all.len() > 50, "{}", all.len());
+    for r in all {
+        let name = r
+            .strip_prefix("#/components/schemas/")
+            .unwrap_or_else(|| panic!("a $ref outside components: {r}"));
+        assert!(schemas.contains_key(name), "{r} does not resolve");
+    }
 }

@@ -8,7 +8,9 @@ use serde::{Deserialize, Serialize};
 pub const MAX_PARTICLES: usize = 2_000_000;
 
 /// Source term of the pressure Poisson equation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum SourceTerm {
     /// Koshizuka & Oka (1996), textbook form: S = γ (n* − n0) / (n0 Δt²).
@@ -29,7 +31,9 @@ impl SourceTerm {
 }
 
 /// Linear solver of the pressure Poisson equation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum PressureSolver {
     /// Every [`AUTO_RECHECK_STEPS`] steps, the envelope Cholesky when its estimated cost
@@ -49,7 +53,9 @@ pub enum PressureSolver {
 }
 
 /// Pressure gradient of the correction step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum PressureGradient {
     /// Koshizuka, Nobe & Oka (1998): (d/n0) Σ (p_j − p̂_i) r_ij / r² w, p̂_i the neighbourhood's
@@ -62,7 +68,9 @@ pub enum PressureGradient {
 }
 
 /// Particle shifting after each step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Shifting {
     /// No shifting (`numerics.5` and before).
@@ -79,7 +87,7 @@ pub enum Shifting {
 }
 
 /// The discretisation scheme: which pressure gradient, which shifting. Default: `numerics.5`'s.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Numerics {
     /// Pressure gradient. Default `minimum`.
@@ -111,7 +119,7 @@ impl Default for Numerics {
 pub const AUTO_RECHECK_STEPS: u64 = 50;
 
 /// Every setting of the solver. Lengths in m, times in s, SI throughout.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverParams {
     /// Initial particle spacing l0 (m). Default 0.02 m, the study's resolution.

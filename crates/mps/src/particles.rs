@@ -1,7 +1,17 @@
 //! Particle storage: a structure of arrays that only its owner reorders or changes in length.
 
 /// What a particle is. Only [`ParticleKind::Fluid`] particles move by the equations of motion.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 #[repr(u8)]
 pub enum ParticleKind {
     /// Water.
@@ -115,7 +125,17 @@ impl Particles {
 }
 
 /// Particle numbers by kind.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 pub struct ParticleCounts {
     /// Fluid particles inside the domain.
     pub fluid: usize,

@@ -25,7 +25,16 @@ use crate::scenario::{BoundaryMotion, Domain, Scenario};
 const MIN_TASK: usize = 256;
 
 /// Wall-clock seconds spent in each stage since the simulation started.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 pub struct StageTimes {
     /// Cell grid and neighbour lists.
     pub neighbours: f64,
@@ -47,7 +56,16 @@ impl StageTimes {
 }
 
 /// Counters accumulated over a run.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 pub struct RunStats {
     /// Time steps taken.
     pub steps: u64,
@@ -75,7 +93,9 @@ pub struct RunStats {
 
 /// A fluid particle that left the domain: who, when, where and how fast (after the explicit
 /// stage of the step that took it out, before it was stopped).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 pub struct Departure {
     /// Stable particle id.
     pub id: u32,

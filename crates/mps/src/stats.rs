@@ -8,7 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 /// The spread of a sample: replicates of a sweep point, or the waves of one run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Spread {
     /// Values in the sample.
     pub n: usize,

@@ -12,7 +12,7 @@ use overtop_mps::MpsError;
 use overtop_mps::flume::{FlumeResult, FlumeRun};
 
 /// Progress of a run, as heartbeats carry it.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Progress {
     /// Simulated time reached (s).
     pub time: f64,

@@ -15,18 +15,19 @@ use crate::store::{FailureKind, WorkerInfo};
 pub const MAX_WAIT_SECONDS: f64 = 60.0;
 
 /// Body of a claim.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ClaimRequest {
     /// Who claims.
     pub worker: WorkerInfo,
     /// How long the server may hold the request when nothing is queued (s, at most 60).
     #[serde(default)]
+    #[schemars(range(min = 0.0, max = MAX_WAIT_SECONDS))]
     pub wait_seconds: f64,
 }
 
 /// Body of a heartbeat.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct HeartbeatRequest {
     /// The worker that claimed the lease.
@@ -36,12 +37,13 @@ pub struct HeartbeatRequest {
 }
 
 /// Body of a completion: the result and small artifacts (base64).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CompleteRequest {
     /// The worker that claimed the lease.
     pub worker_id: String,
     /// The run's result (FlumeResult as JSON).
+    #[schemars(with = "overtop_mps::flume::result::FlumeResult")]
     pub result: serde_json::Value,
     /// File name → base64 content.
     #[serde(default)]
@@ -49,7 +51,7 @@ pub struct CompleteRequest {
 }
 
 /// Body of a failure report.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FailRequest {
     /// The worker that claimed the lease.

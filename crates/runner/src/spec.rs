@@ -12,7 +12,7 @@ use overtop_mps::flume::{
 pub const MAX_FRAMES: usize = 2000;
 
 /// What a run writes besides its result and series.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputSpec {
     /// Interval of the ParaView frames (s); 0 for none. Default 0.
@@ -31,7 +31,7 @@ impl Default for OutputSpec {
 }
 
 /// One experiment: the flume case plus its outputs. Unknown fields are rejected everywhere.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunSpec {
     /// The wave: `{"case": 1–8}` or `{"amplitude": m, "period": s}`, plus `ramp_periods`.

@@ -123,7 +123,7 @@ pub const SUMMARISED: &[(&str, &str)] = &[
 ];
 
 /// A grid point over its replicates.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, schemars::JsonSchema)]
 pub struct PointSummary {
     /// The point's grid values, without [`REPLICATE_FIELD`].
     pub parameters: Value,

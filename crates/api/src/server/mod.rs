@@ -33,6 +33,7 @@ use overtop_runner::spec::RunSpec;
 use overtop_runner::store::{Job, JobState, NewJob, Store, StoreError, Submitted};
 
 mod admin;
+pub mod openapi;
 pub mod wire;
 
 /// A JSON error reply.
@@ -268,159 +269,14 @@ pub fn role_from_name(name: &str) -> Option<Role> {
         .find(|&r| role_name(r) == name)
 }
 
-/// The routes, for the OpenAPI document: (method, path, role, summary). A test checks that every
-/// one is served.
-pub const ROUTES: &[(&str, &str, &str, &str)] = &[
-    ("get", "/healthz", "none", "Liveness"),
-    (
-        "get",
-        "/readyz",
-        "none",
-        "Readiness: the database answers and takes writes",
-    ),
-    ("get", "/metrics", "read", "Prometheus metrics"),
-    ("get", "/api/v1/openapi.json", "read", "This document"),
-    (
-        "post",
-        "/api/v1/jobs",
-        "submit",
-        "Submit a RunSpec (201 queued; 200 cache hit; \"cache\": false forces a run)",
-    ),
-    (
-        "get",
-        "/api/v1/jobs",
-        "read",
-        "List jobs (?state=&sweep=&after=&limit=)",
-    ),
-    (
-        "get",
-        "/api/v1/jobs/{id}",
-        "read",
-        "One job with progress, and its result when done",
-    ),
-    (
-        "get",
-        "/api/v1/jobs/{id}/result",
-        "read",
-        "The result (409 while not succeeded)",
-    ),
-    (
-        "post",
-        "/api/v1/jobs/{id}/cancel",
-        "submit",
-        "Cancel a queued or running job",
-    ),
-    ("get", "/api/v1/jobs/{id}/events", "read", "State history"),
-    (
-        "get",
-        "/api/v1/jobs/{id}/artifacts",
-        "read",
-        "Artifact names",
-    ),
-    (
-        "get",
-        "/api/v1/jobs/{id}/artifacts/{name}",
-        "read",
-        "One artifact (series.csv, snapshots/…)",
-    ),
-    (
-        "post",
-        "/api/v1/sweeps",
-        "submit",
-        "Create a sweep: name, base RunSpec, grid {field: [values]}",
-    ),
-    ("get", "/api/v1/sweeps", "read", "List sweeps"),
-    (
-        "get",
-        "/api/v1/sweeps/{id}",
-        "read",
-        "A sweep with counts by state",
-    ),
-    (
-        "get",
-        "/api/v1/sweeps/{id}/results",
-        "read",
-        "Every job of the sweep with its result",
-    ),
-    (
-        "get",
-        "/api/v1/sweeps/{id}/results.csv",
-        "read",
-        "One CSV row per job",
-    ),
-    (
-        "post",
-        "/api/v1/sweeps/{id}/retry",
-        "submit",
-        "Queue failed and cancelled jobs again",
-    ),
-    (
-        "post",
-        "/api/v1/sweeps/{id}/cancel",
-        "submit",
-        "Cancel the sweep's queued and running jobs",
-    ),
-    (
-        "post",
-        "/api/v1/leases",
-        "work",
-        "Claim a job (long-poll; 204 when none)",
-    ),
-    (
-        "post",
-        "/api/v1/leases/{token}/heartbeat",
-        "work",
-        "Renew a lease with progress",
-    ),
-    (
-        "put",
-        "/api/v1/leases/{token}/result",
-        "work",
-        "Hand back the result",
-    ),
-    (
-        "post",
-        "/api/v1/leases/{token}/fail",
-        "work",
-        "Report a failure",
-    ),
-    (
-        "post",
-        "/api/v1/admin/backup",
-        "admin",
-        "A consistent copy of the whole database, taken while the server runs (application/vnd.sqlite3)",
-    ),
-];
-
 /// The router over `state`.
 pub fn app(state: AppState) -> Router {
     let limit = state.config.limits.body_bytes;
-    Router::new()
-        .route(
-            "/healthz",
-            get(|| async { axum::Json(json!({"status": "ok"})) }),
-        )
-        .route("/readyz", get(readyz))
-        .route("/metrics", get(metrics))
-        .route("/api/v1/openapi.json", get(openapi))
-        .route("/api/v1/jobs", post(submit_job).get(list_jobs))
-        .route("/api/v1/jobs/{id}", get(get_job))
-        .route("/api/v1/jobs/{id}/result", get(get_result))
-        .route("/api/v1/jobs/{id}/cancel", post(cancel_job))
-        .route("/api/v1/jobs/{id}/events", get(job_events))
-        .route("/api/v1/jobs/{id}/artifacts", get(artifact_names))
-        .route("/api/v1/jobs/{id}/artifacts/{*name}", get(artifact))
-        .route("/api/v1/sweeps", post(create_sweep).get(list_sweeps))
-        .route("/api/v1/sweeps/{id}", get(get_sweep))
-        .route("/api/v1/sweeps/{id}/results", get(sweep_results))
-        .route("/api/v1/sweeps/{id}/results.csv", get(sweep_results_csv))
-        .route("/api/v1/sweeps/{id}/retry", post(retry_sweep))
-        .route("/api/v1/sweeps/{id}/cancel", post(cancel_sweep))
-        .route("/api/v1/leases", post(claim))
-        .route("/api/v1/leases/{token}/heartbeat", post(heartbeat))
-        .route("/api/v1/leases/{token}/result", put(complete))
-        .route("/api/v1/leases/{token}/fail", post(fail))
-        .route("/api/v1/admin/backup", post(admin::backup))
+    let mut router = Router::new();
+    for route in openapi::routes() {
+        router = router.route(&openapi::router_path(route.path), route.handler);
+    }
+    router
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "not_found", "no such route") })
         .method_not_allowed_fallback(|| async {
             ApiError::new(
@@ -682,6 +538,11 @@ fn log_fields(job: Option<i64>, worker: Option<&str>) {
     }
 }
 
+/// A typed body (one of [`openapi`]'s, whose schemas the document shows) with `status`.
+fn reply<T: serde::Serialize>(status: StatusCode, body: &T) -> ApiResult {
+    Ok((status, axum::Json(body)).into_response())
+}
+
 fn ok(status: StatusCode, v: Value) -> ApiResult {
     Ok((status, axum::Json(v)).into_response())
 }
@@ -696,7 +557,13 @@ async fn readyz(State(s): State<AppState>) -> Response {
         .into_response();
     }
     match s.store.write_failure() {
-        None => (StatusCode::OK, axum::Json(json!({"status": "ready"}))).into_response(),
+        None => (
+            StatusCode::OK,
+            axum::Json(openapi::Status {
+                status: "ready".into(),
+            }),
+        )
+            .into_response(),
         Some(failure) => ApiError::new(
             StatusCode::SERVICE_UNAVAILABLE,
             "unavailable",
@@ -769,29 +636,19 @@ async fn metrics(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
 
 async fn openapi(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
     s.authorize(&headers, None).await?;
-    let mut paths = serde_json::Map::new();
-    for (method, path, role, summary) in ROUTES {
-        let entry = paths.entry(path.to_string()).or_insert_with(|| json!({}));
-        let params: Vec<Value> = path
-            .split('/')
-            .filter_map(|p| p.strip_prefix('{').and_then(|p| p.strip_suffix('}')))
-            .map(|name| json!({"name": name, "in": "path", "required": true, "schema": {"type": "string"}}))
-            .collect();
-        entry[*method] = json!({
-            "summary": summary,
-            "x-role": role,
-            "parameters": params,
-            "responses": {"default": {"description": "JSON; errors are {\"error\": {\"code\", \"message\", \"field\"?}}"}}
-        });
-    }
+    static DOCUMENT: std::sync::OnceLock<Value> = std::sync::OnceLock::new();
     ok(
         StatusCode::OK,
-        json!({
-            "openapi": "3.0.3",
-            "info": {"title": "overtop", "version": env!("CARGO_PKG_VERSION"), "description": "Numerical wave-flume experiments on overtopping breakwaters"},
-            "paths": paths,
-            "components": {"securitySchemes": {"bearer": {"type": "http", "scheme": "bearer"}}}
-        }),
+        DOCUMENT.get_or_init(openapi::document).clone(),
+    )
+}
+
+async fn healthz() -> ApiResult {
+    reply(
+        StatusCode::OK,
+        &openapi::Status {
+            status: "ok".into(),
+        },
     )
 }
 
@@ -885,13 +742,24 @@ async fn submit_job(
     match s.store.submit(job, use_cache).await? {
         Submitted::Queued(job) => {
             s.queued.notify_waiters();
-            ok(StatusCode::CREATED, json!({"cache": "miss", "job": job}))
+            reply(
+                StatusCode::CREATED,
+                &openapi::Submission {
+                    cache: openapi::CacheOutcome::Miss,
+                    job,
+                    result: None,
+                },
+            )
         }
         Submitted::CacheHit(job) => {
             let result = s.store.result(job.id).await?;
-            ok(
+            reply(
                 StatusCode::OK,
-                json!({"cache": "hit", "job": job, "result": result}),
+                &openapi::Submission {
+                    cache: openapi::CacheOutcome::Hit,
+                    job,
+                    result: Some(openapi::StoredResult(result)),
+                },
             )
         }
     }
@@ -957,7 +825,13 @@ async fn list_jobs(
     let next = (jobs.len() as i64 == limit)
         .then(|| jobs.last().map(|j| j.id))
         .flatten();
-    ok(StatusCode::OK, json!({"jobs": jobs, "next_cursor": next}))
+    reply(
+        StatusCode::OK,
+        &openapi::JobList {
+            jobs,
+            next_cursor: next,
+        },
+    )
 }
 
 async fn get_job(
@@ -969,11 +843,11 @@ async fn get_job(
     let job = s.store.job(parse_id(&id, "job")?).await?;
     log_fields(Some(job.id), None);
     let result = if job.state == JobState::Succeeded {
-        Some(s.store.result(job.id).await?)
+        Some(openapi::StoredResult(s.store.result(job.id).await?))
     } else {
         None
     };
-    ok(StatusCode::OK, json!({"job": job, "result": result}))
+    reply(StatusCode::OK, &openapi::JobView { job, result })
 }
 
 async fn get_result(
@@ -982,7 +856,10 @@ async fn get_result(
     Path(id): Path<String>,
 ) -> ApiResult {
     s.authorize(&headers, None).await?;
-    ok(StatusCode::OK, s.store.result(parse_id(&id, "job")?).await?)
+    reply(
+        StatusCode::OK,
+        &openapi::StoredResult(s.store.result(parse_id(&id, "job")?).await?),
+    )
 }
 
 async fn cancel_job(
@@ -995,7 +872,7 @@ async fn cancel_job(
         .store
         .cancel(parse_id(&id, "job")?, "cancelled by a user")
         .await?;
-    ok(StatusCode::OK, json!({"job": job}))
+    reply(StatusCode::OK, &openapi::JobOnly { job })
 }
 
 async fn job_events(
@@ -1004,9 +881,11 @@ async fn job_events(
     Path(id): Path<String>,
 ) -> ApiResult {
     s.authorize(&headers, None).await?;
-    ok(
+    reply(
         StatusCode::OK,
-        json!({"events": s.store.events(parse_id(&id, "job")?).await?}),
+        &openapi::Events {
+            events: s.store.events(parse_id(&id, "job")?).await?,
+        },
     )
 }
 
@@ -1018,9 +897,11 @@ async fn artifact_names(
     s.authorize(&headers, None).await?;
     let id = parse_id(&id, "job")?;
     s.store.job(id).await?;
-    ok(
+    reply(
         StatusCode::OK,
-        json!({"artifacts": s.store.artifact_names(id).await?}),
+        &openapi::ArtifactNames {
+            artifacts: s.store.artifact_names(id).await?,
+        },
     )
 }
 
@@ -1043,21 +924,6 @@ async fn artifact(
     Ok(([(header::CONTENT_TYPE, kind)], bytes).into_response())
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SweepRequest {
-    name: String,
-    base: Value,
-    grid: BTreeMap<String, Vec<Value>>,
-    #[serde(default = "yes")]
-    cache: bool,
-    #[serde(default)]
-    priority: i64,
-    /// Runs of each grid point (`solver.replicate` = 0 … replicates − 1). Default 1.
-    #[serde(default = "one")]
-    replicates: u32,
-}
-
 fn yes() -> bool {
     true
 }
@@ -1072,7 +938,7 @@ async fn create_sweep(
     body: Result<Bytes, BytesRejection>,
 ) -> ApiResult {
     s.authorize(&headers, Some(Role::Submit)).await?;
-    let request: SweepRequest = typed(json_body(&headers, body)?)?;
+    let request: openapi::SweepRequest = typed(json_body(&headers, body)?)?;
     if request.name.trim().is_empty() || request.name.len() > 200 {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
@@ -1113,17 +979,23 @@ async fn create_sweep(
         .await?;
     s.queued.notify_waiters();
     let sweep = s.store.sweep(id).await?;
-    ok(
+    reply(
         StatusCode::CREATED,
-        json!({"sweep": sweep, "jobs": jobs.len(), "cache_hits": hits}),
+        &openapi::SweepCreated {
+            sweep,
+            jobs: jobs.len(),
+            cache_hits: hits,
+        },
     )
 }
 
 async fn list_sweeps(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
     s.authorize(&headers, None).await?;
-    ok(
+    reply(
         StatusCode::OK,
-        json!({"sweeps": s.store.sweeps(1000).await?}),
+        &openapi::SweepList {
+            sweeps: s.store.sweeps(1000).await?,
+        },
     )
 }
 
@@ -1133,9 +1005,11 @@ async fn get_sweep(
     Path(id): Path<String>,
 ) -> ApiResult {
     s.authorize(&headers, None).await?;
-    ok(
+    reply(
         StatusCode::OK,
-        json!({"sweep": s.store.sweep(parse_id(&id, "sweep")?).await?}),
+        &openapi::SweepView {
+            sweep: s.store.sweep(parse_id(&id, "sweep")?).await?,
+        },
     )
 }
 
@@ -1147,11 +1021,16 @@ async fn sweep_results(
     s.authorize(&headers, None).await?;
     let rows = s.store.sweep_results(parse_id(&id, "sweep")?).await?;
     let points = summarise(&rows);
-    let rows: Vec<Value> = rows
+    let results = rows
         .into_iter()
-        .map(|(job, result)| json!({"job_id": job.id, "state": job.state, "parameters": job.parameters, "result": result}))
+        .map(|(job, result)| openapi::SweepRow {
+            job_id: job.id,
+            state: job.state,
+            parameters: job.parameters,
+            result: result.map(openapi::StoredResult),
+        })
         .collect();
-    ok(StatusCode::OK, json!({"results": rows, "points": points}))
+    reply(StatusCode::OK, &openapi::SweepResults { results, points })
 }
 
 /// The sweep's points over their replicates ([`overtop_runner::sweep::summarise`]).
@@ -1307,7 +1186,7 @@ async fn retry_sweep(
     s.authorize(&headers, Some(Role::Submit)).await?;
     let n = s.store.retry_sweep(parse_id(&id, "sweep")?).await?;
     s.queued.notify_waiters();
-    ok(StatusCode::OK, json!({"requeued": n}))
+    reply(StatusCode::OK, &openapi::Requeued { requeued: n })
 }
 
 async fn cancel_sweep(
@@ -1316,9 +1195,11 @@ async fn cancel_sweep(
     Path(id): Path<String>,
 ) -> ApiResult {
     s.authorize(&headers, Some(Role::Submit)).await?;
-    ok(
+    reply(
         StatusCode::OK,
-        json!({"cancelled": s.store.cancel_sweep(parse_id(&id, "sweep")?).await?}),
+        &openapi::Cancelled {
+            cancelled: s.store.cancel_sweep(parse_id(&id, "sweep")?).await?,
+        },
     )
 }
 
@@ -1347,16 +1228,16 @@ async fn claim(
     }
     check_worker(&request.worker)?;
     s.store.register_worker(&request.worker).await?;
-    let deadline = Instant::now() + Duration::from_secs_f64(request.wait_seconds);
+    let wait = request
+        .wait_seconds
+        .min(s.config.server.max_claim_wait_seconds);
+    let deadline = Instant::now() + Duration::from_secs_f64(wait);
     loop {
         let notified = s.queued.notified();
         if let Some(lease) = s.store.claim(&request.worker.id, s.lease_ms()).await? {
             s.metrics.claims.fetch_add(1, Ordering::Relaxed);
             log_fields(Some(lease.job_id), Some(&request.worker.id));
-            return ok(
-                StatusCode::OK,
-                serde_json::to_value(lease).unwrap_or(Value::Null),
-            );
+            return reply(StatusCode::OK, &lease);
         }
         let left = deadline.saturating_duration_since(Instant::now());
         if left.is_zero() {
@@ -1451,10 +1332,7 @@ async fn heartbeat(
         .store
         .heartbeat(&token, &request.worker_id, &progress, s.lease_ms())
         .await?;
-    ok(
-        StatusCode::OK,
-        serde_json::to_value(reply).unwrap_or(Value::Null),
-    )
+    self::reply(StatusCode::OK, &reply)
 }
 
 /// A result is stored (and served from the cache) only when it is a flume result of this
@@ -1529,7 +1407,13 @@ async fn complete(
             .fetch_add((w * 1e6) as u64, Ordering::Relaxed);
         s.metrics.runs.fetch_add(1, Ordering::Relaxed);
     }
-    ok(StatusCode::OK, json!({"job_id": id, "state": "succeeded"}))
+    reply(
+        StatusCode::OK,
+        &openapi::Completed {
+            job_id: id,
+            state: JobState::Succeeded,
+        },
+    )
 }
 
 async fn fail(
@@ -1549,7 +1433,7 @@ async fn fail(
     if state == JobState::Queued {
         s.queued.notify_waiters();
     }
-    ok(StatusCode::OK, json!({"state": state}))
+    reply(StatusCode::OK, &openapi::FailReply { state })
 }
 
 #[cfg(test)]

@@ -103,7 +103,7 @@ impl BoundaryMotion for SteeredPaddle {
 /// What the paddle's gauge reads of the wave the paddle makes, fitted before anything can come
 /// back: η ≈ c + α y + β y_q, with y = U_T(t − x_g/c) / G the elevation of Biesel's wave and
 /// y_q = ω X_T(t − x_g/c) / G its quadrature (the near field in phase with the displacement).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Calibration {
     /// α: the wave the paddle makes over Biesel's (the MPS paddle loses some of its push).
     pub in_phase: f64,

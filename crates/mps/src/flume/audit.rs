@@ -26,7 +26,7 @@ use super::geometry::{Layout, PADDLE, PADDLE_FOOT};
 use crate::particles::{ParticleKind, Particles, STATIC};
 
 /// What a lattice point is missing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Need {
     /// A solid point next to the wettable region holds no wall particle (none, or a dummy).
@@ -42,7 +42,7 @@ pub enum Need {
 }
 
 /// One defect the audit found.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Hole {
     /// Where (m).
     pub x: f64,
@@ -57,7 +57,7 @@ pub struct Hole {
 }
 
 /// The audit's findings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct GeometryAudit {
     /// Sources checked (wettable lattice points and wall particles).
     pub sources: usize,

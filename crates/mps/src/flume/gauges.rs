@@ -105,7 +105,7 @@ pub fn smooth(signal: &[f64], window: usize) -> Vec<f64> {
 }
 
 /// One crest seen by a gauge.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Crest {
     /// Arrival time (s): the zero up-crossing before the crest, linearly interpolated, which does not
     /// depend on the crest's height; the threshold crossing for a first crest out of still water.
@@ -273,7 +273,7 @@ pub fn crest_celerity(
 /// Beside the crest-to-trough height it gives a height that the gauge's noise hardly moves (the
 /// noise spreads over all frequencies, the fit keeps one), the noise itself (the residual) and the
 /// wave's nonlinearity (the second harmonic).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct HarmonicFit {
     /// Start of the window (s).
     pub from: f64,

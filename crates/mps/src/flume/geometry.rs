@@ -106,7 +106,9 @@ fn segment_distance(x: f64, y: f64, ax: f64, ay: f64, bx: f64, by: f64) -> f64 {
 }
 
 /// Axis-aligned region (m) whose fluid particles count as overtopped.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 pub struct Region {
     /// Left bound (m).
     pub x_min: f64,

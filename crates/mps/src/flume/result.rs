@@ -9,7 +9,7 @@ use crate::simulation::{Departure, StageTimes};
 use crate::stats::Spread;
 
 /// Overtopping: B, d and Q.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Overtopping {
     /// Distinct fluid particles that entered the reservoir by the end time.
     #[serde(rename = "B")]
@@ -54,7 +54,7 @@ pub struct Overtopping {
 /// windows are then moved by less than T/2 so that the mean phase of the particles' entries
 /// (their circular mean modulo T) lies mid-window: each wave's spill (0.8–1.3 s after its crest
 /// passed the toe in case 8, T = 3 s; 1 s at T = 1.5 s on a 0.4 m slope) stays in one window.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PerWave {
     /// Waves the spec asked to measure.
     pub waves_requested: u32,
@@ -85,7 +85,7 @@ pub struct PerWave {
 }
 
 /// The single-window figures of a run that measures wave by wave.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct SingleWindow {
     /// Distinct particles that entered the reservoir over the whole run.
     #[serde(rename = "B")]
@@ -101,7 +101,7 @@ pub struct SingleWindow {
 }
 
 /// One surface gauge and the crests it saw in its window.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct GaugeReport {
     /// Name: `g1`, `g2` (wave gauges) or `toe` (the d gauge).
     pub name: String,
@@ -122,7 +122,7 @@ pub struct GaugeReport {
 }
 
 /// The measured wave, and the theories beside it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Waves {
     /// Wave height H (m): mean crest-to-trough height at the wave gauges (see `measured_height`).
     #[serde(rename = "H")]
@@ -174,7 +174,7 @@ pub struct Waves {
 }
 
 /// What the absorbing paddle did ([`crate::flume::absorption`]).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct AbsorptionReport {
     /// Biesel's gain G = ω / F(kh) (1/s); the paddle steered with G / α.
     pub gain: f64,
@@ -185,7 +185,7 @@ pub struct AbsorptionReport {
 }
 
 /// The structure as built.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Structure {
     /// `none`, `reflective` or `transmissive`.
     pub kind: String,
@@ -204,7 +204,7 @@ pub struct Structure {
 }
 
 /// Particle counts.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct ParticleReport {
     /// Fluid particles at the start (n_w).
     pub fluid: usize,
@@ -222,7 +222,7 @@ pub struct ParticleReport {
 }
 
 /// How the run went.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct RunReport {
     /// Simulated time (s).
     pub end_time: f64,
@@ -256,7 +256,7 @@ pub struct RunReport {
 }
 
 /// Everything one experiment measured.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct FlumeResult {
     /// B, d, Q, Q/HL.
     pub overtopping: Overtopping,

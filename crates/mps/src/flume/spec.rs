@@ -7,7 +7,7 @@ use crate::error::{MpsError, Result};
 use crate::params::{SolverParams, check_range};
 
 /// One row of Table 1 of the reference study (still-water depth 0.20 m).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct PaperWaveCase {
     /// Case number 1–8.
     pub case: u8,
@@ -47,16 +47,19 @@ pub fn paper_wave_cases() -> Vec<PaperWaveCase> {
 }
 
 /// The wave: a study case number, or a paddle amplitude and period.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct WaveSpec {
     /// Case 1–8 of the study (sets amplitude and period). Default none.
+    #[schemars(range(min = 1, max = 8))]
     pub case: Option<u8>,
     /// Paddle amplitude A (m), half the stroke, in (0, 1]. Required unless `case` is given.
     pub amplitude: Option<f64>,
     /// Period T (s), in [0.3, 20]. Required unless `case` is given.
+    #[schemars(range(min = 0.3, max = 20.0))]
     pub period: Option<f64>,
     /// Length of the start-up ramp in periods, in [0, 10]. Default 1.
+    #[schemars(range(min = 0.0, max = 10.0))]
     pub ramp_periods: f64,
     /// Active absorption at the paddle ([`crate::flume::absorption`]): the paddle also takes in
     /// the waves that come back from the flume. Default off (and then left out of the spec).
@@ -125,7 +128,9 @@ impl WaveSpec {
 }
 
 /// Which breakwater stands in the flume.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum BreakwaterKind {
     /// None: an empty flume with a vertical end wall.
@@ -149,7 +154,7 @@ impl BreakwaterKind {
 }
 
 /// The breakwater (DESIGN §3.1). Lengths in m.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct BreakwaterSpec {
     /// Kind. Default `reflective`.
@@ -187,7 +192,7 @@ impl BreakwaterSpec {
 }
 
 /// The flume (DESIGN §3.1). Lengths in m.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct FlumeSpec {
     /// Length from the paddle's rest position to the end wall (m), in [1, 50]. Default 8.
@@ -218,7 +223,7 @@ impl Default for FlumeSpec {
 }
 
 /// The solver section: the simulated time plus every [`SolverParams`] field (unknown ones rejected).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, schemars::JsonSchema)]
 pub struct SolverSpec {
     /// Simulated time (s), in (0, 120]. Default 8, the study's.
     pub end_time: f64,
@@ -256,7 +261,7 @@ impl Default for SolverSpec {
 /// structure, the first `skip_waves` are left out as the transient, and the next `waves` are
 /// measured one by one (see [`crate::flume::result::PerWave`]). Off (`waves` = 0) by default: then
 /// B counts the whole run and d the crests at the toe gauge, the study's single window.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MeasurementSpec {
     /// Wave periods to measure, in [0, 200]; 0 for the single window. Default 0.
@@ -294,7 +299,7 @@ impl MeasurementSpec {
 }
 
 /// A whole flume experiment.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct FlumeCase {
     /// The wave.

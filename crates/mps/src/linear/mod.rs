@@ -137,7 +137,17 @@ fn dot_with(a: &[f64], b: &[f64], partials: &mut Vec<f64>) -> f64 {
 }
 
 /// Preconditioner of the conjugate gradient.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Preconditioner {
     /// M = diag(A): cheap per iteration, but about 180 iterations per dam-break step.

@@ -11,7 +11,7 @@ use super::{MIGRATOR, Store, StoreError, in_use_path, now_ms, sibling};
 
 /// A token made with `overtop admin tokens create`: its name, role and dates, never its secret
 /// (the store keeps only the secret's SHA-256).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, schemars::JsonSchema)]
 pub struct TokenRecord {
     /// Name, unique among the live tokens.
     pub name: String,
@@ -24,7 +24,7 @@ pub struct TokenRecord {
 }
 
 /// What a prune removed.
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, Serialize, schemars::JsonSchema)]
 pub struct PruneCounts {
     /// Event rows removed.
     pub events: u64,
@@ -33,7 +33,7 @@ pub struct PruneCounts {
 }
 
 /// What a database holds, as [`check_copy`] counted it.
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, Serialize, schemars::JsonSchema)]
 pub struct Contents {
     /// Jobs.
     pub jobs: i64,

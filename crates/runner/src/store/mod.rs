@@ -46,7 +46,7 @@ pub fn random_token() -> String {
 }
 
 /// The state of a job.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum JobState {
     /// Waiting for a worker.
@@ -123,7 +123,7 @@ pub enum StoreError {
 }
 
 /// Why a worker gives a job back.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum FailureKind {
     /// Bad input or a deterministic solver error: no retry.
@@ -135,7 +135,7 @@ pub enum FailureKind {
 }
 
 /// A job as the API shows it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Job {
     /// Id.
     pub id: i64,
@@ -204,7 +204,7 @@ fn job_from_row(row: &sqlx::sqlite::SqliteRow) -> Result<Job, StoreError> {
 }
 
 /// One state transition.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct JobEvent {
     /// Time (Unix ms).
     pub at: i64,
@@ -219,7 +219,7 @@ pub struct JobEvent {
 }
 
 /// A lease handed to a worker.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Lease {
     /// The job.
     pub job_id: i64,
@@ -239,7 +239,7 @@ pub struct Lease {
 }
 
 /// What a heartbeat learns.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "status", rename_all = "snake_case")]
 pub enum HeartbeatReply {
     /// Go on; the lease now expires at `expires_at` (Unix ms).
@@ -257,22 +257,26 @@ pub enum HeartbeatReply {
 }
 
 /// A worker as registered.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct WorkerInfo {
-    /// Fresh id per process.
+    /// Fresh id per process: 1–200 printable characters.
+    #[schemars(length(min = 1, max = 200))]
     pub id: String,
-    /// Host name.
+    /// Host name, at most 255 characters.
+    #[schemars(length(max = 255))]
     pub host: String,
-    /// Process id.
+    /// Process id, at least 1.
+    #[schemars(range(min = 1))]
     pub pid: i64,
-    /// Slots.
+    /// Slots, in [1, 1024].
+    #[schemars(range(min = 1, max = 1024))]
     pub slots: i64,
     /// Slurm / Kubernetes ids and the like.
     pub metadata: Value,
 }
 
 /// A sweep with its job counts.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Sweep {
     /// Id.
     pub id: i64,
