@@ -245,7 +245,7 @@ async fn tokens(command: TokenCommand) -> Result<()> {
             role,
         } => {
             check_token_name(&name)?;
-            let secret = random_token();
+            let secret = random_token()?;
             let store = database.open().await?;
             store
                 .create_token(&name, &hash_secret(&secret), role.name())

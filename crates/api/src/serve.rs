@@ -46,7 +46,7 @@ pub async fn serve(
         .with_context(|| format!("opening the database {}", config.server.database.display()))?;
     let stored_tokens = store.live_tokens().await?;
     config.check_exposure(stored_tokens)?;
-    let secret = random_token();
+    let secret = random_token().context("making the local workers' token")?;
     let state = AppState::open(
         store.clone(),
         config.clone(),

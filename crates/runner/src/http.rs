@@ -11,6 +11,9 @@ use hyper_util::rt::TokioIo;
 /// Why a request got no HTTP answer (the server may be down: worth a retry).
 #[derive(Debug, thiserror::Error)]
 pub enum HttpError {
+    /// This machine failed before anything was sent (its random number generator, say).
+    #[error("{0}")]
+    Local(String),
     /// Bad URL.
     #[error("invalid server URL `{0}`: expected http://host:port")]
     Url(String),

@@ -68,7 +68,7 @@ impl WorkerConfig {
 }
 
 /// This process as a worker: a fresh id and where it runs.
-pub fn identity(slots: usize) -> WorkerInfo {
+pub fn identity(slots: usize) -> std::io::Result<WorkerInfo> {
     let host = std::env::var("HOSTNAME")
         .ok()
         .or_else(|| std::fs::read_to_string("/etc/hostname").ok())
@@ -89,13 +89,13 @@ pub fn identity(slots: usize) -> WorkerInfo {
             metadata.insert(key.to_lowercase(), json!(v));
         }
     }
-    WorkerInfo {
-        id: format!("{host}-{pid}-{}", &crate::store::random_token()[..8]),
+    Ok(WorkerInfo {
+        id: format!("{host}-{pid}-{}", &crate::store::random_token()?[..8]),
         host,
         pid: pid as i64,
         slots: slots as i64,
         metadata: serde_json::Value::Object(metadata),
-    }
+    })
 }
 
 /// What a worker did before it stopped.
@@ -126,7 +126,7 @@ pub async fn run(
     shutdown: watch::Receiver<bool>,
 ) -> Result<WorkerSummary, crate::http::HttpError> {
     let client = Client::new(&config.server, config.token.clone())?;
-    let me = identity(config.slots);
+    let me = identity(config.slots).map_err(|e| crate::http::HttpError::Local(e.to_string()))?;
     tracing::info!(worker = %me.id, server = %config.server, slots = config.slots, "worker started");
     let counters = Arc::new(Counters::default());
     *counters.last_activity.lock().expect("lock") = Some(Instant::now());

@@ -210,3 +210,12 @@ async fn retention_prunes_old_events_and_artifacts_of_finished_jobs_only() {
     );
     assert_eq!(s.events(queued).await.unwrap().len(), 1);
 }
+
+#[test]
+fn tokens_are_128_random_bits_from_the_os() {
+    let a = store::random_token().unwrap();
+    let b = store::random_token().unwrap();
+    assert_eq!(a.len(), 32);
+    assert!(a.bytes().all(|c| c.is_ascii_hexdigit()));
+    assert_ne!(a, b);
+}

@@ -24,25 +24,17 @@ pub fn now_ms() -> i64 {
         .map_or(0, |d| d.as_millis() as i64)
 }
 
-/// 128 random bits as hex, from the OS (`/dev/urandom`), mixed with the std hasher's random keys.
-pub fn random_token() -> String {
-    use std::hash::{BuildHasher, Hasher};
+/// 128 random bits as hex, from the operating system's CSPRNG (`getrandom`): lease tokens, token
+/// secrets, worker ids. When the OS cannot give randomness this fails, loudly, rather than
+/// making a guessable token.
+pub fn random_token() -> std::io::Result<String> {
     let mut bytes = [0u8; 16];
-    if let Ok(mut f) = std::fs::File::open("/dev/urandom") {
-        use std::io::Read;
-        let _ = f.read_exact(&mut bytes);
-    }
-    let state = std::collections::hash_map::RandomState::new();
-    for (k, half) in bytes.chunks_mut(8).enumerate() {
-        let mut h = state.build_hasher();
-        h.write_u64(now_ms() as u64 ^ k as u64);
-        h.write_u32(std::process::id());
-        let mix = h.finish().to_le_bytes();
-        for (b, m) in half.iter_mut().zip(mix) {
-            *b ^= m;
-        }
-    }
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
+    getrandom::getrandom(&mut bytes).map_err(|e| {
+        std::io::Error::other(format!(
+            "the operating system's random number generator failed: {e}"
+        ))
+    })?;
+    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
 }
 
 /// The state of a job.
@@ -957,7 +949,7 @@ impl Store {
     }
 
     async fn try_claim(&self, worker: &str, lease_ms: i64) -> Result<Option<Lease>, StoreError> {
-        let (now, token) = (now_ms(), random_token());
+        let (now, token) = (now_ms(), random_token().map_err(sqlx::Error::Io)?);
         let expires_at = now + lease_ms;
         let _writer = self.writer.clone().lock_owned().await;
         // One statement: atomic on its own; the transition is logged by `jobs_log_transition`.
