@@ -1456,28 +1456,73 @@ fn report(
         s,
         "* Snapshots of an overtopping moment for each type are in `snapshots/` (fluid coloured by pressure). The PNG copies of the plots carry the same marks, band and line without text; the SVGs carry the axes and labels."
     );
-    let _ = writeln!(
-        s,
-        "\nRegenerate: `overtop reproduce --out {}{}{}{}`.",
-        o.out.display(),
-        if o.quick { " --quick" } else { "" },
-        if o.waves > 0 {
-            format!(" --waves {}", o.waves)
-        } else {
-            String::new()
-        },
-        if o.replicates > 1 {
-            format!(" --replicates {}", o.replicates)
-        } else {
-            String::new()
-        }
-    );
+    let _ = writeln!(s, "\nRegenerate: `{}`.", regenerate_command(o));
     s
+}
+
+/// The `overtop reproduce` command line that writes this report again: every option that shaped
+/// it (spacings, figures, end time, waves, replicates), none that only says where it ran.
+fn regenerate_command(o: &ReproduceOptions) -> String {
+    let mut cmd = format!("overtop reproduce --out {}", o.out.display());
+    if o.quick {
+        cmd.push_str(" --quick");
+    }
+    let default_spacing = if o.quick { 0.04 } else { 0.02 };
+    if !o.ladder.is_empty() || o.spacing != default_spacing {
+        let mut levels: Vec<f64> = o.ladder.iter().copied().chain([o.spacing]).collect();
+        levels.sort_by(|a, b| b.total_cmp(a));
+        let list: Vec<String> = levels.iter().map(|l| format!("{l}")).collect();
+        cmd.push_str(&format!(" --spacing {}", list.join(",")));
+    }
+    if !o.only.is_empty() {
+        cmd.push_str(&format!(" --figures {}", o.only.join(",")));
+    }
+    if o.waves > 0 {
+        cmd.push_str(&format!(" --waves {}", o.waves));
+    } else if o.end_time != 8.0 {
+        cmd.push_str(&format!(" --end-time {}", o.end_time));
+    }
+    if o.replicates > 1 {
+        cmd.push_str(&format!(" --replicates {}", o.replicates));
+    }
+    cmd
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_regenerate_line_carries_every_option_that_shaped_the_report() {
+        let mut o = ReproduceOptions {
+            server: None,
+            token: None,
+            out: "docs/reproduction/l0_0.01".into(),
+            database: None,
+            spacing: 0.01,
+            ladder: vec![0.02],
+            end_time: 8.0,
+            waves: 0,
+            quick: false,
+            only: vec!["fig7".into(), "fig10".into()],
+            slots: Some(2),
+            replicates: 1,
+            progress: false,
+        };
+        assert_eq!(
+            regenerate_command(&o),
+            "overtop reproduce --out docs/reproduction/l0_0.01 --spacing 0.02,0.01 --figures fig7,fig10"
+        );
+        o.ladder.clear();
+        o.spacing = 0.02;
+        o.only.clear();
+        o.waves = 10;
+        o.replicates = 3;
+        assert_eq!(
+            regenerate_command(&o),
+            "overtop reproduce --out docs/reproduction/l0_0.01 --waves 10 --replicates 3"
+        );
+    }
 
     fn point(case: u8, tan_theta: f64, steepness: f64, q: f64, half: f64) -> Point {
         Point {
