@@ -4,11 +4,11 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use axum::body::{Body, Bytes};
 use axum::extract::State;
-use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::IntoResponse;
 
+use super::extract::{Allowed, ToAdminister};
 use super::{ApiError, ApiResult, AppState};
-use crate::config::Role;
 use overtop_runner::store::now_ms;
 
 /// Bytes read from the backup file per chunk of the response.
@@ -29,8 +29,7 @@ fn io_error(what: &str, e: std::io::Error) -> ApiError {
 /// ([`overtop_runner::store::Store::backup`], taken while the server runs) as an
 /// `application/vnd.sqlite3` download; `x-backup-contents` says what it holds. The copy is made
 /// beside the database and removed once opened, so nothing is left behind.
-pub(super) async fn backup(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
-    s.authorize(&headers, Some(Role::Admin)).await?;
+pub(super) async fn backup(State(s): State<AppState>, _: Allowed<ToAdminister>) -> ApiResult {
     let stamp = now_ms();
     let database = &s.config.server.database;
     let mut name = database.file_name().unwrap_or_default().to_os_string();

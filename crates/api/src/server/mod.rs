@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use axum::Router;
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
-use axum::extract::{DefaultBodyLimit, FromRequestParts, Query, Request, State};
+use axum::extract::{DefaultBodyLimit, Query, Request, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
@@ -33,7 +33,9 @@ use overtop_runner::spec::RunSpec;
 use overtop_runner::store::{Job, JobState, NewJob, Store, StoreError, Submitted};
 
 mod admin;
+mod extract;
 pub mod openapi;
+use extract::{Allowed, JsonBody, Path, ToRead, ToSubmit, ToWork};
 pub mod wire;
 
 /// A JSON error reply.
@@ -226,28 +228,6 @@ impl AppState {
                 StatusCode::FORBIDDEN,
                 "forbidden",
                 format!("token `{name}` lacks the `{}` role", role_name(role)),
-            )),
-        }
-    }
-}
-
-/// axum's path extractor, whose refusals (a percent-encoding that is not UTF-8, say) are
-/// answered like every other error, in JSON (issue 18, item 6), instead of as plain text.
-struct Path<T>(T);
-
-impl<S: Send + Sync, T: serde::de::DeserializeOwned + Send> FromRequestParts<S> for Path<T> {
-    type Rejection = ApiError;
-
-    async fn from_request_parts(
-        parts: &mut axum::http::request::Parts,
-        state: &S,
-    ) -> Result<Self, Self::Rejection> {
-        match axum::extract::Path::<T>::from_request_parts(parts, state).await {
-            Ok(axum::extract::Path(value)) => Ok(Self(value)),
-            Err(e) => Err(ApiError::new(
-                StatusCode::BAD_REQUEST,
-                "bad_request",
-                format!("the path cannot be read: {}", e.body_text()),
             )),
         }
     }
@@ -573,9 +553,8 @@ async fn readyz(State(s): State<AppState>) -> Response {
     }
 }
 
-async fn metrics(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
-    // A read like any other: open only where reads need no token.
-    s.authorize(&headers, None).await?;
+/// A read like any other: open only where reads need no token.
+async fn metrics(State(s): State<AppState>, _: Allowed<ToRead>) -> ApiResult {
     let m = &s.metrics;
     let mut out = String::new();
     out.push_str("# HELP overtop_jobs Jobs by state.\n# TYPE overtop_jobs gauge\n");
@@ -634,8 +613,7 @@ async fn metrics(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
     Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out).into_response())
 }
 
-async fn openapi(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
-    s.authorize(&headers, None).await?;
+async fn openapi(_: Allowed<ToRead>) -> ApiResult {
     static DOCUMENT: std::sync::OnceLock<Value> = std::sync::OnceLock::new();
     ok(
         StatusCode::OK,
@@ -714,14 +692,10 @@ fn spec_from(value: Value) -> Result<RunSpec, ApiError> {
 
 async fn submit_job(
     State(s): State<AppState>,
-    headers: HeaderMap,
-    body: Result<Bytes, BytesRejection>,
+    _: Allowed<ToSubmit>,
+    JsonBody(body): JsonBody,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Submit)).await?;
-    let (value, options) = split_options(
-        json_body(&headers, body)?,
-        &["cache", "priority", "max_attempts"],
-    )?;
+    let (value, options) = split_options(body, &["cache", "priority", "max_attempts"])?;
     let use_cache = bool_option(&options, "cache", true)?;
     let priority = int_option(&options, "priority", 0, -1000, 1000)?;
     let max_attempts = int_option(
@@ -775,10 +749,9 @@ struct ListQuery {
 
 async fn list_jobs(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToRead>,
     q: Result<Query<ListQuery>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult {
-    s.authorize(&headers, None).await?;
     let Query(q) =
         q.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "bad_request", e.body_text()))?;
     let bad = |field: &str, m: String| {
@@ -836,10 +809,9 @@ async fn list_jobs(
 
 async fn get_job(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToRead>,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, None).await?;
     let job = s.store.job(parse_id(&id, "job")?).await?;
     log_fields(Some(job.id), None);
     let result = if job.state == JobState::Succeeded {
@@ -852,10 +824,9 @@ async fn get_job(
 
 async fn get_result(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToRead>,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, None).await?;
     reply(
         StatusCode::OK,
         &openapi::StoredResult(s.store.result(parse_id(&id, "job")?).await?),
@@ -864,10 +835,9 @@ async fn get_result(
 
 async fn cancel_job(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToSubmit>,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Submit)).await?;
     let job = s
         .store
         .cancel(parse_id(&id, "job")?, "cancelled by a user")
@@ -877,10 +847,9 @@ async fn cancel_job(
 
 async fn job_events(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToRead>,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, None).await?;
     reply(
         StatusCode::OK,
         &openapi::Events {
@@ -891,10 +860,9 @@ async fn job_events(
 
 async fn artifact_names(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToRead>,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, None).await?;
     let id = parse_id(&id, "job")?;
     s.store.job(id).await?;
     reply(
@@ -907,10 +875,9 @@ async fn artifact_names(
 
 async fn artifact(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToRead>,
     Path((id, name)): Path<(String, String)>,
 ) -> ApiResult {
-    s.authorize(&headers, None).await?;
     let bytes = s.store.artifact(parse_id(&id, "job")?, &name).await?;
     let kind = if name.ends_with(".csv") {
         "text/csv"
@@ -934,11 +901,10 @@ fn one() -> u32 {
 
 async fn create_sweep(
     State(s): State<AppState>,
-    headers: HeaderMap,
-    body: Result<Bytes, BytesRejection>,
+    _: Allowed<ToSubmit>,
+    JsonBody(body): JsonBody,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Submit)).await?;
-    let request: openapi::SweepRequest = typed(json_body(&headers, body)?)?;
+    let request: openapi::SweepRequest = typed(body)?;
     if request.name.trim().is_empty() || request.name.len() > 200 {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
@@ -989,8 +955,7 @@ async fn create_sweep(
     )
 }
 
-async fn list_sweeps(State(s): State<AppState>, headers: HeaderMap) -> ApiResult {
-    s.authorize(&headers, None).await?;
+async fn list_sweeps(State(s): State<AppState>, _: Allowed<ToRead>) -> ApiResult {
     reply(
         StatusCode::OK,
         &openapi::SweepList {
@@ -1001,10 +966,9 @@ async fn list_sweeps(State(s): State<AppState>, headers: HeaderMap) -> ApiResult
 
 async fn get_sweep(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToRead>,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, None).await?;
     reply(
         StatusCode::OK,
         &openapi::SweepView {
@@ -1015,10 +979,9 @@ async fn get_sweep(
 
 async fn sweep_results(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToRead>,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, None).await?;
     let rows = s.store.sweep_results(parse_id(&id, "sweep")?).await?;
     let points = summarise(&rows);
     let results = rows
@@ -1089,10 +1052,9 @@ fn csv_cell(v: &Value) -> String {
 
 async fn sweep_results_csv(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToRead>,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, None).await?;
     let id = parse_id(&id, "sweep")?;
     let sweep = s.store.sweep(id).await?;
     let fields: Vec<String> = sweep
@@ -1180,10 +1142,9 @@ async fn sweep_results_csv(
 
 async fn retry_sweep(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToSubmit>,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Submit)).await?;
     let n = s.store.retry_sweep(parse_id(&id, "sweep")?).await?;
     s.queued.notify_waiters();
     reply(StatusCode::OK, &openapi::Requeued { requeued: n })
@@ -1191,10 +1152,9 @@ async fn retry_sweep(
 
 async fn cancel_sweep(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToSubmit>,
     Path(id): Path<String>,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Submit)).await?;
     reply(
         StatusCode::OK,
         &openapi::Cancelled {
@@ -1205,11 +1165,10 @@ async fn cancel_sweep(
 
 async fn claim(
     State(s): State<AppState>,
-    headers: HeaderMap,
-    body: Result<Bytes, BytesRejection>,
+    _: Allowed<ToWork>,
+    JsonBody(body): JsonBody,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Work)).await?;
-    let request: ClaimRequest = typed(json_body(&headers, body)?)?;
+    let request: ClaimRequest = typed(body)?;
     if !(0.0..=MAX_WAIT_SECONDS).contains(&request.wait_seconds) {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
@@ -1320,12 +1279,11 @@ fn check_worker(w: &overtop_runner::store::WorkerInfo) -> Result<(), ApiError> {
 
 async fn heartbeat(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToWork>,
     Path(token): Path<String>,
-    body: Result<Bytes, BytesRejection>,
+    JsonBody(body): JsonBody,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Work)).await?;
-    let request: HeartbeatRequest = typed(json_body(&headers, body)?)?;
+    let request: HeartbeatRequest = typed(body)?;
     log_fields(None, Some(&request.worker_id));
     let progress = serde_json::to_value(request.progress).unwrap_or(Value::Null);
     let reply = s
@@ -1361,12 +1319,11 @@ fn check_result(result: &Value) -> Result<(), ApiError> {
 
 async fn complete(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToWork>,
     Path(token): Path<String>,
-    body: Result<Bytes, BytesRejection>,
+    JsonBody(body): JsonBody,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Work)).await?;
-    let request: CompleteRequest = typed(json_body(&headers, body)?)?;
+    let request: CompleteRequest = typed(body)?;
     log_fields(None, Some(&request.worker_id));
     check_result(&request.result)?;
     let mut artifacts = Vec::with_capacity(request.artifacts.len());
@@ -1418,12 +1375,11 @@ async fn complete(
 
 async fn fail(
     State(s): State<AppState>,
-    headers: HeaderMap,
+    _: Allowed<ToWork>,
     Path(token): Path<String>,
-    body: Result<Bytes, BytesRejection>,
+    JsonBody(body): JsonBody,
 ) -> ApiResult {
-    s.authorize(&headers, Some(Role::Work)).await?;
-    let request: FailRequest = typed(json_body(&headers, body)?)?;
+    let request: FailRequest = typed(body)?;
     log_fields(None, Some(&request.worker_id));
     let state = s
         .store
