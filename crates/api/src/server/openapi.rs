@@ -298,8 +298,14 @@ pub struct FailReply {
 
 /// Every route of the API.
 pub fn routes() -> Vec<Route> {
-    use super::*;
+    use super::admin;
+    use super::jobs::*;
+    use super::leases::*;
+    use super::ops::*;
+    use super::sweeps::*;
     use Reply::{Empty, Json, Media};
+    use axum::routing::{get, post, put};
+    use overtop_runner::protocol::{ClaimRequest, CompleteRequest, FailRequest, HeartbeatRequest};
     let route = |method: &'static str,
                  path: &'static str,
                  role: &'static str,
@@ -360,7 +366,7 @@ pub fn routes() -> Vec<Route> {
                 "/api/v1/openapi.json",
                 "read",
                 "This document",
-                get(super::openapi),
+                get(openapi),
             ),
             None,
             None,
