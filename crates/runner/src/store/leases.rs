@@ -1,0 +1,359 @@
+//! Leases and workers: registration, claims, heartbeats, results, failures and the reaper.
+
+use super::*;
+
+impl Store {
+    /// Records (or refreshes) a worker.
+    pub async fn register_worker(&self, w: &WorkerInfo) -> Result<(), StoreError> {
+        self.track(
+            async {
+                let now = now_ms();
+                sqlx::query(
+                    "INSERT INTO workers (id, host, pid, slots, metadata, first_seen, last_seen) VALUES (?, ?, ?, ?, ?, ?, ?) \
+                     ON CONFLICT (id) DO UPDATE SET last_seen = excluded.last_seen, slots = excluded.slots",
+                )
+                .bind(&w.id)
+                .bind(&w.host)
+                .bind(w.pid)
+                .bind(w.slots)
+                .bind(w.metadata.to_string())
+                .bind(now)
+                .bind(now)
+                .execute(&self.pool)
+                .await?;
+                Ok(())
+            }
+            .await,
+            |_| true,
+        )
+    }
+
+    /// Returns expired leases to the queue (attempts left) or fails them (exhausted), each with an
+    /// event saying why. Returns how many it reaped.
+    pub async fn reap(&self) -> Result<usize, StoreError> {
+        self.track(
+            async {
+                let now = now_ms();
+                // A read first (no write lock): claims call this every time.
+                let expired: bool = sqlx::query_scalar(
+                    "SELECT EXISTS (SELECT 1 FROM jobs WHERE state = 'running' AND lease_expires_at < ?)",
+                )
+                .bind(now)
+                .fetch_one(&self.pool)
+                .await?;
+                if !expired {
+                    return Ok(0);
+                }
+                let mut tx = self.write().await?;
+                let rows = sqlx::query(
+                    "UPDATE jobs SET state = CASE WHEN attempts < max_attempts THEN 'queued' ELSE 'failed' END, \
+                     error_kind = 'lease_lost', error = 'lease of worker ' || COALESCE(lease_owner, '?') || ' expired', \
+                     lease_token = NULL, lease_expires_at = NULL, updated_at = ?1, \
+                     finished_at = CASE WHEN attempts < max_attempts THEN NULL ELSE ?1 END \
+                     WHERE state = 'running' AND lease_expires_at < ?1 RETURNING id, state, lease_owner, attempts, max_attempts",
+                )
+                .bind(now)
+                .fetch_all(&mut *tx)
+                .await?;
+                for r in &rows {
+                    let (id, state): (i64, String) = (r.try_get("id")?, r.try_get("state")?);
+                    let owner: Option<String> = r.try_get("lease_owner")?;
+                    let (attempts, max): (i64, i64) = (r.try_get("attempts")?, r.try_get("max_attempts")?);
+                    let reason = if state == "queued" {
+                        format!("lease lost: expired (attempt {attempts} of {max}); queued again")
+                    } else {
+                        format!("lease lost: expired on the last attempt ({attempts} of {max})")
+                    };
+                    Self::event(
+                        &mut tx,
+                        id,
+                        Some("running"),
+                        &state,
+                        &reason,
+                        owner.as_deref(),
+                    )
+                    .await?;
+                }
+                tx.commit().await?;
+                Ok(rows.len())
+            }
+            .await,
+            |reaped: &usize| *reaped > 0,
+        )
+    }
+
+    /// The job holding `token`; a fenced refusal when no job does (any more).
+    /// The job of the lease `token` held by `worker`. A token that another worker holds is
+    /// answered as one that does not exist: a lease is the pair, not the token alone.
+    async fn lease_row(
+        tx: &mut sqlx::SqliteConnection,
+        token: &str,
+        worker: &str,
+    ) -> Result<LeaseRow, StoreError> {
+        let row = sqlx::query(
+            "SELECT id, state, lease_owner, attempts, max_attempts, lease_expires_at FROM jobs \
+             WHERE lease_token = ? AND lease_owner = ?",
+        )
+        .bind(token)
+        .bind(worker)
+        .fetch_optional(&mut *tx)
+        .await?
+        .ok_or_else(|| {
+            StoreError::Fenced(format!(
+                "worker `{worker}` holds no such lease (it expired and went to another worker, or \
+                 it was never this worker's)"
+            ))
+        })?;
+        Ok(LeaseRow {
+            id: row.try_get("id")?,
+            state: row.try_get("state")?,
+            owner: row.try_get("lease_owner")?,
+            attempts: row.try_get("attempts")?,
+            max_attempts: row.try_get("max_attempts")?,
+            expires_at: row.try_get("lease_expires_at")?,
+        })
+    }
+
+    /// Leases the best queued job to `worker` for `lease_ms`, or `None` when nothing is queued.
+    pub async fn claim(&self, worker: &str, lease_ms: i64) -> Result<Option<Lease>, StoreError> {
+        self.track(
+            async {
+                if let Some(lease) = self.try_claim(worker, lease_ms).await? {
+                    return Ok(Some(lease));
+                }
+                // Nothing queued: leases that expired since the reaper last ran come back first. (While
+                // the queue is not empty the server's reaper task returns them within its interval.)
+                if self.reap().await? > 0 {
+                    return self.try_claim(worker, lease_ms).await;
+                }
+                Ok(None)
+            }
+            .await,
+            |lease: &Option<Lease>| lease.is_some(),
+        )
+    }
+
+    async fn try_claim(&self, worker: &str, lease_ms: i64) -> Result<Option<Lease>, StoreError> {
+        let (now, token) = (now_ms(), random_token().map_err(sqlx::Error::Io)?);
+        let expires_at = now + lease_ms;
+        let _writer = self.writer.clone().lock_owned().await;
+        // One statement: atomic on its own; the transition is logged by `jobs_log_transition`.
+        let row = sqlx::query(
+            "UPDATE jobs SET state = 'running', lease_owner = ?1, lease_token = ?2, lease_expires_at = ?3, \
+             attempts = attempts + 1, started_at = COALESCE(started_at, ?4), updated_at = ?4, progress = NULL, \
+             log_reason = 'claimed (attempt ' || (attempts + 1) || ')', log_worker = ?1 \
+             WHERE id = (SELECT id FROM jobs WHERE state = 'queued' ORDER BY priority DESC, id LIMIT 1) \
+             RETURNING id, spec, attempts",
+        )
+        .bind(worker)
+        .bind(&token)
+        .bind(expires_at)
+        .bind(now)
+        .fetch_optional(&self.pool)
+        .await?;
+        let Some(row) = row else {
+            return Ok(None);
+        };
+        let spec: String = row.try_get("spec")?;
+        Ok(Some(Lease {
+            job_id: row.try_get("id")?,
+            token,
+            worker: worker.to_string(),
+            spec: serde_json::from_str(&spec).unwrap_or(Value::Null),
+            attempt: row.try_get("attempts")?,
+            expires_at,
+            lease_ms,
+        }))
+    }
+
+    /// Renews the lease `token` of `worker` and stores `progress`; tells the worker to go on, stop
+    /// (cancelled) or that the lease is lost (also when another worker holds `token`).
+    pub async fn heartbeat(
+        &self,
+        token: &str,
+        worker: &str,
+        progress: &Value,
+        lease_ms: i64,
+    ) -> Result<HeartbeatReply, StoreError> {
+        self.track(
+            async {
+                let now = now_ms();
+                let expires_at = now + lease_ms;
+                let renewed = sqlx::query(
+                    "UPDATE jobs SET lease_expires_at = ?, progress = ?, updated_at = ? \
+                     WHERE lease_token = ? AND lease_owner = ? AND state = 'running' AND lease_expires_at >= ?",
+                )
+                .bind(expires_at)
+                .bind(progress.to_string())
+                .bind(now)
+                .bind(token)
+                .bind(worker)
+                .bind(now)
+                .execute(&self.pool)
+                .await?
+                .rows_affected();
+                if renewed == 1 {
+                    return Ok(HeartbeatReply::Continue { expires_at });
+                }
+                let state: Option<String> =
+                    sqlx::query_scalar("SELECT state FROM jobs WHERE lease_token = ? AND lease_owner = ?")
+                        .bind(token)
+                        .bind(worker)
+                        .fetch_optional(&self.pool)
+                        .await?;
+                Ok(match state.as_deref() {
+                    Some("cancelled") => HeartbeatReply::Cancel,
+                    Some("running") => HeartbeatReply::Lost {
+                        reason: "the lease expired".into(),
+                    },
+                    Some(other) => HeartbeatReply::Lost {
+                        reason: format!("the job is {other}"),
+                    },
+                    None => HeartbeatReply::Lost {
+                        reason: "the lease expired or belongs to another worker now".into(),
+                    },
+                })
+            }
+            .await,
+            |_| true,
+        )
+    }
+
+    /// Stores the result of the run of `worker` holding `token` and marks the job succeeded. A stale
+    /// token, or one that `worker` does not hold, is refused ([`StoreError::Fenced`]) and changes
+    /// nothing; repeating a completion that already
+    /// went through (a retried upload) is accepted and changes nothing either.
+    pub async fn complete(
+        &self,
+        token: &str,
+        worker: &str,
+        result: &Value,
+        artifacts: &[(String, Vec<u8>)],
+    ) -> Result<i64, StoreError> {
+        self.track(
+            async {
+                let now = now_ms();
+                // One statement stores the result only for a live lease; `results_mark_succeeded` then
+                // marks the job succeeded and `jobs_log_transition` logs it. With artifacts, the same
+                // statement and their inserts share one transaction.
+                const STORE_RESULT: &str = "INSERT INTO results (job_id, result, worker_id, created_at) \
+                     SELECT id, ?, lease_owner, ? FROM jobs \
+                     WHERE lease_token = ? AND lease_owner = ? AND state = 'running' AND lease_expires_at >= ? \
+                     RETURNING job_id";
+                let text = result.to_string();
+                if artifacts.is_empty() {
+                    let _writer = self.writer.clone().lock_owned().await;
+                    let stored = sqlx::query(STORE_RESULT)
+                        .bind(&text)
+                        .bind(now)
+                        .bind(token)
+                        .bind(worker)
+                        .bind(now)
+                        .fetch_optional(&self.pool)
+                        .await?;
+                    if let Some(row) = stored {
+                        return Ok(row.try_get("job_id")?);
+                    }
+                }
+                let mut tx = self.write().await?;
+                let stored = if artifacts.is_empty() {
+                    None
+                } else {
+                    sqlx::query(STORE_RESULT)
+                        .bind(&text)
+                        .bind(now)
+                        .bind(token)
+                        .bind(worker)
+                        .bind(now)
+                        .fetch_optional(&mut *tx)
+                        .await?
+                };
+                let Some(stored) = stored else {
+                    let lease = Self::lease_row(&mut tx, token, worker).await?;
+                    if lease.state == "succeeded" {
+                        // A retried upload of a completion that went through: accepted, nothing changes.
+                        return Ok(lease.id);
+                    }
+                    lease.check_live(now)?;
+                    return Err(StoreError::Conflict(format!(
+                        "job {} could not take its result",
+                        lease.id
+                    )));
+                };
+                let id: i64 = stored.try_get("job_id")?;
+                for (name, content) in artifacts {
+                    sqlx::query(
+                        "INSERT OR REPLACE INTO artifacts (job_id, name, content) VALUES (?, ?, ?)",
+                    )
+                    .bind(id)
+                    .bind(name)
+                    .bind(content)
+                    .execute(&mut *tx)
+                    .await?;
+                }
+                tx.commit().await?;
+                Ok(id)
+            }
+            .await,
+            |_| true,
+        )
+    }
+
+    /// Records the failure of the run of `worker` holding `token` (refused like a completion when
+    /// `worker` does not hold it): final → failed; retryable → queued while
+    /// attempts are left; shutdown → queued without counting the attempt.
+    pub async fn fail(
+        &self,
+        token: &str,
+        worker: &str,
+        kind: FailureKind,
+        message: &str,
+    ) -> Result<JobState, StoreError> {
+        self.track(
+            async {
+                let now = now_ms();
+                let mut tx = self.write().await?;
+                let lease = Self::lease_row(&mut tx, token, worker).await?;
+                lease.check_live(now)?;
+                let (id, attempts, max, owner) =
+                    (lease.id, lease.attempts, lease.max_attempts, lease.owner);
+                let (next, attempts, label) = match kind {
+                    FailureKind::Final => (JobState::Failed, attempts, "final"),
+                    FailureKind::Retryable if attempts < max => (JobState::Queued, attempts, "retryable"),
+                    FailureKind::Retryable => (JobState::Failed, attempts, "retryable"),
+                    FailureKind::Shutdown => (JobState::Queued, (attempts - 1).max(0), "shutdown"),
+                };
+                sqlx::query(
+                    "UPDATE jobs SET state = ?, attempts = ?, error_kind = ?, error = ?, lease_token = NULL, \
+                     lease_expires_at = NULL, updated_at = ?, finished_at = ? WHERE id = ?",
+                )
+                .bind(next.as_str())
+                .bind(attempts)
+                .bind(label)
+                .bind(message)
+                .bind(now)
+                .bind(next.is_finished().then_some(now))
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+                let reason = match kind {
+                    FailureKind::Shutdown => format!("handed back by a worker shutting down: {message}"),
+                    _ => format!("{label} failure: {message}"),
+                };
+                Self::event(
+                    &mut tx,
+                    id,
+                    Some("running"),
+                    next.as_str(),
+                    &reason,
+                    owner.as_deref(),
+                )
+                .await?;
+                tx.commit().await?;
+                Ok(next)
+            }
+            .await,
+            |_| true,
+        )
+    }
+}
