@@ -129,14 +129,15 @@ impl Store {
             async {
                 let now = now_ms();
                 let mut tx = self.write().await?;
-                let state: Option<String> = sqlx::query_scalar("SELECT state FROM jobs WHERE id = ?")
+                let state: Option<JobState> = sqlx::query_scalar("SELECT state FROM jobs WHERE id = ?")
                     .bind(id)
                     .fetch_optional(&mut *tx)
                     .await?;
                 let state = state.ok_or_else(|| StoreError::NotFound(format!("job {id}")))?;
-                if state != "queued" && state != "running" {
+                if !matches!(state, JobState::Queued | JobState::Running) {
                     return Err(StoreError::Conflict(format!(
-                        "job {id} is {state}: only queued and running jobs can be cancelled"
+                        "job {id} is {}: only queued and running jobs can be cancelled",
+                        state.as_str()
                     )));
                 }
                 sqlx::query(
@@ -149,7 +150,7 @@ impl Store {
                 .bind(id)
                 .execute(&mut *tx)
                 .await?;
-                Self::event(&mut tx, id, Some(&state), "cancelled", reason, None).await?;
+                Self::event(&mut tx, id, Some(state), JobState::Cancelled, reason, None).await?;
                 tx.commit().await?;
                 self.job(id).await
             }

@@ -56,10 +56,10 @@ impl Store {
                 .fetch_all(&mut *tx)
                 .await?;
                 for r in &rows {
-                    let (id, state): (i64, String) = (r.try_get("id")?, r.try_get("state")?);
+                    let (id, state): (i64, JobState) = (r.try_get("id")?, r.try_get("state")?);
                     let owner: Option<String> = r.try_get("lease_owner")?;
                     let (attempts, max): (i64, i64) = (r.try_get("attempts")?, r.try_get("max_attempts")?);
-                    let reason = if state == "queued" {
+                    let reason = if state == JobState::Queued {
                         format!("lease lost: expired (attempt {attempts} of {max}); queued again")
                     } else {
                         format!("lease lost: expired on the last attempt ({attempts} of {max})")
@@ -67,8 +67,8 @@ impl Store {
                     Self::event(
                         &mut tx,
                         id,
-                        Some("running"),
-                        &state,
+                        Some(JobState::Running),
+                        state,
                         &reason,
                         owner.as_deref(),
                     )
@@ -195,19 +195,19 @@ impl Store {
                 if renewed == 1 {
                     return Ok(HeartbeatReply::Continue { expires_at });
                 }
-                let state: Option<String> =
+                let state: Option<JobState> =
                     sqlx::query_scalar("SELECT state FROM jobs WHERE lease_token = ? AND lease_owner = ?")
                         .bind(token)
                         .bind(worker)
                         .fetch_optional(&self.pool)
                         .await?;
-                Ok(match state.as_deref() {
-                    Some("cancelled") => HeartbeatReply::Cancel,
-                    Some("running") => HeartbeatReply::Lost {
+                Ok(match state {
+                    Some(JobState::Cancelled) => HeartbeatReply::Cancel,
+                    Some(JobState::Running) => HeartbeatReply::Lost {
                         reason: "the lease expired".into(),
                     },
                     Some(other) => HeartbeatReply::Lost {
-                        reason: format!("the job is {other}"),
+                        reason: format!("the job is {}", other.as_str()),
                     },
                     None => HeartbeatReply::Lost {
                         reason: "the lease expired or belongs to another worker now".into(),
@@ -270,7 +270,7 @@ impl Store {
                 };
                 let Some(stored) = stored else {
                     let lease = Self::lease_row(&mut tx, token, worker).await?;
-                    if lease.state == "succeeded" {
+                    if lease.state == JobState::Succeeded {
                         // A retried upload of a completion that went through: accepted, nothing changes.
                         return Ok(lease.id);
                     }
@@ -343,8 +343,8 @@ impl Store {
                 Self::event(
                     &mut tx,
                     id,
-                    Some("running"),
-                    next.as_str(),
+                    Some(JobState::Running),
+                    next,
                     &reason,
                     owner.as_deref(),
                 )

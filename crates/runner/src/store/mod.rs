@@ -263,8 +263,8 @@ impl Store {
     async fn event(
         tx: &mut sqlx::SqliteConnection,
         job_id: i64,
-        from: Option<&str>,
-        to: &str,
+        from: Option<JobState>,
+        to: JobState,
         reason: &str,
         worker: Option<&str>,
     ) -> Result<(), StoreError> {
@@ -302,7 +302,7 @@ impl Store {
         .bind(now)
         .fetch_one(&mut *tx)
         .await?;
-        Self::event(tx, id, None, "queued", "submitted", None).await?;
+        Self::event(tx, id, None, JobState::Queued, "submitted", None).await?;
         Ok(id)
     }
 }

@@ -93,8 +93,8 @@ impl Store {
         Self::event(
             tx,
             job_id,
-            Some("queued"),
-            "succeeded",
+            Some(JobState::Queued),
+            JobState::Succeeded,
             &format!("cache hit: result of job {source}"),
             None,
         )
@@ -122,11 +122,11 @@ impl Store {
                     let id: i64 = r.try_get("id")?;
                     let was: Option<String> = r.try_get("error_kind")?;
                     let from = if was.as_deref() == Some("cancelled") {
-                        "cancelled"
+                        JobState::Cancelled
                     } else {
-                        "failed"
+                        JobState::Failed
                     };
-                    Self::event(&mut tx, id, Some(from), "queued", "sweep retried", None).await?;
+                    Self::event(&mut tx, id, Some(from), JobState::Queued, "sweep retried", None).await?;
                 }
                 tx.commit().await?;
                 Ok(rows.len())
@@ -177,11 +177,15 @@ impl Store {
                 .bind(id)
                 .fetch_all(&self.pool)
                 .await?;
+        let mut done = 0;
         for r in rows {
-            counts.insert(r.try_get("state")?, r.try_get("n")?);
+            let (state, n): (JobState, i64) = (r.try_get("state")?, r.try_get("n")?);
+            if state.is_finished() {
+                done += n;
+            }
+            counts.insert(state.as_str().to_string(), n);
         }
         let total: i64 = counts.values().sum();
-        let done = counts["succeeded"] + counts["failed"] + counts["cancelled"];
         let parse = |s: String| serde_json::from_str(&s).unwrap_or(Value::Null);
         Ok(Sweep {
             id,

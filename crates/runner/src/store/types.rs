@@ -45,6 +45,33 @@ impl JobState {
     }
 }
 
+// The state as the database holds it: its name (the `state` column, the events' states).
+impl sqlx::Type<sqlx::Sqlite> for JobState {
+    fn type_info() -> sqlx::sqlite::SqliteTypeInfo {
+        <&str as sqlx::Type<sqlx::Sqlite>>::type_info()
+    }
+
+    fn compatible(ty: &sqlx::sqlite::SqliteTypeInfo) -> bool {
+        <&str as sqlx::Type<sqlx::Sqlite>>::compatible(ty)
+    }
+}
+
+impl<'q> sqlx::Encode<'q, sqlx::Sqlite> for JobState {
+    fn encode_by_ref(
+        &self,
+        buf: &mut Vec<sqlx::sqlite::SqliteArgumentValue<'q>>,
+    ) -> Result<sqlx::encode::IsNull, sqlx::error::BoxDynError> {
+        <&str as sqlx::Encode<'q, sqlx::Sqlite>>::encode_by_ref(&self.as_str(), buf)
+    }
+}
+
+impl<'r> sqlx::Decode<'r, sqlx::Sqlite> for JobState {
+    fn decode(value: sqlx::sqlite::SqliteValueRef<'r>) -> Result<Self, sqlx::error::BoxDynError> {
+        let name = <&str as sqlx::Decode<'r, sqlx::Sqlite>>::decode(value)?;
+        Ok(name.parse::<JobState>()?)
+    }
+}
+
 impl FromStr for JobState {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
@@ -137,11 +164,11 @@ pub(super) const JOB_COLUMNS: &str = "id, sweep_id, state, spec, spec_hash, para
 
 pub(super) fn job_from_row(row: &sqlx::sqlite::SqliteRow) -> Result<Job, StoreError> {
     let parse = |s: String| serde_json::from_str(&s).unwrap_or(Value::Null);
-    let state: String = row.try_get("state")?;
+    let state: JobState = row.try_get("state")?;
     Ok(Job {
         id: row.try_get("id")?,
         sweep_id: row.try_get("sweep_id")?,
-        state: state.parse().map_err(|e: String| StoreError::Conflict(e))?,
+        state,
         spec: parse(row.try_get("spec")?),
         spec_hash: row.try_get("spec_hash")?,
         parameters: parse(row.try_get("parameters")?),
@@ -279,7 +306,7 @@ pub struct NewJob {
 #[derive(Debug)]
 pub(super) struct LeaseRow {
     pub(super) id: i64,
-    pub(super) state: String,
+    pub(super) state: JobState,
     pub(super) owner: Option<String>,
     pub(super) attempts: i64,
     pub(super) max_attempts: i64,
@@ -290,12 +317,15 @@ impl LeaseRow {
     /// The fence: the job must still be running under this lease, and the lease not expired.
     pub(super) fn check_live(&self, now: i64) -> Result<(), StoreError> {
         let id = self.id;
-        match self.state.as_str() {
-            "running" if self.expires_at.is_some_and(|e| e >= now) => Ok(()),
-            "running" => Err(StoreError::Fenced(format!(
+        match self.state {
+            JobState::Running if self.expires_at.is_some_and(|e| e >= now) => Ok(()),
+            JobState::Running => Err(StoreError::Fenced(format!(
                 "the lease of job {id} expired; it will be run again"
             ))),
-            other => Err(StoreError::Fenced(format!("job {id} is {other}"))),
+            other => Err(StoreError::Fenced(format!(
+                "job {id} is {}",
+                other.as_str()
+            ))),
         }
     }
 }
