@@ -709,3 +709,51 @@ async fn the_openapi_document_has_a_schema_for_every_body_and_every_ref_resolves
         assert!(schemas.contains_key(name), "{r} does not resolve");
     }
 }
+
+/// Defaults are documented once, in the types' doc comments, and tested against the code here:
+/// every "Default X" in a schema's description must be the default the code fills in (which the
+/// generated document carries beside it), so that docs and `Default` impls cannot drift apart.
+#[test]
+fn every_documented_default_is_the_code_s_default() {
+    let doc = overtop_api::server::openapi::document();
+    let mut checked = 0;
+    for (name, schema) in doc["components"]["schemas"].as_object().unwrap() {
+        for (field, p) in schema["properties"].as_object().into_iter().flatten() {
+            let Some(desc) = p["description"].as_str() else {
+                continue;
+            };
+            let Some(at) = desc.find("Default ") else {
+                continue;
+            };
+            let mut said = &desc[at + "Default ".len()..];
+            // "Default β = 0.97": the value after a symbol's "=".
+            if let Some((_, rest)) = said.split_once(" = ").filter(|(sym, _)| !sym.contains(' ')) {
+                said = rest;
+            }
+            let Some(default) = p.get("default") else {
+                continue;
+            };
+            let ok = if let Some(name) = said.strip_prefix('`') {
+                let name = &name[..name.find('`').unwrap()];
+                default.as_str() == Some(name)
+            } else if said.starts_with(|c: char| c.is_ascii_digit()) {
+                let number: String = said
+                    .chars()
+                    .take_while(|c| c.is_ascii_digit() || "+-.eE".contains(*c))
+                    .collect();
+                let number: f64 = number.trim_end_matches('.').parse().unwrap();
+                let code = default.as_f64().unwrap();
+                (number - code).abs() <= 1e-12 * code.abs().max(1e-300)
+            } else {
+                continue;
+            };
+            assert!(
+                ok,
+                "{name}.{field}: the docs say `Default {}` but the code's default is {default}",
+                &said[..said.len().min(30)]
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 30, "only {checked} documented defaults found");
+}
