@@ -13,7 +13,7 @@ use overtop_runner::artifacts;
 #[derive(Debug, Args)]
 pub struct GeometryArgs {
     #[command(flatten)]
-    spec: crate::run::SpecArgs,
+    spec: super::run::SpecArgs,
     /// Draw the particles by kind (fluid blue, wall grey, dummy dark grey, audit holes red) into
     /// this PNG file: the whole flume above, the structure below.
     #[arg(long)]

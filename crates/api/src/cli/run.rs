@@ -187,7 +187,7 @@ pub fn run(args: RunArgs) -> Result<()> {
             .map(|n| n.get())
             .unwrap_or(1)
     });
-    let mut bar = crate::cli::Progress::new(spec.solver.end_time, args.json);
+    let mut bar = super::Progress::new(spec.solver.end_time, args.json);
     let outcome = execute(&spec, threads, Some(&out), &mut |p| {
         bar.update(p.time);
         true

@@ -158,7 +158,7 @@ fn check_days(flag: &str, days: Option<f64>) -> Result<()> {
 
 /// Runs `overtop admin`.
 pub fn admin(args: AdminArgs) -> Result<()> {
-    crate::cli::runtime()?.block_on(async move {
+    super::runtime()?.block_on(async move {
         match args.command {
             AdminCommand::Backup { database, out } => {
                 let store = database.open().await?;
