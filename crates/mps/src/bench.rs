@@ -1,40 +1,8 @@
 //! The solver benchmark (DESIGN §7): the dam break with 4050 fluid particles at a fixed Δt, timed per
 //! stage, on a chosen number of threads. Timing lives here, never in tests.
 //!
-//! ## Against the targets
-//!
-//! The C++ MPS codes (MPS-Basic, PolyMPS) do about 0.13 M particle-steps/s per thread on this case
-//! on the project's 2-core machine, and gain 1.2–1.5× from a second core. The targets were 15× that
-//! on one thread (1.95 M, i.e. 3.2 ms per step of 6219 particles) and 1.8× from two threads. Neither
-//! is reached. Measured with `overtop bench --case dam-break`, three rounds (numerics.4; the
-//! machine's speed drifts by 15–30 % within minutes):
-//!
-//! | | M particle-steps/s | against the C++ codes / the one-thread run |
-//! |---|---|---|
-//! | one thread | 1.13 / 1.22 / 1.22 (1.26–1.28 in an earlier hour) | 8.7–9.4× (9.7–9.8×) |
-//! | two threads | 1.76 / 1.92 / 1.78 | 1.45 / 1.58 / 1.58× |
-//! | two independent one-thread runs | 2.37 / 2.31 / 2.11 | 1.95 / 1.90 / 1.87× |
-//!
-//! **What limits one thread: the pressure solve.** A step takes about 5.0 ms: neighbours 0.47,
-//! explicit 0.62, PPE assembly 0.55, PPE solve 3.13, correction 0.25 ms. The other stages alone
-//! take 1.9 of the 3.2 ms that 15× allows, which leaves 1.3 ms for a solve that takes 3.1. The solve
-//! is 14 multigrid-preconditioned conjugate-gradient iterations to 10⁻⁸ (about 150 µs each: a
-//! W-cycle of about five products with A, and one more product) after a 0.6–0.8 ms setup. What
-//! was measured against it: the direct solvers cost 9–10 ms in this square tank (envelope, the
-//! envelope in two slabs, faer's sparse Cholesky); the warm start and projections onto earlier
-//! pressures save at most one iteration ([`crate::linear::conjugate_gradient`]); the multigrid's
-//! variants that were tried are listed in [`crate::linear::multigrid`].
-//!
-//! **What limits two threads: every stage, and the solve most.** Even the explicit stage, five
-//! parallel loops with next to nothing serial between them, gains only 1.58 / 1.65 / 1.72× where
-//! two independent runs gain 1.9× (the other stages outside the solve 1.4–1.7×); the solve gains
-//! 1.42 / 1.56 / 1.50×. Its team loses the multigrid setup's serial part (pairing, grouping and
-//! the coarsest factor: about 270 µs per step) and the coarsest level's solves, which run on one
-//! member (150–200 µs per step). A barrier costs about 80 ns, so synchronisation itself is not the
-//! loss.
-//!
-//! A sweep uses the cores best with one thread per local slot (the default): two independent runs
-//! make about twice one run's particle-steps.
+//! Its measured figures against the C++ MPS codes and the targets, with what limits one and
+//! two threads, are in `docs/performance.md` (section "The dam-break benchmark").
 
 use serde::{Deserialize, Serialize};
 

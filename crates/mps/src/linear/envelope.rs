@@ -10,16 +10,8 @@
 //! through [`super::split_envelope`], which cuts the unknowns into two slabs that two threads
 //! factor at once; the multigrid's coarsest level uses it whole, in its own order.
 //!
-//! The factorisation is a quarter of the flume's step on one thread (case 8: 0.43–0.53 ms of about
-//! 2.1 ms, Σb² ≈ 9.3·10⁵ over 2573 unknowns). Tried and dropped, on that matrix: building four rows
-//! together instead of two (750 against 450 µs), multiplying by stored reciprocal pivots instead of
-//! dividing (4 %, and the bits change), and ordering by columns of particles (x bucketed by
-//! 0.25–2 l0, then y) instead of by x (Σb² 9.4·10⁵ to 1.2·10⁶, no faster), and a right-looking
-//! (column by column, each a set of row updates) factor: 319 against 329 µs with the scatter, at
-//! t = 2 s of case 8, so 3 % for new bits; in panels of 2–16 columns with a rank-update of the
-//! rows below, 530–970 µs (the envelope, about 19 wide, is too narrow for blocks). The ordering sorts
-//! the keys in buckets of x (`SpatialOrder`): 45–57 µs instead of 65–90 for one sort of the
-//! flume's 2583 keys, the same order.
+//! Its cost on the flume and the variants tried and dropped are in `docs/performance.md` (section
+//! "The envelope factor").
 
 use super::SparseSystem;
 

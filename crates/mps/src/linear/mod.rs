@@ -329,14 +329,8 @@ pub const UNKNOWNS_PER_MEMBER: usize = 1024;
 /// Preconditioned conjugate gradient; `x` holds the initial guess (warm start) on entry and the
 /// solution on return. Stops when ‖b − Ax‖ ≤ `tolerance` ‖b‖. Errors after `max_iterations`.
 ///
-/// The step warm-starts it from the last step's pressure. On the dam-break benchmark (multigrid,
-/// 1e-8, every tenth step from step 50 to 1000) that leaves a residual of 0.74 ‖b‖ (geometric
-/// mean) and takes 14.2 iterations against 14.75 from zero: from step to step the pressure changes
-/// mostly by the particles' jitter, which no earlier pressure predicts. Tried and dropped: the
-/// A-orthogonal projection onto the last k pressures (Fischer 1998) leaves 0.57, 0.43, 0.38 and
-/// 0.36 ‖b‖ for k = 1, 2, 4, 8, for 14.1, 13.7, 13.7 and 13.6 iterations — less than the k
-/// products with A that it costs; the extrapolation 2 p_n − p_(n−1) leaves 1.14 ‖b‖ (14.5
-/// iterations).
+/// The step warm-starts it from the last step's pressure (what that gains, and the projections
+/// tried and dropped: `docs/performance.md`, section "Warm start").
 ///
 /// The iteration runs on a [`team`] of up to all of rayon's threads (one per
 /// [`UNKNOWNS_PER_MEMBER`] unknowns); its result does not depend on the team's size.

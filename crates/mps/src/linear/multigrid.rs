@@ -27,36 +27,11 @@
 //! [`team`](super::team) the members share the rows of each Galerkin product (every row comes out
 //! the same whoever computes it). The cycle runs on the team too: the members share each level's
 //! rows and meet at a barrier between loops; levels below `PARALLEL_UNKNOWNS` (512; with all
-//! coarser ones) run on the first member alone. In the dam-break benchmark the setup takes about
-//! 0.8 ms per step on one thread, of which the serial part (pairing, grouping, the coarsest
-//! factor) is 270 µs (330 before the pairing found a row's strongest and best free coupling in
-//! one pass) and the Galerkin products 470 µs. On two threads the products take 280–310 µs and
-//! the serial part stays: the setup is then a quarter of the solve, its serial part a ninth.
+//! coarser ones) run on the first member alone.
 //!
-//! Measured on the dam-break matrix (4030 unknowns; levels 4030, 1016, 260): setup 0.57 ms; a
-//! cycle 114 µs on one thread. With rayon's fork–join per loop a cycle took 105 µs on two threads
-//! (of 130 on one, with the coarse loops a few µs each, the size of a fork–join's cost); on a team
-//! of two the whole 15-iteration solve from zero takes 1.6–2.0 ms against 3.0 ms on one thread, of
-//! which the serial setup is a third. Tried and dropped, for no measured gain: reusing the
-//! aggregation over several steps (Galerkin products redone), freezing the whole hierarchy (17
-//! instead of 14 iterations), a W-cycle on the top two levels only (15 iterations), a parallel
-//! Galerkin product (with rayon), a setup in parallel blocks of 1024 rows that pair only within
-//! their block (16 iterations instead of 15; setup 0.47 ms on two threads, 0.66 ms on one), a
-//! Galerkin product without a branch on new columns (slower: 0.61 against 0.58 ms), restricting the
-//! pre-smoothed residual row by row of the coarse level without storing it (a cycle of 122 against
-//! 113 µs: the rows are then visited out of order), ordering the coarsest level by reverse
-//! Cuthill–McKee (its Σb² falls from 157 000 to 68 000 and its factor from 84 to 47 µs per step,
-//! but the ordering costs 23 µs and the cycle did not measurably change), pairing the two halves
-//! of each level apart so that two members could pair at once (the same 14.03 iterations per
-//! benchmark step, but 10.43 against 10.26 in the dam-break validation, for at most the 60 µs
-//! of the first level's pairing on two threads), the finest matrix in a fixed-width (ELL, 12 per
-//! row) layout (a product of 22 against 24 µs) or in f32 (no faster: the products are bound by
-//! their loads, not by bytes), a build for x86-64-v3 (AVX2, FMA not contracted: the same speed),
-//! post-smoothing row by row from a separate iterate, x = y + ω D⁻¹ (b − A y), without storing
-//! the residual (one barrier less per visit on a team; a cycle of 125–126 against 113 µs on one
-//! thread), and a K-cycle (Notay & Vassilevski 2008: two flexible-CG steps per coarse
-//! level, with a flexible outer CG) — the same 15 iterations from zero as this W-cycle, at a
-//! dearer cycle (145 against 128 µs).
+//! Its timings on one and two threads, what else was measured of it, and the variants tried and dropped (reusing the aggregation, f32,
+//! ELL storage, a K-cycle, …), are in `docs/performance.md` (section "The multigrid
+//! preconditioner"), with the command that reproduces them.
 
 use super::team::{Member, SharedVector};
 use super::{EnvelopeWorkspace, SparseSystem};
