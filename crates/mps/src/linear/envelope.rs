@@ -13,6 +13,7 @@
 //! Its cost on the flume and the variants tried and dropped are in `docs/performance.md` (section
 //! "The envelope factor").
 
+use super::LinearError;
 use super::SparseSystem;
 
 /// Reusable buffers of the envelope factorisation.
@@ -92,7 +93,11 @@ impl EnvelopeWorkspace {
 
     /// Factors the system analysed last and solves it into `x` (unknown order). Errors when a pivot
     /// is not positive (the matrix is not positive definite).
-    pub fn factor_and_solve(&mut self, system: &SparseSystem, x: &mut [f64]) -> Result<(), String> {
+    pub fn factor_and_solve(
+        &mut self,
+        system: &SparseSystem,
+        x: &mut [f64],
+    ) -> Result<(), LinearError> {
         self.factor(system)?;
         self.solve(system, x);
         Ok(())
@@ -107,7 +112,7 @@ impl EnvelopeWorkspace {
 
     /// Factors the system analysed last. Errors when a pivot is not positive (the matrix is not
     /// positive definite).
-    pub fn factor(&mut self, system: &SparseSystem) -> Result<(), String> {
+    pub fn factor(&mut self, system: &SparseSystem) -> Result<(), LinearError> {
         let n = self.order.len();
         let total = self.start[n];
         self.values.clear();
@@ -266,13 +271,11 @@ pub(super) fn eliminate(row: &mut [f64], first: usize, j: usize, row_j: &[f64], 
 
 /// L_ii of row i once its other entries are final. Errors when the pivot is not positive.
 #[inline(always)]
-pub(super) fn finish_pivot(row: &mut [f64], first: usize, i: usize) -> Result<(), String> {
+pub(super) fn finish_pivot(row: &mut [f64], first: usize, i: usize) -> Result<(), LinearError> {
     let diagonal = i - first;
     let d = row[diagonal] - dot_unrolled(&row[..diagonal], &row[..diagonal]);
     if d.is_nan() || d <= 0.0 || !d.is_finite() {
-        return Err(format!(
-            "envelope Cholesky: pivot {d:e} at row {i}: the matrix is not positive definite"
-        ));
+        return Err(LinearError::Pivot { pivot: d, row: i });
     }
     row[diagonal] = d.sqrt();
     Ok(())

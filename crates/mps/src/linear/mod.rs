@@ -18,6 +18,53 @@ pub use multigrid::MultigridWorkspace;
 pub use split_envelope::SplitEnvelopeWorkspace;
 use team::{Entries, Member, SharedVector, block_rows};
 
+/// Why a linear solve failed (the step reports it as `MpsError::PressureSolve`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LinearError {
+    /// A Cholesky pivot that is not positive (or not finite): the matrix is not positive
+    /// definite in floating point.
+    #[error("envelope Cholesky: pivot {pivot:e} at row {row}: the matrix is not positive definite")]
+    Pivot {
+        /// The pivot.
+        pivot: f64,
+        /// Its row, in the factor's order.
+        row: usize,
+    },
+    /// The conjugate gradient met a direction p with pᵀAp ≤ 0 (or not finite).
+    #[error("matrix is not positive definite (pᵀAp = {0:e})")]
+    Indefinite(f64),
+    /// The conjugate gradient did not reach its tolerance within the iteration cap.
+    #[error(
+        "conjugate gradient did not reach relative residual {tolerance:e} in {iterations} \
+         iterations (reached {reached:e})"
+    )]
+    NotConverged {
+        /// The relative residual asked for.
+        tolerance: f64,
+        /// The cap.
+        iterations: usize,
+        /// The relative residual reached.
+        reached: f64,
+    },
+    /// faer's sparse Cholesky failed.
+    #[error("{stage} Cholesky: {message}")]
+    Faer {
+        /// `symbolic` or `numeric`.
+        stage: &'static str,
+        /// faer's error.
+        message: String,
+    },
+    /// A failure inside one part of a solver.
+    #[error("{part}: {source}")]
+    In {
+        /// The part (the coarsest multigrid level, the border of the two-slab factor).
+        part: &'static str,
+        /// What failed there.
+        #[source]
+        source: Box<LinearError>,
+    },
+}
+
 /// Rows per parallel task in vector kernels. Fixed, so that every partial sum — and so every result —
 /// is the same for any number of threads.
 const CHUNK: usize = 256;
@@ -196,7 +243,7 @@ impl CgWorkspace {
         &mut self,
         system: &SparseSystem,
         preconditioner: Preconditioner,
-    ) -> Result<(), String> {
+    ) -> Result<(), LinearError> {
         // Every entry of the diagonal is written below.
         let n = system.len();
         match preconditioner {
@@ -341,7 +388,7 @@ pub fn conjugate_gradient(
     max_iterations: usize,
     preconditioner: Preconditioner,
     work: &mut CgWorkspace,
-) -> Result<SolveStats, String> {
+) -> Result<SolveStats, LinearError> {
     let n = system.len();
     let b = &system.rhs;
     let norm_b = dot_with(b, b, &mut work.partial_bb).sqrt();
@@ -426,7 +473,7 @@ fn multigrid_setup_on_team(
     m: Member<'_>,
     shared: &std::sync::RwLock<&mut CgWorkspace>,
     system: &SparseSystem,
-) -> Result<(), String> {
+) -> Result<(), LinearError> {
     let mut outcome = Ok(());
     if m.index() == 0 {
         let mut work = shared.write().unwrap_or_else(|e| e.into_inner());
@@ -467,7 +514,7 @@ fn iterate(
     max_iterations: usize,
     preconditioner: Preconditioner,
     work: &CgWorkspace,
-) -> Result<(usize, f64), String> {
+) -> Result<(usize, f64), LinearError> {
     let n = system.len();
     let b = &system.rhs;
     let (x, r, p, q, z) = (
@@ -504,11 +551,11 @@ fn iterate(
     let mut iterations = 0;
     while residual_norm > threshold {
         if iterations == max_iterations {
-            return Err(format!(
-                "conjugate gradient did not reach relative residual {tolerance:e} in {max_iterations} \
-                 iterations (reached {:e})",
-                residual_norm / norm_b
-            ));
+            return Err(LinearError::NotConverged {
+                tolerance,
+                iterations: max_iterations,
+                reached: residual_norm / norm_b,
+            });
         }
         iterations += 1;
         // q = A p and pᵀq in one pass.
@@ -524,7 +571,7 @@ fn iterate(
         m.sync();
         let pq = total(&work.partial_pq);
         if pq <= 0.0 || !pq.is_finite() {
-            return Err(format!("matrix is not positive definite (pᵀAp = {pq:e})"));
+            return Err(LinearError::Indefinite(pq));
         }
         let alpha = rz / pq;
         // x += α p; r −= α q, with ‖r‖² in the same pass — and for Jacobi also z = M⁻¹ r and rᵀz.
@@ -572,7 +619,7 @@ fn iterate(
 
 /// Direct solve by sparse Cholesky (faer: AMD ordering, supernodal or simplicial by its heuristics).
 /// The pattern changes every MPS step, so the symbolic factorisation is redone each call.
-pub fn cholesky(system: &SparseSystem, x: &mut [f64]) -> Result<SolveStats, String> {
+pub fn cholesky(system: &SparseSystem, x: &mut [f64]) -> Result<SolveStats, LinearError> {
     let n = system.len();
     if n == 0 {
         return Ok(SolveStats {
@@ -604,10 +651,17 @@ pub fn cholesky(system: &SparseSystem, x: &mut [f64]) -> Result<SolveStats, Stri
     }
     let symbolic = SymbolicSparseColMatRef::new_checked(n, n, &column_offsets, None, &row_indices);
     let matrix = SparseColMatRef::new(symbolic, &values);
-    let factor_symbolic = SymbolicLlt::try_new(symbolic, Side::Lower)
-        .map_err(|e| format!("symbolic Cholesky: {e:?}"))?;
-    let factor = Llt::try_new_with_symbolic(factor_symbolic, matrix, Side::Lower)
-        .map_err(|e| format!("numeric Cholesky: {e:?}"))?;
+    let factor_symbolic =
+        SymbolicLlt::try_new(symbolic, Side::Lower).map_err(|e| LinearError::Faer {
+            stage: "symbolic",
+            message: format!("{e:?}"),
+        })?;
+    let factor = Llt::try_new_with_symbolic(factor_symbolic, matrix, Side::Lower).map_err(|e| {
+        LinearError::Faer {
+            stage: "numeric",
+            message: format!("{e:?}"),
+        }
+    })?;
     x.copy_from_slice(&system.rhs);
     factor.solve_in_place(MatMut::from_column_major_slice_mut(x, n, 1));
     Ok(SolveStats {
@@ -824,8 +878,24 @@ mod tests {
             let mut split = SplitEnvelopeWorkspace::default();
             split.analyse(&bad, &kx, &ky);
             let err = split.factor(&bad).unwrap_err();
-            assert!(err.contains("not positive definite"), "{part}: {err}");
-            assert_eq!(err.contains("border"), part == "border", "{part}: {err}");
+            assert!(
+                err.to_string().contains("not positive definite"),
+                "{part}: {err}"
+            );
+            match (&err, part) {
+                (LinearError::Pivot { pivot, .. }, "slab") => assert!(*pivot <= 0.0),
+                (
+                    LinearError::In {
+                        part: where_,
+                        source,
+                    },
+                    "border",
+                ) => {
+                    assert_eq!(*where_, "the border of the two-slab factor");
+                    assert!(matches!(**source, LinearError::Pivot { .. }), "{err}");
+                }
+                _ => panic!("{part}: {err:?}"),
+            }
         }
     }
 
@@ -837,7 +907,11 @@ mod tests {
         let mut env = EnvelopeWorkspace::default();
         env.analyse(&s, &keys, &keys);
         let err = env.factor_and_solve(&s, &mut [0.0; 10]).unwrap_err();
-        assert!(err.contains("not positive definite"), "{err}");
+        assert!(
+            matches!(err, LinearError::Pivot { row: 4, pivot } if pivot <= 0.0),
+            "{err:?}"
+        );
+        assert!(err.to_string().contains("not positive definite"), "{err}");
     }
 
     #[test]
@@ -1020,7 +1094,8 @@ mod tests {
         )
         .unwrap_err();
         // The iteration's own check, not the multigrid setup's, reports it.
-        assert!(err.contains("pᵀAp"), "{err}");
+        assert!(matches!(err, LinearError::Indefinite(_)), "{err:?}");
+        assert!(err.to_string().contains("pᵀAp"), "{err}");
     }
 
     #[test]
@@ -1036,6 +1111,10 @@ mod tests {
             &mut CgWorkspace::default(),
         )
         .unwrap_err();
-        assert!(err.contains("did not reach"), "{err}");
+        assert!(
+            matches!(err, LinearError::NotConverged { iterations: 3, reached, .. } if reached > 1e-14),
+            "{err:?}"
+        );
+        assert!(err.to_string().contains("did not reach"), "{err}");
     }
 }

@@ -33,6 +33,7 @@
 //! ELL storage, a K-cycle, …), are in `docs/performance.md` (section "The multigrid
 //! preconditioner"), with the command that reproduces them.
 
+use super::LinearError;
 use super::team::{Member, SharedVector};
 use super::{EnvelopeWorkspace, SparseSystem};
 
@@ -205,7 +206,7 @@ impl MultigridWorkspace {
     }
 
     /// Builds the hierarchy for `system`. Errors when the coarsest matrix is not positive definite.
-    pub fn setup(&mut self, system: &SparseSystem) -> Result<(), String> {
+    pub fn setup(&mut self, system: &SparseSystem) -> Result<(), LinearError> {
         self.begin(1);
         while self.advance(system)? {
             self.galerkin_share(Member::solo(), system);
@@ -226,7 +227,7 @@ impl MultigridWorkspace {
 
     /// The serial part of the setup: takes it to its next Galerkin product (true) or finishes it
     /// (false). Errors when the coarsest matrix is not positive definite.
-    pub(crate) fn advance(&mut self, system: &SparseSystem) -> Result<bool, String> {
+    pub(crate) fn advance(&mut self, system: &SparseSystem) -> Result<bool, LinearError> {
         match self.product {
             Product::Half => {
                 gather(&self.parts[..self.members], &mut self.half.matrix);
@@ -284,7 +285,7 @@ impl MultigridWorkspace {
     }
 
     /// The vectors of every level and the coarsest level's factor.
-    fn finish(&mut self, system: &SparseSystem) -> Result<(), String> {
+    fn finish(&mut self, system: &SparseSystem) -> Result<(), LinearError> {
         self.vectors.resize_with(self.depth + 1, Vectors::default);
         for k in 0..=self.depth {
             let matrix = level_matrix(&self.levels, system, k);
@@ -313,9 +314,10 @@ impl MultigridWorkspace {
             // solve it serves, so the coarsest level gets a Jacobi step instead.
             return Ok(());
         }
-        self.coarsest
-            .factor(coarsest)
-            .map_err(|e| format!("coarsest multigrid level: {e}"))
+        self.coarsest.factor(coarsest).map_err(|e| LinearError::In {
+            part: "coarsest multigrid level",
+            source: Box::new(e),
+        })
     }
 
     /// Stored entries of the coarsest level's factor (0 where it is smoothed instead).

@@ -31,6 +31,7 @@
 //! envelope, and the solve 0.41 ms per step against 0.67; on one thread both are the same within
 //! noise.
 
+use super::LinearError;
 use super::SparseSystem;
 use super::envelope::{
     EnvelopeWorkspace, SpatialOrder, backward_rows, dot_unrolled, eliminate, finish_pivot,
@@ -148,7 +149,7 @@ impl SplitEnvelopeWorkspace {
 
     /// Factors the system analysed last. Errors when a pivot is not positive (the matrix is not
     /// positive definite).
-    pub fn factor(&mut self, system: &SparseSystem) -> Result<(), String> {
+    pub fn factor(&mut self, system: &SparseSystem) -> Result<(), LinearError> {
         let border = &self.border;
         let [left, right] = &mut self.slabs;
         let (a, b) = rayon::join(
@@ -266,7 +267,11 @@ impl Slab {
 
     /// The slab's factor, its rows of L_S· (L_slab l_s = a_s by forward substitution from the
     /// row's first column) and its part L_S· L_S·ᵀ of the Schur complement.
-    fn factor_with_border(&mut self, system: &SparseSystem, border: &[u32]) -> Result<(), String> {
+    fn factor_with_border(
+        &mut self,
+        system: &SparseSystem,
+        border: &[u32],
+    ) -> Result<(), LinearError> {
         self.factor.factor(system)?;
         let len = self.factor.len();
         self.values.clear();
@@ -332,15 +337,17 @@ impl Slab {
 
 /// Dense Cholesky in place of the m × m lower triangle of `a` (row-major): the envelope's row
 /// steps with every row starting at column 0. Errors when a pivot is not positive.
-fn dense_cholesky(a: &mut [f64], m: usize) -> Result<(), String> {
+fn dense_cholesky(a: &mut [f64], m: usize) -> Result<(), LinearError> {
     for i in 0..m {
         let (done, rest) = a.split_at_mut(i * m);
         let row_i = &mut rest[..=i];
         for j in 0..i {
             eliminate(row_i, 0, j, &done[j * m..=j * m + j], 0);
         }
-        finish_pivot(row_i, 0, i)
-            .map_err(|e| format!("{e} (the border of the two-slab factor)"))?;
+        finish_pivot(row_i, 0, i).map_err(|e| LinearError::In {
+            part: "the border of the two-slab factor",
+            source: Box::new(e),
+        })?;
     }
     Ok(())
 }

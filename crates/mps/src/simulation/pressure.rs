@@ -240,9 +240,9 @@ impl Simulation {
             ),
             PressureSolver::Cholesky => linear::cholesky(&work.system, &mut work.solution),
         };
-        let stats = outcome.map_err(|message| MpsError::PressureSolve {
+        let stats = outcome.map_err(|e| MpsError::PressureSolve {
             step: self.stats.steps,
-            message,
+            message: e.to_string(),
         })?;
         self.stats.ppe_iterations += stats.iterations as u64;
         parallel::serial(|| {
