@@ -6,7 +6,7 @@ use super::{interpolate, largest_fluid_body};
 use crate::error::{MpsError, Result};
 use crate::params::{SolverParams, check_range};
 use crate::particles::{ParticleKind, Particles};
-use crate::scenario::{Domain, LatticeSampler, Scenario, tank_solid_depth};
+use crate::scenario::Scenario;
 use crate::simulation::{RunStats, Simulation};
 
 /// Martin & Moyce (1952), Table 2, n² = 2, as shipped in `data/martin_moyce_1952_n2.csv` (a copy of the
@@ -159,9 +159,7 @@ impl DamBreakCase {
         params.validate()?;
         let l0 = params.particle_spacing;
         let eps = 1e-9 * l0;
-        let layers = (params.re_max() / l0).ceil() as i64;
         let columns = (self.width / l0).round() as i64;
-        let width = columns as f64 * l0;
         let wall_top = (self.tank_height / l0).round() as i64;
         if (self.column_width / l0) < 1.0 || (self.column_height / l0) < 1.0 {
             return Err(MpsError::parameter(
@@ -173,33 +171,13 @@ impl DamBreakCase {
                 ),
             ));
         }
-        let sampler = LatticeSampler {
-            l0,
-            re_max: params.re_max(),
-        };
-        let (columns_range, rows_range) = ((-layers, columns + layers), (-layers, wall_top));
-        sampler.check_capacity(columns_range, rows_range)?;
-        let mut particles = Particles::new();
-        sampler.sample(
-            &mut particles,
-            columns_range,
-            rows_range,
-            |x, y| tank_solid_depth(x, y, 0.0, width, 0.0, l0),
+        super::tank(
+            params,
+            columns,
+            wall_top,
             |x, y| x <= self.column_width + eps && y <= self.column_height + eps,
-            crate::particles::STATIC,
-        );
-        let margin = (layers + 1) as f64 * l0;
-        let domain = Domain {
-            x_min: -margin,
-            x_max: width + margin,
-            y_min: -margin,
-            y_max: wall_top as f64 * l0 + 4.0 * self.column_height,
-        };
-        Ok(Scenario {
-            particles,
-            domain,
-            motions: Vec::new(),
-        })
+            4.0 * self.column_height,
+        )
     }
 
     /// Runs the case; `progress` is called with the simulated time after each step.

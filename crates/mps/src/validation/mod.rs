@@ -5,8 +5,54 @@ pub mod dam_break;
 pub mod still_water;
 pub mod wave;
 
+use crate::error::Result;
 use crate::neighbours::NeighbourList;
+use crate::params::SolverParams;
 use crate::particles::{ParticleKind, Particles};
+use crate::scenario::{Domain, LatticeSampler, Scenario, tank_solid_depth};
+
+/// The validation tank (still water, the dam break): walls at x = 0 and x = `columns` l0 and a
+/// bottom at y = 0, each with its full support of wall and dummy particles, the side walls
+/// `wall_rows` l0 high; water on the lattice points where `water(x, y)`. The domain leaves
+/// `headroom` (m) above the walls, so that splashes stay in it.
+pub(crate) fn tank(
+    params: &SolverParams,
+    columns: i64,
+    wall_rows: i64,
+    water: impl Fn(f64, f64) -> bool,
+    headroom: f64,
+) -> Result<Scenario> {
+    let l0 = params.particle_spacing;
+    let sampler = LatticeSampler {
+        l0,
+        re_max: params.re_max(),
+    };
+    let layers = (params.re_max() / l0).ceil() as i64;
+    let width = columns as f64 * l0;
+    let (columns_range, rows_range) = ((-layers, columns + layers), (-layers, wall_rows));
+    sampler.check_capacity(columns_range, rows_range)?;
+    let mut particles = Particles::new();
+    sampler.sample(
+        &mut particles,
+        columns_range,
+        rows_range,
+        |x, y| tank_solid_depth(x, y, 0.0, width, 0.0, l0),
+        water,
+        crate::particles::STATIC,
+    );
+    let margin = (layers + 1) as f64 * l0;
+    let domain = Domain {
+        x_min: -margin,
+        x_max: width + margin,
+        y_min: -margin,
+        y_max: wall_rows as f64 * l0 + headroom,
+    };
+    Ok(Scenario {
+        particles,
+        domain,
+        motions: Vec::new(),
+    })
+}
 
 /// Time-mean and standard deviation of a sample.
 pub fn mean_std(samples: &[f64]) -> (f64, f64) {

@@ -7,7 +7,7 @@ use crate::error::{MpsError, Result};
 use crate::flume::gauges::strip_elevations;
 use crate::params::{SolverParams, check_range};
 use crate::particles::{ParticleKind, Particles};
-use crate::scenario::{Domain, LatticeSampler, Scenario, tank_solid_depth};
+use crate::scenario::Scenario;
 use crate::simulation::{RunStats, Simulation};
 
 /// The still-water case. Lengths in m, times in s.
@@ -115,11 +115,6 @@ impl StillWaterCase {
         self.validate()?;
         params.validate()?;
         let l0 = params.particle_spacing;
-        let sampler = LatticeSampler {
-            l0,
-            re_max: params.re_max(),
-        };
-        let layers = (params.re_max() / l0).ceil() as i64;
         let columns = (self.width / l0).round() as i64;
         let rows = (self.depth / l0).round() as i64;
         // The bottom gauge spans the middle quarter of the width: four columns put a wall particle
@@ -134,32 +129,14 @@ impl StillWaterCase {
                 ),
             ));
         }
-        let width = columns as f64 * l0;
         let depth = rows as f64 * l0;
-        let wall_top = 2 * rows;
-        let (columns_range, rows_range) = ((-layers, columns + layers), (-layers, wall_top));
-        sampler.check_capacity(columns_range, rows_range)?;
-        let mut particles = Particles::new();
-        sampler.sample(
-            &mut particles,
-            columns_range,
-            rows_range,
-            |x, y| tank_solid_depth(x, y, 0.0, width, 0.0, l0),
+        super::tank(
+            params,
+            columns,
+            2 * rows,
             |_, y| y <= depth + 1e-9 * l0,
-            crate::particles::STATIC,
-        );
-        let margin = (layers + 1) as f64 * l0;
-        let domain = Domain {
-            x_min: -margin,
-            x_max: width + margin,
-            y_min: -margin,
-            y_max: wall_top as f64 * l0 + 2.0 * depth,
-        };
-        Ok(Scenario {
-            particles,
-            domain,
-            motions: Vec::new(),
-        })
+            2.0 * depth,
+        )
     }
 
     /// Runs the case; `progress` is called with the simulated time after each step.
