@@ -226,16 +226,21 @@ impl Config {
         Ok(())
     }
 
-    /// The loopback rule: without any token (configured, or `stored_tokens` live ones made with
-    /// `overtop admin tokens create`) authentication is off, and the server may only listen on a
-    /// loopback address.
-    pub fn check_exposure(&self, stored_tokens: i64) -> Result<()> {
-        let addr: SocketAddr = self.server.bind.parse().with_context(|| {
+    /// `server.bind` as an address.
+    pub fn bind_address(&self) -> Result<SocketAddr> {
+        self.server.bind.parse().with_context(|| {
             format!(
                 "server.bind = `{}` is not an address like 127.0.0.1:8080",
                 self.server.bind
             )
-        })?;
+        })
+    }
+
+    /// The loopback rule: without any token (configured, or `stored_tokens` live ones made with
+    /// `overtop admin tokens create`) authentication is off, and the server may only listen on a
+    /// loopback address.
+    pub fn check_exposure(&self, stored_tokens: i64) -> Result<()> {
+        let addr = self.bind_address()?;
         if self.tokens.is_empty() && stored_tokens == 0 && !addr.ip().is_loopback() {
             bail!(
                 "server.bind = {} is not a loopback address but no tokens are configured: \
@@ -250,12 +255,7 @@ impl Config {
     /// Checks ranges.
     pub fn validate(&self) -> Result<()> {
         let s = &self.server;
-        let _: SocketAddr = s.bind.parse().with_context(|| {
-            format!(
-                "server.bind = `{}` is not an address like 127.0.0.1:8080",
-                s.bind
-            )
-        })?;
+        self.bind_address()?;
         for t in &self.tokens {
             if t.sha256.len() != 64 || !t.sha256.bytes().all(|b| b.is_ascii_hexdigit()) {
                 bail!(

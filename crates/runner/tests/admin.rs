@@ -1,12 +1,12 @@
 //! The store's operations (issue 21): an online backup taken while jobs run and its restore, tokens
 //! made and revoked, and retention that prunes events and artifacts but keeps results.
 
+mod common;
+use common::{id_of, job};
+
 use std::path::PathBuf;
 
-use overtop_runner::spec::RunSpec;
-use overtop_runner::store::{
-    self, JobState, NewJob, PruneCounts, Store, StoreError, Submitted, now_ms,
-};
+use overtop_runner::store::{self, JobState, PruneCounts, Store, StoreError, now_ms};
 use serde_json::json;
 
 fn dir(name: &str) -> PathBuf {
@@ -14,23 +14,6 @@ fn dir(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
-}
-
-fn job(end_time: f64) -> NewJob {
-    let spec = RunSpec::from_value(json!({"wave": {"case": 8}, "solver": {"end_time": end_time}}))
-        .unwrap();
-    NewJob {
-        spec,
-        parameters: json!({}),
-        priority: 0,
-        max_attempts: 2,
-    }
-}
-
-fn id_of(s: Submitted) -> i64 {
-    match s {
-        Submitted::Queued(j) | Submitted::CacheHit(j) => j.id,
-    }
 }
 
 /// Submits a job, runs it to success with a result and one artifact; returns its id.

@@ -1,10 +1,12 @@
 //! The SQLite store on real files: lifecycle, fencing, expiry, failure kinds, cancel, sweeps, cache
 //! and concurrent claims.
 
+mod common;
+use common::{id_of, job};
+
 use std::collections::HashSet;
 use std::sync::Arc;
 
-use overtop_runner::spec::RunSpec;
 use overtop_runner::store::{
     FailureKind, HeartbeatReply, JobState, NewJob, Store, StoreError, Submitted,
 };
@@ -14,23 +16,6 @@ async fn store(name: &str) -> Store {
     let dir = std::env::temp_dir().join(format!("overtop-store-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     Store::open(&dir.join("queue.db")).await.unwrap()
-}
-
-fn job(end_time: f64) -> NewJob {
-    let spec = RunSpec::from_value(json!({"wave": {"case": 8}, "solver": {"end_time": end_time}}))
-        .unwrap();
-    NewJob {
-        spec,
-        parameters: json!({}),
-        priority: 0,
-        max_attempts: 2,
-    }
-}
-
-fn id_of(s: Submitted) -> i64 {
-    match s {
-        Submitted::Queued(j) | Submitted::CacheHit(j) => j.id,
-    }
 }
 
 #[tokio::test]

@@ -73,13 +73,19 @@ pub(super) async fn submit_job(
 ) -> ApiResult {
     let (value, options) = split_options(body, &["cache", "priority", "max_attempts"])?;
     let use_cache = bool_option(&options, "cache", true)?;
-    let priority = int_option(&options, "priority", 0, -1000, 1000)?;
+    let priority = int_option(
+        &options,
+        "priority",
+        0,
+        bounds::PRIORITY.0,
+        bounds::PRIORITY.1,
+    )?;
     let max_attempts = int_option(
         &options,
         "max_attempts",
         s.config.server.max_attempts,
-        1,
-        100,
+        bounds::ATTEMPTS.0,
+        bounds::ATTEMPTS.1,
     )?;
     let spec = spec_from(value)?;
     check_work(&spec, s.config.limits.job_particle_steps)?;
@@ -165,11 +171,17 @@ pub(super) async fn list_jobs(
         .transpose()
         .ok()
         .flatten()
-        .filter(|l| (1..=1000).contains(l));
+        .filter(|l| {
+            (i64::from(bounds::LIST_LIMIT.0)..=i64::from(bounds::LIST_LIMIT.1)).contains(l)
+        });
     if q.limit.is_some() && limit.is_none() {
-        return Err(bad("limit", "limit must be an integer in [1, 1000]".into()));
+        let (lo, hi) = bounds::LIST_LIMIT;
+        return Err(bad(
+            "limit",
+            format!("limit must be an integer in [{lo}, {hi}]"),
+        ));
     }
-    let limit = limit.unwrap_or(100);
+    let limit = limit.unwrap_or(bounds::LIST_DEFAULT);
     let jobs = s.store.jobs(state, sweep, after, limit).await?;
     let next = (jobs.len() as i64 == limit)
         .then(|| jobs.last().map(|j| j.id))

@@ -63,16 +63,17 @@ pub(super) fn check_worker(w: &overtop_runner::store::WorkerInfo) -> Result<(), 
         ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_request", message)
             .field(Some(field.into()))
     };
-    if w.id.trim().is_empty() || w.id.chars().count() > 200 || !printable(&w.id) {
+    use overtop_runner::store::{MAX_WORKER_SLOTS, WORKER_HOST_CHARS, WORKER_ID_CHARS};
+    if w.id.trim().is_empty() || w.id.chars().count() > WORKER_ID_CHARS || !printable(&w.id) {
         return Err(invalid(
             "worker.id",
-            "worker.id must have 1 to 200 printable characters".into(),
+            format!("worker.id must have 1 to {WORKER_ID_CHARS} printable characters"),
         ));
     }
-    if w.host.chars().count() > 255 || !printable(&w.host) {
+    if w.host.chars().count() > WORKER_HOST_CHARS || !printable(&w.host) {
         return Err(invalid(
             "worker.host",
-            "worker.host must have at most 255 printable characters".into(),
+            format!("worker.host must have at most {WORKER_HOST_CHARS} printable characters"),
         ));
     }
     if w.pid < 1 {
@@ -145,7 +146,7 @@ pub(super) async fn complete(
     let mut artifacts = Vec::with_capacity(request.artifacts.len());
     for (name, content) in &request.artifacts {
         let valid_name = !name.is_empty()
-            && name.len() <= 200
+            && name.chars().count() <= bounds::NAME_CHARS
             && !name.contains("..")
             && !name.starts_with('/')
             && printable(name);

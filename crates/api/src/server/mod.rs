@@ -565,8 +565,19 @@ fn check_work(spec: &RunSpec, limit: f64) -> Result<(), ApiError> {
     .field(Some("solver".into())))
 }
 
-/// Most slots one worker may announce.
-const MAX_WORKER_SLOTS: i64 = 1024;
+/// Bounds of request fields, checked by the handlers and stated by the schemas of [`openapi`].
+pub(crate) mod bounds {
+    /// A job's or a sweep's priority.
+    pub const PRIORITY: (i64, i64) = (-1000, 1000);
+    /// A job's attempts.
+    pub const ATTEMPTS: (i64, i64) = (1, 100);
+    /// Jobs per page of `GET /jobs`, and the default.
+    pub const LIST_LIMIT: (u32, u32) = (1, 1000);
+    /// Jobs per page when `limit` is not given.
+    pub const LIST_DEFAULT: i64 = 100;
+    /// Longest sweep name and artifact name (characters).
+    pub const NAME_CHARS: usize = 200;
+}
 
 #[cfg(test)]
 mod tests {

@@ -123,11 +123,11 @@ pub struct JobSubmission {
     pub cache: bool,
     /// Claimed before lower priorities, in [-1000, 1000] (default 0).
     #[serde(default)]
-    #[schemars(range(min = -1000, max = 1000))]
+    #[schemars(range(min = super::bounds::PRIORITY.0, max = super::bounds::PRIORITY.1))]
     pub priority: i64,
     /// Attempts before the job fails, in [1, 100] (default `server.max_attempts`).
     #[serde(default)]
-    #[schemars(range(min = 1, max = 100))]
+    #[schemars(range(min = super::bounds::ATTEMPTS.0, max = super::bounds::ATTEMPTS.1))]
     pub max_attempts: i64,
 }
 
@@ -149,7 +149,7 @@ pub struct JobsQuery {
     pub after: u64,
     /// At most this many, in [1, 1000] (default 100).
     #[serde(default)]
-    #[schemars(range(min = 1, max = 1000))]
+    #[schemars(range(min = super::bounds::LIST_LIMIT.0, max = super::bounds::LIST_LIMIT.1))]
     pub limit: u32,
 }
 
@@ -197,7 +197,7 @@ pub struct ArtifactNames {
 #[serde(deny_unknown_fields)]
 pub struct SweepRequest {
     /// A name for people, 1–200 characters.
-    #[schemars(length(min = 1, max = 200))]
+    #[schemars(length(min = 1, max = super::bounds::NAME_CHARS))]
     pub name: String,
     /// The RunSpec every job starts from.
     #[schemars(with = "RunSpec")]
@@ -209,11 +209,11 @@ pub struct SweepRequest {
     pub cache: bool,
     /// Priority of every job, in [-1000, 1000] (default 0).
     #[serde(default)]
-    #[schemars(range(min = -1000, max = 1000))]
+    #[schemars(range(min = super::bounds::PRIORITY.0, max = super::bounds::PRIORITY.1))]
     pub priority: i64,
     /// Runs of each grid point (`solver.replicate` = 0 … replicates − 1), in [1, 100]. Default 1.
     #[serde(default = "super::one")]
-    #[schemars(range(min = 1, max = 100))]
+    #[schemars(range(min = 1, max = overtop_runner::sweep::MAX_REPLICATES))]
     pub replicates: u32,
 }
 

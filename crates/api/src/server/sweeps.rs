@@ -9,22 +9,20 @@ pub(super) async fn create_sweep(
     JsonBody(body): JsonBody,
 ) -> ApiResult {
     let request: openapi::SweepRequest = typed(body)?;
-    if request.name.trim().is_empty() || request.name.len() > 200 {
+    if request.name.trim().is_empty() || request.name.chars().count() > bounds::NAME_CHARS {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
             "invalid_request",
-            "name must have 1 to 200 characters",
+            format!("name must have 1 to {} characters", bounds::NAME_CHARS),
         )
         .field(Some("name".into())));
     }
-    if !(-1000..=1000).contains(&request.priority) {
+    let (lo, hi) = bounds::PRIORITY;
+    if !(lo..=hi).contains(&request.priority) {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
             "invalid_request",
-            format!(
-                "priority must be in [-1000, 1000], got {}",
-                request.priority
-            ),
+            format!("priority must be in [{lo}, {hi}], got {}", request.priority),
         )
         .field(Some("priority".into())));
     }

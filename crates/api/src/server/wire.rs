@@ -59,6 +59,18 @@ impl<T> JsonErrors<T> {
 
 /// The JSON response for a response head that hyper wrote by itself, or None for any other.
 fn replacement(head: &[u8]) -> Option<Vec<u8>> {
+    // hyper's own error heads are a status line and three short headers. Every other write (the
+    // bodies of large answers among them) is passed on after this look at its first bytes.
+    const MAX_HEAD: usize = 256;
+    let status_line = head.get(..13)?;
+    if head.len() > MAX_HEAD
+        || !matches!(
+            status_line,
+            b"HTTP/1.1 400 " | b"HTTP/1.1 414 " | b"HTTP/1.1 431 "
+        )
+    {
+        return None;
+    }
     let text = std::str::from_utf8(head).ok()?;
     // The whole write is one response head and nothing else.
     let end = text.find("\r\n\r\n")?;

@@ -2,6 +2,13 @@
 
 use super::*;
 
+/// Longest worker id (characters), which the API checks and its schema states.
+pub const WORKER_ID_CHARS: usize = 200;
+/// Longest host name of a worker (characters).
+pub const WORKER_HOST_CHARS: usize = 255;
+/// Most slots one worker may announce.
+pub const MAX_WORKER_SLOTS: i64 = 1024;
+
 /// The state of a job.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
@@ -243,17 +250,17 @@ pub enum HeartbeatReply {
 /// A worker as registered.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct WorkerInfo {
-    /// Fresh id per process: 1–200 printable characters.
-    #[schemars(length(min = 1, max = 200))]
+    /// Fresh id per process: 1–[`WORKER_ID_CHARS`] printable characters.
+    #[schemars(length(min = 1, max = WORKER_ID_CHARS))]
     pub id: String,
-    /// Host name, at most 255 characters.
-    #[schemars(length(max = 255))]
+    /// Host name, at most [`WORKER_HOST_CHARS`] characters.
+    #[schemars(length(max = WORKER_HOST_CHARS))]
     pub host: String,
     /// Process id, at least 1.
     #[schemars(range(min = 1))]
     pub pid: i64,
-    /// Slots, in [1, 1024].
-    #[schemars(range(min = 1, max = 1024))]
+    /// Slots, in [1, [`MAX_WORKER_SLOTS`]].
+    #[schemars(range(min = 1, max = MAX_WORKER_SLOTS))]
     pub slots: i64,
     /// Slurm / Kubernetes ids and the like.
     pub metadata: Value,
