@@ -144,6 +144,54 @@ pub fn corrected_gradient_with(
     })
 }
 
+/// The minimum-pressure gradient with the corrective matrix of Khayyer & Gotoh (2011,
+/// J. Comput. Phys. 230, 3093): C_i Σ (φ_j − reference) r_ij / r² w with
+/// C_i = (Σ w r_ij ⊗ r_ij / r²)⁻¹ over the same neighbours, exact for a linear field on any
+/// neighbourhood, truncated ones (the free surface) included. On a full lattice C_i = (d/n0) I,
+/// the plain gradient's factor. Where the moment matrix is near singular (its determinant below
+/// [`MOMENT_DETERMINANT_FLOOR`] of the full lattice's, a particle with few or aligned
+/// neighbours), the plain d/n0 is used.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub fn matrix_gradient_with(
+    at: Positions<'_>,
+    i: usize,
+    neighbours: &[u32],
+    weights: Weights<'_>,
+    c: &LatticeConstants,
+    phi: &[f64],
+    reference: f64,
+    include: impl Fn(usize) -> bool,
+) -> [f64; 2] {
+    let (mut gx, mut gy) = (0.0, 0.0);
+    let (mut axx, mut axy, mut ayy) = (0.0, 0.0, 0.0);
+    for (k, &j) in neighbours.iter().enumerate() {
+        let j = j as usize;
+        if include(j) {
+            let (dx, dy, r2) = at.offset(i, j);
+            let w = weights.at(k, r2) / r2;
+            let s = (phi[j] - reference) * w;
+            gx += s * dx;
+            gy += s * dy;
+            axx += w * dx * dx;
+            axy += w * dx * dy;
+            ayy += w * dy * dy;
+        }
+    }
+    let det = axx * ayy - axy * axy;
+    let full = c.n0 / DIM;
+    if det > MOMENT_DETERMINANT_FLOOR * full * full {
+        [(ayy * gx - axy * gy) / det, (axx * gy - axy * gx) / det]
+    } else {
+        [DIM / c.n0 * gx, DIM / c.n0 * gy]
+    }
+}
+
+/// Where [`matrix_gradient_with`] falls back to the plain gradient: a moment matrix whose
+/// determinant is below this fraction of the full lattice's (n0/d)². A particle with half its
+/// neighbourhood (a flat free surface) has 1/4, one in a right-angled corner of the fluid 1/16.
+pub const MOMENT_DETERMINANT_FLOOR: f64 = 0.01;
+
 /// (d/n0) Σ f(j) r_ij / r² w over the included neighbours: the sum of both gradients, `f(j)`
 /// the pair's difference.
 #[inline(always)]

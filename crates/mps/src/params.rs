@@ -65,6 +65,11 @@ pub enum PressureGradient {
     /// Khayyer & Gotoh (2008), CMPS: (d/n0) Σ ((p_i + p_j) − (p̂_i + p̂_j)) r_ij / r² w, antisymmetric
     /// in i and j, so the pressure forces of a pair are equal and opposite (momentum is conserved).
     Corrected,
+    /// The minimum-pressure gradient of `minimum` with the corrective matrix of Khayyer & Gotoh
+    /// (2011): C_i (d/n0 replaced by the inverse of the neighbourhood's moment matrix
+    /// Σ w r_ij ⊗ r_ij / r²), first-order consistent on truncated neighbourhoods such as the free
+    /// surface, where the plain gradient underestimates the pressure force by about half.
+    CorrectiveMatrix,
 }
 
 /// Particle shifting after each step.

@@ -243,3 +243,62 @@ fn corrected_gradient_forces_of_a_pair_cancel() {
         "{checked} pairs, {kno_unequal}"
     );
 }
+
+/// The corrective matrix (Khayyer & Gotoh 2011) makes the gradient exact for a linear field on
+/// any neighbourhood: a disordered one, and the half neighbourhood of a free-surface particle,
+/// where the plain gradient gives about half the slope.
+#[test]
+fn corrective_matrix_gradient_is_exact_for_linear_fields_on_truncated_and_disordered_neighbourhoods()
+ {
+    use overtop_mps::operators::{Weights, gradient_with, matrix_gradient_with};
+    let l0 = 0.02;
+    let c = LatticeConstants::square_lattice(l0, 2.1 * l0);
+    let mut state = 11u64;
+    // A block of fluid 15 wide and 8 high, jittered by up to 0.2 l0; its top row is the surface.
+    let (x, y): (Vec<f64>, Vec<f64>) = (0..15 * 8)
+        .map(|k| {
+            let (i, j) = ((k % 15) as f64, (k / 15) as f64);
+            (
+                l0 * i + 0.2 * l0 * uniform(&mut state),
+                l0 * j + 0.2 * l0 * uniform(&mut state),
+            )
+        })
+        .unzip();
+    let p: Vec<f64> = x
+        .iter()
+        .zip(&y)
+        .map(|(a, b)| 400.0 * a - 9810.0 * b + 7.0)
+        .collect();
+    let mut list = NeighbourList::default();
+    list.rebuild(&x, &y, &vec![true; x.len()], c.re);
+    let at = Positions { x: &x, y: &y };
+    let (mut worst_matrix, mut worst_plain_surface, mut surface) = (0.0f64, 0.0f64, 0);
+    for i in 0..x.len() {
+        let (col, row) = (i % 15, i / 15);
+        if !(4..=10).contains(&col) {
+            continue; // away from the side edges
+        }
+        let w = Weights::computed(c.re);
+        let g = matrix_gradient_with(at, i, list.of(i), w, &c, &p, p[i], |_| true);
+        let error = ((g[0] - 400.0).abs() / 400.0).max((g[1] + 9810.0).abs() / 9810.0);
+        worst_matrix = worst_matrix.max(error);
+        if row == 7 {
+            let plain = gradient_with(at, i, list.of(i), w, &c, &p, p[i], |_| true);
+            worst_plain_surface = worst_plain_surface.max((plain[1] + 9810.0).abs() / 9810.0);
+            surface += 1;
+        }
+    }
+    println!(
+        "corrective matrix: worst relative error {worst_matrix:e}; plain gradient on the {surface} \
+         surface particles: {worst_plain_surface:.3}"
+    );
+    assert_eq!(surface, 7);
+    assert!(
+        worst_matrix < 1e-9,
+        "corrective matrix error {worst_matrix:e}"
+    );
+    assert!(
+        worst_plain_surface > 0.3,
+        "the plain gradient is expected to miss the surface's slope, off by {worst_plain_surface}"
+    );
+}

@@ -5,7 +5,7 @@
 use overtop_mps::params::REPLICATE_PERTURBATION;
 use overtop_mps::validation::dam_break::DamBreakCase;
 use overtop_mps::validation::still_water::StillWaterCase;
-use overtop_mps::{Numerics, ParticleKind, Shifting, Simulation, SolverParams};
+use overtop_mps::{Numerics, ParticleKind, PressureGradient, Shifting, Simulation, SolverParams};
 
 fn shifting() -> Numerics {
     Numerics {
@@ -124,5 +124,34 @@ fn shifting_dam_break_follows_martin_and_moyce_without_a_fitted_lag() {
         r.particles_lost
     );
     assert!(r.mean_relative_deviation <= 0.05);
+    assert_eq!(r.particles_lost, 0);
+}
+
+fn corrective_matrix() -> SolverParams {
+    SolverParams {
+        numerics: Numerics {
+            pressure_gradient: PressureGradient::CorrectiveMatrix,
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+}
+
+/// The corrective-matrix gradient keeps still water hydrostatic. Measured (l0 = 0.02 m, 3 s,
+/// replicates 0–4): bottom pressure −2.86 ± 0.09 %, gauge std 259 ± 63 Pa.
+#[test]
+fn corrective_matrix_keeps_still_water_still() {
+    let r = StillWaterCase::default()
+        .run(&corrective_matrix(), |_| {})
+        .unwrap();
+    println!(
+        "still water with the corrective matrix: bottom p {:+.2} %, std {:.1} Pa, surface {:.3} l0, lost {}",
+        100.0 * r.bottom_pressure_relative_error,
+        r.bottom_pressure_std,
+        r.surface_max_deviation_over_l0,
+        r.particles_lost
+    );
+    assert!(r.bottom_pressure_relative_error.abs() <= 0.05);
+    assert!(r.surface_max_deviation_over_l0 <= 1.0);
     assert_eq!(r.particles_lost, 0);
 }

@@ -20,7 +20,8 @@ impl Simulation {
         let list = &self.neighbours;
         let (new_vx, new_vy) = (&mut self.work.new_vx, &mut self.work.new_vy);
         let clipped = &*clipped;
-        let corrected = self.params.numerics.pressure_gradient == PressureGradient::Corrected;
+        let scheme = self.params.numerics.pressure_gradient;
+        let corrected = scheme == PressureGradient::Corrected;
         let minima = &mut self.work.minimum;
         if corrected {
             // Every pressure carrier's minimum first: the pair term reads both ends'.
@@ -53,30 +54,46 @@ impl Simulation {
                 let carries_pressure = |j: usize| p.kind[j].has_pressure();
                 let own = &cached[list.offsets[i] as usize..list.offsets[i + 1] as usize];
                 let weights = Weights::cached_or_computed(grad.re, nd_re, own);
-                let [gx, gy] = if corrected {
-                    corrected_gradient_with(
+                let neighbours = list.of(i);
+                let minimum =
+                    || neighbourhood_minimum(at, i, neighbours, &grad, clipped, carries_pressure);
+                let [gx, gy] = match scheme {
+                    PressureGradient::Minimum => {
+                        let m = minimum();
+                        gradient_with(
+                            at,
+                            i,
+                            neighbours,
+                            weights,
+                            &grad,
+                            clipped,
+                            m,
+                            carries_pressure,
+                        )
+                    }
+                    PressureGradient::CorrectiveMatrix => {
+                        let m = minimum();
+                        matrix_gradient_with(
+                            at,
+                            i,
+                            neighbours,
+                            weights,
+                            &grad,
+                            clipped,
+                            m,
+                            carries_pressure,
+                        )
+                    }
+                    PressureGradient::Corrected => corrected_gradient_with(
                         at,
                         i,
-                        list.of(i),
+                        neighbours,
                         weights,
                         &grad,
                         clipped,
                         minima,
                         carries_pressure,
-                    )
-                } else {
-                    let minimum =
-                        neighbourhood_minimum(at, i, list.of(i), &grad, clipped, carries_pressure);
-                    gradient_with(
-                        at,
-                        i,
-                        list.of(i),
-                        weights,
-                        &grad,
-                        clipped,
-                        minimum,
-                        carries_pressure,
-                    )
+                    ),
                 };
                 *ux = -factor * gx;
                 *uy = -factor * gy;

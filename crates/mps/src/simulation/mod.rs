@@ -11,7 +11,7 @@ use crate::linear::{self, CgWorkspace, SparseSystem};
 use crate::neighbours::NeighbourList;
 use crate::operators::{
     DIM, Positions, Weights, corrected_gradient_with, gradient_with, laplacian_vector,
-    neighbourhood_minimum, number_density_and_weights,
+    matrix_gradient_with, neighbourhood_minimum, number_density_and_weights,
 };
 use crate::parallel;
 use crate::params::{

@@ -87,6 +87,40 @@
 //! no option wins on the wave case, and the option that helps the dam break (shifting) is
 //! within the wave case's spread.
 //!
+//! **The corrective matrix** (`numerics.pressure_gradient = "corrective_matrix"`, Khayyer &
+//! Gotoh 2011: the minimum-pressure gradient with d/n0 replaced by the inverse of each particle's
+//! moment matrix Σ w r_ij ⊗ r_ij / r², [`crate::operators::matrix_gradient_with`]) is what wins.
+//! On a free surface a particle has half a neighbourhood, and the plain gradient gives about half
+//! the pressure force there (54.5 % off on a jittered block, tested); the wave's crest is such a
+//! surface. Measured with `numerics.6` (`overtop validate wave`, `--solver-json`, replicates
+//! 0–4; mean ± standard deviation; two threads):
+//!
+//! | scheme | wave, l0 | decay 1–4.5 m (1/m) | H change 1 → 4.5 m | H at 1 m / Biesel | C vs theory | largest Courant | wall |
+//! |---|---|---|---|---|---|---|---|
+//! | default (`minimum`) | gentle, 0.02 m | 0.38 ± 0.14 | −64 ± 19 % | 0.62 ± 0.05 | +8.7 ± 5.0 % | 0.44 | 16 s |
+//! | corrective matrix | gentle, 0.02 m | 0.074 ± 0.045 | −18 ± 17 % (+2 … −45) | 0.81 ± 0.09 | +3.8 ± 0.8 % | 0.15 | 16 s |
+//! | corrective matrix + shifting A = 0.2 | gentle, 0.02 m | 0.074 ± 0.030 | −20 ± 10 % | 0.89 ± 0.05 | +3.5 ± 0.6 % | 0.07 | 18 s |
+//! | default | gentle, 0.01 m | 0.25 (one run) | −60 % | 0.77 | +3.1 % | — | 186 s |
+//! | corrective matrix | gentle, 0.01 m | 0.031 (replicate 0) | −9.3 % | 0.90 | +3.5 % | 0.10 | 78 s |
+//! | default | case 8, 0.02 m (2 runs) | 0.200 ± 0.020 | crest to trough −24.1 ± 0.4 % | 0.78 | +0.1 ± 0.2 % (cnoidal) | 0.24 | 31 s |
+//! | corrective matrix | case 8, 0.02 m (2 runs) | 0.186 ± 0.002 | crest to trough −13.5 ± 3.6 % | 0.87 | −4.4 ± 0.1 % (cnoidal) | 0.49 | 37 s |
+//!
+//! The gentle wave at l0 = 0.02 m is three quarters to one spacing high and still chaotic with
+//! the corrective matrix (the height change of one run lies anywhere from +2 to −45 %; 3 of 5
+//! replicates meet −20 %), but its decay falls fivefold and its first harmonic arrives with 81 %
+//! instead of 62 % of Biesel's height. At 0.01 m the gentle wave meets the ≤ 10 % target and
+//! case 8 at 0.02 m the ≤ 20 % one. The other validations (replicates 0–4 or 0–3, l0 = 0.02 m
+//! still water 3 s, dam break a/45): still water −2.86 ± 0.09 % bottom pressure (default
+//! +2.81 ± 0.33 %), gauge std 259 ± 63 Pa (331 ± 28); dam break 7.53 ± 0.23 % with the
+//! conventional lag of 0.175 (default 4.95 ± 0.33 %) but 0.70 ± 0.07 % at its fitted lag, 0.320
+//! (default 1.39 ± 0.15 % at 0.272): the front has the experiment's shape better and runs
+//! further ahead of it, as the stronger push at the front's truncated neighbourhood would make it
+//! (shifting on top: 7.06 ± 0.12 %, 0.68 ± 0.09 % fitted). Case 8 of the study at l0 = 0.02 m
+//! (`overtop run --case 8`, replicates 0–2): B 15.0 ± 1.0 reflective, 9.7 ± 1.5 transmissive
+//! (default 4.0 ± 1.0 and 0.3 ± 0.6), the measured H 0.111 ± 0.004 and 0.110 ± 0.002 m (default
+//! 0.096 ± 0.002, 0.100 ± 0.003; Biesel 0.121 m), nothing lost, 1–5 % more wall time per run (7.4 against 7.1 s reflective, 10.5 against
+//! 10.4 s transmissive, two threads).
+//!
 use serde::{Deserialize, Serialize};
 
 use crate::error::{MpsError, Result};
