@@ -84,6 +84,15 @@ pub use simulation::{Departure, RunStats, Simulation, StageTimes};
 /// Version of the solver's numerics. Part of every result and of the spec hash: bump it whenever a
 /// change can alter results.
 ///
+/// `numerics.7`: the pressure gradient takes the corrective matrix of Khayyer & Gotoh (2011)
+/// ([`PressureGradient::CorrectiveMatrix`]): exact for a linear pressure on the free surface's
+/// half neighbourhoods, where the plain gradient gave about half the force. The wave keeps its
+/// height (the gentle wave's decay 0.074 ± 0.045 1/m instead of 0.38 ± 0.14 at l0 = 0.02 m;
+/// −9.3 % instead of −60 % from 1 to 4.5 m at 0.01 m), case 8 reaches the structure 15 % higher
+/// and overtops about 4 times as much at l0 = 0.02 m, and the dam-break front runs further ahead
+/// of Martin & Moyce (7.5 % at the conventional lag, 0.7 % at the fitted one). Every result
+/// changes; `solver.numerics.pressure_gradient: "minimum"` gives `numerics.6`'s bit for bit.
+///
 /// `numerics.6`: the PPE's conjugate gradient stops at a relative residual of 1e-6 instead of
 /// 1e-8 ([`params::PRESSURE_TOLERANCE`]: 27 % fewer iterations at 40 k unknowns, the
 /// validations within the spread of replicates; 1e-5 made the gentle wave decay faster).
@@ -100,4 +109,4 @@ pub use simulation::{Departure, RunStats, Simulation, StageTimes};
 /// step that ends above `courant_limit` (0.5) is taken again with half the Δt; spray above the
 /// side walls stays in the domain (its top is at four times their height). Flume results change;
 /// the dam break and still water do not.
-pub const SOLVER_VERSION: &str = concat!("overtop-mps ", env!("CARGO_PKG_VERSION"), "+numerics.6");
+pub const SOLVER_VERSION: &str = concat!("overtop-mps ", env!("CARGO_PKG_VERSION"), "+numerics.7");

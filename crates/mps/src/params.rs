@@ -59,8 +59,8 @@ pub enum PressureSolver {
 #[serde(rename_all = "snake_case")]
 pub enum PressureGradient {
     /// Koshizuka, Nobe & Oka (1998): (d/n0) Σ (p_j − p̂_i) r_ij / r² w, p̂_i the neighbourhood's
-    /// smallest pressure: always repulsive, not momentum-conserving. `numerics.5` and before.
-    #[default]
+    /// smallest pressure: always repulsive, not momentum-conserving. The default until
+    /// `numerics.6`, whose results it gives.
     Minimum,
     /// Khayyer & Gotoh (2008), CMPS: (d/n0) Σ ((p_i + p_j) − (p̂_i + p̂_j)) r_ij / r² w, antisymmetric
     /// in i and j, so the pressure forces of a pair are equal and opposite (momentum is conserved).
@@ -68,7 +68,9 @@ pub enum PressureGradient {
     /// The minimum-pressure gradient of `minimum` with the corrective matrix of Khayyer & Gotoh
     /// (2011): C_i (d/n0 replaced by the inverse of the neighbourhood's moment matrix
     /// Σ w r_ij ⊗ r_ij / r²), first-order consistent on truncated neighbourhoods such as the free
-    /// surface, where the plain gradient underestimates the pressure force by about half.
+    /// surface, where the plain gradient underestimates the pressure force by about half. The
+    /// default from `numerics.7` (measured against `minimum` in [`crate::validation::wave`]).
+    #[default]
     CorrectiveMatrix,
 }
 
@@ -91,11 +93,13 @@ pub enum Shifting {
     Fickian,
 }
 
-/// The discretisation scheme: which pressure gradient, which shifting. Default: `numerics.5`'s.
+/// The discretisation scheme: which pressure gradient, which shifting. Default: `numerics.7`'s
+/// (the corrective-matrix gradient, no shifting); `{"pressure_gradient": "minimum"}` is the scheme
+/// of `numerics.6` and before.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Numerics {
-    /// Pressure gradient. Default `minimum`.
+    /// Pressure gradient. Default `corrective_matrix`.
     pub pressure_gradient: PressureGradient,
     /// Particle shifting. Default `none`.
     pub shifting: Shifting,
@@ -181,7 +185,8 @@ pub struct SolverParams {
     /// Iteration cap of the conjugate gradient. Default 5000.
     pub pressure_max_iterations: usize,
     /// The discretisation scheme (pressure gradient, shifting). Left out of the serialised
-    /// settings while it is the default, so that the specs (and hashes) of `numerics.5` stay.
+    /// settings while it is the default, so that a spec that leaves it out keeps its canonical
+    /// JSON (its hash changes with the solver version, which it includes).
     #[serde(skip_serializing_if = "Numerics::is_default")]
     pub numerics: Numerics,
     /// Replicate number: 0 runs the particles as sampled; k ≥ 1 moves every fluid particle's

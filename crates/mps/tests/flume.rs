@@ -497,17 +497,14 @@ fn strip_gauge_reads_a_known_surface() {
 /// Regression: case 8 on the transmissive plate at h' = 0.15 m, l0 = 0.02 m (figure 10): one
 /// step at t = 6.89 s ended at Courant 0.605 and threw a particle out through the top of the
 /// flume at 7.7 m/s (left_domain = 1). Under the default Courant limit that step is taken again
-/// with half the Δt: nothing leaves and no step ends above the limit.
+/// with half the Δt: nothing leaves and no step ends above the limit. The spike is that of
+/// `numerics.6`'s scheme (the `minimum` gradient), which the test therefore asks for; with the
+/// corrective matrix this run has no step to redo.
 #[test]
 fn a_pressure_spike_does_not_throw_water_out_of_the_flume() {
-    let c = transmissive(0.15);
-    let c = FlumeCase {
-        breakwater: overtop_mps::flume::BreakwaterSpec {
-            crest_height: 0.04,
-            ..c.breakwater
-        },
-        ..c
-    };
+    let mut c = transmissive(0.15);
+    c.breakwater.crest_height = 0.04;
+    c.solver.params.numerics.pressure_gradient = overtop_mps::PressureGradient::Minimum;
     let limit = c.solver.params.courant_limit.expect("on by default");
     let mut run = FlumeRun::new(&c).unwrap();
     run.run(|_| true).unwrap();
@@ -575,16 +572,18 @@ fn spray_above_the_walls_falls_back_into_the_flume() {
 }
 
 /// Issue 16, item 2: overtopping measured wave by wave. A short flume (toe at 2.5 m, T = 1.5 s,
-/// A = 0.08 m, crest 0.02 m, l0 = 0.025 m) overtops at every wave; six periods after one skipped
-/// are measured. Measured here: B = 4, 4, 4, 3, 3, 4 per wave, where the study's single window
-/// (B over the run over the crests the toe gauge counted) says 29 / 5, its d short of the waves
-/// that came (the toe gauge misses crests once reflections return).
+/// A = 0.08 m, crest 0.04 m, l0 = 0.025 m) overtops at every wave; six periods after one skipped
+/// are measured. Measured here (`numerics.7`): B = 10, 11, 6, 6, 7, 7 per wave, where the
+/// study's single window (B over the run over the crests the toe gauge counted) says 58 / 7. The
+/// crest was 0.02 m until `numerics.6` (B = 4, 4, 4, 3, 3, 4); with the corrective matrix that
+/// crest lets 14, 12, 9, 7, 3, 1 through: the 46 particles (0.029 m²) leave 2.5 m of flume
+/// 11.5 mm lower, most of the 20 mm freeboard — a short flume drains itself into the reservoir.
 #[test]
 fn overtopping_is_measured_wave_by_wave() {
     let mut c = case(
         r#"{"wave": {"amplitude": 0.08, "period": 1.5},
             "flume": {"length": 4, "breakwater_x": 2.5},
-            "breakwater": {"kind": "reflective", "crest_height": 0.02, "toe_depth": 0.05, "slope_length": 0.4},
+            "breakwater": {"kind": "reflective", "crest_height": 0.04, "toe_depth": 0.05, "slope_length": 0.4},
             "solver": {"particle_spacing": 0.025},
             "measurement": {"waves": 6}}"#,
     );

@@ -1,22 +1,23 @@
 //! The selectable schemes of `solver.numerics` (issue 15) and replicates (`solver.replicate`):
-//! the defaults stay `numerics.5`'s and out of the serialised settings, a replicate moves the
-//! fluid by round-off only, and the shifting option passes still water and the dam break.
+//! the defaults stay out of the serialised settings, a replicate moves the fluid by round-off
+//! only, and the options pass still water and the dam break.
 
 use overtop_mps::params::REPLICATE_PERTURBATION;
 use overtop_mps::validation::dam_break::DamBreakCase;
 use overtop_mps::validation::still_water::StillWaterCase;
 use overtop_mps::{Numerics, ParticleKind, PressureGradient, Shifting, Simulation, SolverParams};
 
+/// Fickian shifting (A = 0.2) on `numerics.6`'s gradient, as it was measured.
 fn shifting() -> Numerics {
     Numerics {
+        pressure_gradient: PressureGradient::Minimum,
         shifting: Shifting::Fickian,
         shifting_coefficient: 0.2,
-        ..Default::default()
     }
 }
 
-/// The default scheme and replicate 0 are left out of the serialised settings, so every spec of
-/// `numerics.5` keeps its canonical JSON; any other value is written and read back.
+/// The default scheme and replicate 0 are left out of the serialised settings, so a spec that
+/// leaves them out keeps its canonical JSON; any other value is written and read back.
 #[test]
 fn default_numerics_and_replicate_leave_the_settings_as_they_were() {
     let json = serde_json::to_value(SolverParams::default()).unwrap();
@@ -127,25 +128,21 @@ fn shifting_dam_break_follows_martin_and_moyce_without_a_fitted_lag() {
     assert_eq!(r.particles_lost, 0);
 }
 
-fn corrective_matrix() -> SolverParams {
-    SolverParams {
+/// `numerics.6`'s gradient, the default until then, still keeps still water hydrostatic.
+/// Measured (l0 = 0.02 m, 3 s, replicates 0–4): bottom pressure +2.81 ± 0.33 %, gauge std
+/// 331 ± 28 Pa (the default corrective matrix: −2.86 ± 0.09 %, 259 ± 63 Pa).
+#[test]
+fn the_minimum_gradient_keeps_still_water_still() {
+    let params = SolverParams {
         numerics: Numerics {
-            pressure_gradient: PressureGradient::CorrectiveMatrix,
+            pressure_gradient: PressureGradient::Minimum,
             ..Default::default()
         },
         ..Default::default()
-    }
-}
-
-/// The corrective-matrix gradient keeps still water hydrostatic. Measured (l0 = 0.02 m, 3 s,
-/// replicates 0–4): bottom pressure −2.86 ± 0.09 %, gauge std 259 ± 63 Pa.
-#[test]
-fn corrective_matrix_keeps_still_water_still() {
-    let r = StillWaterCase::default()
-        .run(&corrective_matrix(), |_| {})
-        .unwrap();
+    };
+    let r = StillWaterCase::default().run(&params, |_| {}).unwrap();
     println!(
-        "still water with the corrective matrix: bottom p {:+.2} %, std {:.1} Pa, surface {:.3} l0, lost {}",
+        "still water with the minimum gradient: bottom p {:+.2} %, std {:.1} Pa, surface {:.3} l0, lost {}",
         100.0 * r.bottom_pressure_relative_error,
         r.bottom_pressure_std,
         r.surface_max_deviation_over_l0,

@@ -1,6 +1,8 @@
 //! Wave propagation in an empty flume (`validation::wave`, issue 15): H(x), its decay and the
-//! celerity against theory. The targets of the issue are not met by today's scheme; they are kept
-//! as ignored tests with the figures, and the active test checks what the case measures.
+//! celerity against theory. The default scheme (`numerics.7`, the corrective-matrix gradient)
+//! meets the height targets for case 8 at l0 = 0.02 m and the gentle wave at 0.01 m; the gentle
+//! wave at 0.02 m, about one spacing high and ruled by chaos, is kept as an ignored test with
+//! its figures.
 
 use overtop_mps::SolverParams;
 use overtop_mps::validation::wave::{DECAY_TO, WaveCase, WaveReport};
@@ -46,8 +48,9 @@ fn case_8() -> WaveCase {
 
 /// The gentle wave at the study's spacing: every gauge to 4.5 m has a window, nothing is lost, and
 /// the measured celerity is a gravity wave's (between 0.9 of linear theory and the solitary
-/// wave's). Today's figures (`numerics.5`): H 14.8 mm at 1 m (58 % of Biesel's 25.4 mm), 1.4 mm at
-/// 4.5 m (−91 %), decay 0.60 1/m; C = 1.429 m/s, +8.5 % against linear theory (1.317).
+/// wave's). Today's figures (`numerics.7`): H 17.7 mm at 1 m (70 % of Biesel's 25.4 mm), 15.4 mm
+/// at 4.5 m (−13.3 %), decay 0.057 1/m; C = 1.385 m/s, +5.2 % against linear theory (1.317).
+/// (`numerics.6`'s scheme: 14.8 mm, 1.4 mm, −91 %, 0.60 1/m, +8.5 %.)
 #[test]
 fn gentle_wave_is_measured_along_the_flume() {
     let case = WaveCase::default();
@@ -63,16 +66,22 @@ fn gentle_wave_is_measured_along_the_flume() {
     assert!(c > 0.9 * r.c_linear && c < r.c_solitary, "{c}");
 }
 
-/// The study's case 8 at its spacing: a cnoidal wave (Ursell 145 as measured), whose celerity
+/// The study's case 8 at its spacing: a cnoidal wave (Ursell 165 as measured), whose celerity
 /// is first-order cnoidal theory's to within 5 % — the celerity target of issue 15, met
-/// (1.518 m/s against 1.513, +0.3 %; linear theory's 1.380 would be 10 % off). Its first
-/// harmonic loses far more than its crest-to-trough height (−50 % against −24 % from 1 to
-/// 4.5 m; the second-harmonic ratio grows from 0.31 to 0.58): much of what the harmonic fit
+/// (`numerics.7`: 1.473 m/s against 1.540, −4.3 %; linear theory's 1.380 is 6.8 % off;
+/// `numerics.6`'s scheme: 1.518 against 1.513). Its first harmonic loses far more than its
+/// crest-to-trough height (−48 % against −11 % from 1 to 4.5 m; the crest-to-trough height
+/// steepens from 123 to 148 mm at 2 m and arrives with 110 mm): much of what the harmonic fit
 /// calls decay is the wave's energy moving into its harmonics, as a steep shallow wave made by
 /// a sinusoidal piston does.
+///
+/// And issue 15's height target at l0 = 0.02 m for case 8, met: its crest-to-trough height
+/// falls by 10.9 % from 1 to 4.5 m (123 → 110 mm; replicate 1: −16.0 %; `numerics.6`'s scheme
+/// −24 %), at most 20 %.
 #[test]
-fn case_8_travels_at_the_cnoidal_celerity() {
+fn case_8_travels_at_the_cnoidal_celerity_and_keeps_its_height() {
     let r = run(&case_8(), 0.02);
+    assert!(height_change(&r) >= -0.2, "{}", height_change(&r));
     assert_eq!(r.particles_lost, 0, "{:?}", r.departures);
     assert_eq!(r.theory, "cnoidal");
     assert!(r.celerity_vs_theory.unwrap().abs() <= 0.05);
@@ -95,26 +104,25 @@ fn height_change(r: &WaveReport) -> f64 {
     }
 }
 
-/// Issue 15's target at l0 = 0.02 m: H falls by at most 20 % from 1 to 4.5 m, C within 5 % of
-/// theory. Not met: the gentle wave −91 % and +8.5 % (replicates: decay 0.38 ± 0.14 1/m, see
-/// `validation::wave`); case 8's crest-to-trough height −24 % (107 → 81 mm; replicate 1: −24 %),
-/// its celerity +0.3 % against cnoidal theory.
+/// Issue 15's target at l0 = 0.02 m for the gentle wave: H falls by at most 20 % from 1 to
+/// 4.5 m, C within 5 % of theory. Not met reliably: the 15–20 mm wave is about one spacing high
+/// and chaotic. With `numerics.7` (replicates 0–4) the change is −13.3, −45.2, +1.6, −22.6 and
+/// −12.2 % (3 of 5 meet it; decay 0.074 ± 0.045 1/m against `numerics.6`'s 0.38 ± 0.14), the
+/// celerity +5.2, +3.1, +3.8, +3.7, +3.3 % (replicate 0, the one run here, misses by 0.2 points).
 #[test]
-#[ignore = "not met by numerics.5 at l0 = 0.02 m: the gentle wave loses 91 % of its height from 1 to 4.5 m and runs 8.5 % fast; case 8's crest-to-trough height falls 24 %"]
-fn waves_keep_their_height_at_l0_0_02() {
-    for case in [WaveCase::default(), case_8()] {
-        let r = run(&case, 0.02);
-        assert!(height_change(&r) >= -0.2, "{}", height_change(&r));
-        assert!(r.celerity_vs_theory.unwrap().abs() <= 0.05);
-    }
+#[ignore = "not met reliably at l0 = 0.02 m: the gentle wave's height change is -13, -45, +2, -23, -12 % over replicates 0-4 (numerics.7) and replicate 0 runs 5.2 % fast"]
+fn gentle_wave_keeps_its_height_at_l0_0_02() {
+    let r = run(&WaveCase::default(), 0.02);
+    assert!(height_change(&r) >= -0.2, "{}", height_change(&r));
+    assert!(r.celerity_vs_theory.unwrap().abs() <= 0.05);
 }
 
 /// Issue 15's target at l0 = 0.01 m for the gentle wave: H falls by at most 10 % from 1 to
-/// 4.5 m, C within 5 % of theory. Today (`numerics.5`, 186 s on two threads) it arrives at 1 m
-/// with 19.5 mm (77 % of Biesel), falls by 60 % to 7.8 mm at 4.5 m (decay 0.25 1/m); its
-/// celerity, 1.357 m/s, is +3.1 % against linear theory: that part of the target is met.
+/// 4.5 m, C within 5 % of theory. Met by `numerics.7` (about 80 s on two threads): it arrives
+/// at 1 m with 22.8 mm (90 % of Biesel), falls by 9.3 % by 4.5 m (decay 0.031 1/m), at +3.5 %
+/// against linear theory; replicate 1: −7.4 %, +3.2 %. `numerics.6`'s scheme: 77 % of Biesel,
+/// −60 % (decay 0.25 1/m), +3.1 %.
 #[test]
-#[ignore = "not met by numerics.5: the gentle wave loses 60 % of its height from 1 to 4.5 m at l0 = 0.01 m; minutes of solver time"]
 fn gentle_wave_keeps_its_height_at_l0_0_01() {
     let r = run(&WaveCase::default(), 0.01);
     assert!(height_change(&r) >= -0.1, "{}", height_change(&r));

@@ -19,7 +19,7 @@
 //! first-order celerity ([`wavemaker::cnoidal_wave`]) lies between the linear c and the solitary
 //! wave's √(g (h + H))).
 //!
-//! ## Today's figures (`numerics.5`, `overtop validate wave`)
+//! ## The figures of `numerics.5`'s scheme (`overtop validate wave`; the `minimum` gradient)
 //!
 //! | wave | l0 | H at 1 m (of Biesel) | H at 4.5 m | change | decay | C (against linear) |
 //! |---|---|---|---|---|---|---|
@@ -85,15 +85,15 @@
 //! hydrostatic field is lost; its pair forces do cancel (tested). Without the collision guard
 //! (`collision_distance` 0 or 0.3) the flume blows up. So the default stays `numerics.5`'s:
 //! no option wins on the wave case, and the option that helps the dam break (shifting) is
-//! within the wave case's spread.
+//! within the wave case's spread (until `numerics.7`, below).
 //!
 //! **The corrective matrix** (`numerics.pressure_gradient = "corrective_matrix"`, Khayyer &
 //! Gotoh 2011: the minimum-pressure gradient with d/n0 replaced by the inverse of each particle's
 //! moment matrix Σ w r_ij ⊗ r_ij / r², [`crate::operators::matrix_gradient_with`]) is what wins.
 //! On a free surface a particle has half a neighbourhood, and the plain gradient gives about half
 //! the pressure force there (54.5 % off on a jittered block, tested); the wave's crest is such a
-//! surface. Measured with `numerics.6` (`overtop validate wave`, `--solver-json`, replicates
-//! 0–4; mean ± standard deviation; two threads):
+//! surface. It is the default from `numerics.7`. Measured with `numerics.6`'s binary (`overtop
+//! validate wave`, `--solver-json`, replicates 0–4; mean ± standard deviation; two threads):
 //!
 //! | scheme | wave, l0 | decay 1–4.5 m (1/m) | H change 1 → 4.5 m | H at 1 m / Biesel | C vs theory | largest Courant | wall |
 //! |---|---|---|---|---|---|---|---|
@@ -119,7 +119,10 @@
 //! (`overtop run --case 8`, replicates 0–2): B 15.0 ± 1.0 reflective, 9.7 ± 1.5 transmissive
 //! (default 4.0 ± 1.0 and 0.3 ± 0.6), the measured H 0.111 ± 0.004 and 0.110 ± 0.002 m (default
 //! 0.096 ± 0.002, 0.100 ± 0.003; Biesel 0.121 m), nothing lost, 1–5 % more wall time per run (7.4 against 7.1 s reflective, 10.5 against
-//! 10.4 s transmissive, two threads).
+//! 10.4 s transmissive, two threads). Where the moment matrix is near singular the plain
+//! gradient is taken ([`crate::operators::MOMENT_DETERMINANT_FLOOR`], 0.01 of the full lattice's
+//! determinant); a floor of 0.1 gives the gentle wave's decay 0.058 ± 0.028 1/m (replicates
+//! 0–4), within the spread of 0.01's.
 //!
 use serde::{Deserialize, Serialize};
 
