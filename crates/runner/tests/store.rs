@@ -373,3 +373,47 @@ async fn stores_opened_at_once_on_a_new_database_all_migrate() {
         assert_eq!(ids.len(), 4, "round {round}");
     }
 }
+
+/// A job queued before an identical one finished takes that result when a worker would claim
+/// it (two sweeps of the same points, a rerun after an interrupted one), recorded as a cache hit
+/// with the result and artefacts; one queued with the cache off still runs.
+#[tokio::test]
+async fn a_queued_job_whose_spec_has_since_succeeded_takes_that_result_at_claim() {
+    let s = store("claim-cache").await;
+    let first = id_of(s.submit(job(0.3), true).await.unwrap());
+    let twin = id_of(s.submit(job(0.3), true).await.unwrap());
+    let forced = id_of(s.submit(job(0.3), false).await.unwrap());
+    assert!(first != twin && twin != forced, "nothing had succeeded yet");
+    let lease = s.claim("w1", 10_000).await.unwrap().unwrap();
+    assert_eq!(lease.job_id, first);
+    s.complete(
+        &lease.token,
+        &lease.worker,
+        &json!({"overtopping": {"B": 7}}),
+        &[("series.csv".into(), b"t\n".to_vec())],
+    )
+    .await
+    .unwrap();
+    let next = s.claim("w1", 10_000).await.unwrap().unwrap();
+    assert_eq!(
+        next.job_id, forced,
+        "the twin was answered, the forced job runs"
+    );
+    assert_eq!(s.job(twin).await.unwrap().state, JobState::Succeeded);
+    assert_eq!(
+        s.result(twin).await.unwrap(),
+        json!({"overtopping": {"B": 7}})
+    );
+    assert_eq!(s.artifact(twin, "series.csv").await.unwrap(), b"t\n");
+    let hit = format!("cache hit: result of job {first}");
+    assert!(
+        s.events(twin)
+            .await
+            .unwrap()
+            .iter()
+            .any(|e| e.reason == hit),
+        "{:?}",
+        s.events(twin).await.unwrap()
+    );
+    assert!(s.claim("w2", 10_000).await.unwrap().is_none());
+}

@@ -21,7 +21,7 @@ impl Store {
                         return Ok(Submitted::CacheHit(self.job(id).await?));
                     }
                 }
-                let id = Self::insert_job(&mut tx, None, &job).await?;
+                let id = Self::insert_job(&mut tx, None, &job, use_cache).await?;
                 tx.commit().await?;
                 Ok(Submitted::Queued(self.job(id).await?))
             }

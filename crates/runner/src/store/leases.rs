@@ -133,27 +133,48 @@ impl Store {
         )
     }
 
+    /// Claims the next queued job. One that may use the cache and whose spec has succeeded since
+    /// it was queued takes that result instead (recorded as a cache hit) and the next is tried.
     async fn try_claim(&self, worker: &str, lease_ms: i64) -> Result<Option<Lease>, StoreError> {
-        let (now, token) = (now_ms(), random_token().map_err(sqlx::Error::Io)?);
+        let token = random_token().map_err(sqlx::Error::Io)?;
+        let mut tx = self.write().await?;
+        let now = now_ms();
         let expires_at = now + lease_ms;
-        let _writer = self.writer.clone().lock_owned().await;
-        // One statement: atomic on its own; the transition is logged by `jobs_log_transition`.
-        let row = sqlx::query(
-            "UPDATE jobs SET state = 'running', lease_owner = ?1, lease_token = ?2, lease_expires_at = ?3, \
-             attempts = attempts + 1, started_at = COALESCE(started_at, ?4), updated_at = ?4, progress = NULL, \
-             log_reason = 'claimed (attempt ' || (attempts + 1) || ')', log_worker = ?1 \
-             WHERE id = (SELECT id FROM jobs WHERE state = 'queued' ORDER BY priority DESC, id LIMIT 1) \
-             RETURNING id, spec, attempts",
-        )
-        .bind(worker)
-        .bind(&token)
-        .bind(expires_at)
-        .bind(now)
-        .fetch_optional(&self.pool)
-        .await?;
-        let Some(row) = row else {
-            return Ok(None);
+        let row = loop {
+            let next = sqlx::query(
+                "SELECT id, spec_hash, use_cache FROM jobs WHERE state = 'queued' \
+                 ORDER BY priority DESC, id LIMIT 1",
+            )
+            .fetch_optional(&mut *tx)
+            .await?;
+            let Some(next) = next else {
+                tx.commit().await?;
+                return Ok(None);
+            };
+            let (id, hash, use_cache): (i64, String, bool) = (
+                next.try_get("id")?,
+                next.try_get("spec_hash")?,
+                next.try_get("use_cache")?,
+            );
+            if use_cache && Self::fill_from_cache(&mut tx, id, &hash).await? {
+                continue;
+            }
+            // The transition is logged by `jobs_log_transition`.
+            break sqlx::query(
+                "UPDATE jobs SET state = 'running', lease_owner = ?1, lease_token = ?2, lease_expires_at = ?3, \
+                 attempts = attempts + 1, started_at = COALESCE(started_at, ?4), updated_at = ?4, progress = NULL, \
+                 log_reason = 'claimed (attempt ' || (attempts + 1) || ')', log_worker = ?1 \
+                 WHERE id = ?5 RETURNING id, spec, attempts",
+            )
+            .bind(worker)
+            .bind(&token)
+            .bind(expires_at)
+            .bind(now)
+            .bind(id)
+            .fetch_one(&mut *tx)
+            .await?;
         };
+        tx.commit().await?;
         let spec: String = row.try_get("spec")?;
         Ok(Some(Lease {
             job_id: row.try_get("id")?,

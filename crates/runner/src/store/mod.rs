@@ -286,11 +286,12 @@ impl Store {
         tx: &mut sqlx::SqliteConnection,
         sweep_id: Option<i64>,
         job: &NewJob,
+        use_cache: bool,
     ) -> Result<i64, StoreError> {
         let now = now_ms();
         let id: i64 = sqlx::query_scalar(
-            "INSERT INTO jobs (sweep_id, spec, spec_hash, parameters, priority, max_attempts, created_at, updated_at) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+            "INSERT INTO jobs (sweep_id, spec, spec_hash, parameters, priority, max_attempts, created_at, updated_at, use_cache) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
         )
         .bind(sweep_id)
         .bind(job.spec.canonical_json())
@@ -300,6 +301,7 @@ impl Store {
         .bind(job.max_attempts)
         .bind(now)
         .bind(now)
+        .bind(use_cache)
         .fetch_one(&mut *tx)
         .await?;
         Self::event(tx, id, None, JobState::Queued, "submitted", None).await?;

@@ -28,7 +28,7 @@ impl Store {
                 .await?;
                 let mut hits = 0;
                 for job in jobs {
-                    let job_id = Self::insert_job(&mut tx, Some(id), job).await?;
+                    let job_id = Self::insert_job(&mut tx, Some(id), job, use_cache).await?;
                     if use_cache && Self::fill_from_cache(&mut tx, job_id, &job.spec.hash()).await? {
                         hits += 1;
                     }
@@ -43,7 +43,7 @@ impl Store {
 
     /// When a job with the same hash already succeeded, copies its result into `job_id` and marks it
     /// succeeded (a cache hit, recorded in the history). Returns whether it did.
-    async fn fill_from_cache(
+    pub(super) async fn fill_from_cache(
         tx: &mut sqlx::SqliteConnection,
         job_id: i64,
         hash: &str,
