@@ -53,13 +53,16 @@
 //! the joins of per-task pieces (neighbour lists, PPE rows) and the floating-cluster flood run in
 //! parallel. A one-thread step allocates nothing once its buffers have grown.
 //!
-//! **Dam break.** The front runs ahead of Martin & Moyce by a constant ≈ 0.11 in T after the
-//! conventional gate-lag shift of 0.175: mean relative deviation 4.36 / 4.94 / 5.20 / 5.25 % at
-//! a/32, a/45, a/64, a/90. Fitting the shift instead (0.276–0.289 at every spacing) leaves 1.69 /
-//! 1.32 / 1.04 / 1.08 %: the front's speed converges to the experiment's (from a/64 on, to within
-//! what the solver's tolerance moves it: ± 0.3 % between preconditioners), its origin in time is
-//! the experiment's unknown lag.
-
+//! **Dam break.** With the corrective-matrix gradient (`numerics.7`) the front runs ahead of
+//! Martin & Moyce by a constant ≈ 0.15 in T after the conventional gate-lag shift of 0.175: mean
+//! relative deviation 7.14 / 7.50 / 7.72 / 8.00 % at a/32, a/45, a/64, a/90. Fitting the shift
+//! instead (0.313–0.331) leaves 0.67 / 0.80 / 0.63 / 0.65 %: the front's shape is the
+//! experiment's at every spacing, its origin in time is the experiment's unknown lag. With
+//! `numerics.6`'s minimum-pressure gradient the conventional shift gave 4.36 / 4.94 / 5.20 /
+//! 5.25 % and the fitted one (0.276–0.289) 1.69 / 1.32 / 1.04 / 1.08 %: a slower front of a less
+//! exact shape (the plain gradient gives about half the pressure force at the front's cut
+//! neighbourhood).
+//!
 pub mod bench;
 pub mod error;
 pub mod flume;

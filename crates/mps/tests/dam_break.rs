@@ -41,10 +41,12 @@ fn run(divisions: f64, source: SourceTerm) -> DamBreakReport {
 
 /// The acceptance of DESIGN §2.4 at a/45, and what refinement does. The gate-release lag of the
 /// experiment is unknown: the comparison shifts T by the conventional 0.175, and the report also fits
-/// the shift. Measured (mixed source, multigrid PCG): fixed-shift deviation 4.36 / 5.03 / 4.89 / 5.22 %
-/// at a/32, a/45, a/64, a/90; with the fitted shift (0.286, 0.285, 0.280, 0.287) 1.69 / 1.31 / 1.24 /
-/// 1.08 %. The simulated front runs a constant ≈ 0.11 in T ahead of the experiment after the
-/// conventional shift; its shape converges towards the experiment with refinement. How firm the
+/// the shift. Measured (`numerics.7`, the corrective-matrix gradient): fixed-shift deviation 7.14 /
+/// 7.50 / 7.72 / 8.00 % at a/32, a/45, a/64, a/90; with the fitted shift (0.313, 0.313, 0.329,
+/// 0.331) 0.67 / 0.80 / 0.63 / 0.65 %. The simulated front runs a constant ≈ 0.15 in T ahead of the
+/// experiment after the conventional shift, with the experiment's shape. With `numerics.5`'s
+/// minimum-pressure gradient (mixed source, multigrid PCG): 4.36 / 5.03 / 4.89 / 5.22 % and, at
+/// the fitted shift (0.286, 0.285, 0.280, 0.287), 1.69 / 1.31 / 1.24 / 1.08 %. How firm the
 /// a/45 → a/64 step is: with the Jacobi and block-IC preconditioners (the same flow up to the solver
 /// tolerance) the fitted deviation is 1.32 → 0.98 % and 1.33 → 1.13 %, against 1.31 → 1.24 % here;
 /// the fixed-shift deviation moves by ±0.3 % between them (4.94 → 5.32 %, 5.00 → 4.93 %), which is
@@ -75,9 +77,9 @@ fn dam_break_front_follows_martin_moyce_and_converges_with_spacing() {
 }
 
 #[test]
-#[ignore = "does not hold: with the conventional shift of 0.175 the deviation is 5.20 % at a/64 and \
-            5.25 % at a/90 (4.94 % at a/45): the front converges to a curve a constant ≈ 0.11 in T \
-            ahead of the experiment, so refinement no longer brings it closer"]
+#[ignore = "does not hold: with the conventional shift of 0.175 the deviation is 7.72 % at a/64 and \
+            8.00 % at a/90 (7.50 % at a/45; numerics.7): the front converges to a curve a constant \
+            ≈ 0.15 in T ahead of the experiment, so refinement no longer brings it closer"]
 fn dam_break_fixed_shift_deviation_shrinks_from_a_over_64_to_a_over_90() {
     let coarse = run(64.0, SourceTerm::default());
     let fine = run(90.0, SourceTerm::default());
