@@ -54,7 +54,11 @@ pub const PADDLE: MotionGroup = 1;
 ///   a dummy foot (no pressure of its own) did the same (H 0.083 ± 0.004 m, B 16.0 ± 4.0).
 ///
 /// So it is an option, not the default: it keeps every particle at fine resolutions, at the
-/// price of a lower wave at coarse ones.
+/// price of a lower wave at coarse ones. Those figures are `numerics.6`'s (the `minimum`
+/// gradient). With the corrective matrix (`numerics.7`) the short flume's wave is not lower
+/// with the foot: H 0.092 ± 0.006 m without and 0.097 ± 0.006 m with it, B 52.0 ± 2.6 and
+/// 52.3 ± 2.1, nothing lost (3 replicates each, crest 0.02 m) — the candidate default of the next
+/// solver version, once its particle losses at 0.01 and 0.005 m are measured with it.
 pub const PADDLE_FOOT: f64 = 0.5;
 
 /// A closed polygon (vertices in order, m).
