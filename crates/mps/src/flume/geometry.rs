@@ -57,8 +57,11 @@ pub const PADDLE: MotionGroup = 1;
 /// price of a lower wave at coarse ones. Those figures are `numerics.6`'s (the `minimum`
 /// gradient). With the corrective matrix (`numerics.7`) the short flume's wave is not lower
 /// with the foot: H 0.092 ± 0.006 m without and 0.097 ± 0.006 m with it, B 52.0 ± 2.6 and
-/// 52.3 ± 2.1, nothing lost (3 replicates each, crest 0.02 m) — the candidate default of the next
-/// solver version, once its particle losses at 0.01 and 0.005 m are measured with it.
+/// 52.3 ± 2.1, nothing lost (3 replicates each, crest 0.02 m); and case 8 at 0.01 m (h' = 0,
+/// reflective) loses nothing with it (B 79, H 0.110 m, largest Courant number 0.34; one run),
+/// where without it each of three replicates loses 2 particles behind the paddle, the first at
+/// t ≈ 0.8 s (B 88.7 ± 6.1, H 0.108 ± 0.002 m, Courant 0.41–0.48). So it is the candidate
+/// default of the next solver version, once 0.005 m and its replicates are measured.
 pub const PADDLE_FOOT: f64 = 0.5;
 
 /// A closed polygon (vertices in order, m).
