@@ -129,13 +129,14 @@ fn gentle_wave_keeps_its_height_at_l0_0_01() {
     assert!(r.celerity_vs_theory.unwrap().abs() <= 0.05);
 }
 
-/// Issue 15's target at l0 = 0.01 m for case 8, met: its crest-to-trough height goes from
-/// 111.6 mm at 1 m to 107.3 mm at 4.5 m (−3.9 %; it steepens to 131.6 mm at 2 m on the way),
-/// the celerity is −2.1 % against cnoidal theory (the first harmonic alone falls 48 %). Ignored
-/// only for its cost: 568 s on two threads. Two particles leave through the paddle's bottom
-/// corner (at t = 5.0 and 5.1 s): issue 15's "no particle leaves" is not met at this spacing.
+/// Issue 15's target at l0 = 0.01 m for case 8: not met by `numerics.7`. Its crest-to-trough
+/// height grows from 127 mm at 1 m to 162 mm at 2 m — H/h = 0.81, above the 0.78 at which a
+/// solitary wave breaks — and falls to 83 mm by 4.5 m (−34.5 %); the celerity is −5.0 % against
+/// cnoidal theory (1.462 against 1.539 m/s). The wave that `numerics.6`'s scheme made lost height
+/// before it could steepen that far (−3.9 %, −2.1 %; `numerics.5`). Two particles leave behind the
+/// paddle (the first at t = 0.83 s). About 10 minutes on two threads.
 #[test]
-#[ignore = "met, but slow: about 10 minutes on two threads (run with --ignored)"]
+#[ignore = "not met by numerics.7: case 8 steepens to H/h 0.81 at 2 m and its crest-to-trough height falls 34.5 % by 4.5 m at l0 = 0.01 m; C -5.0 %; about 10 minutes"]
 fn case_8_keeps_its_crest_to_trough_height_at_l0_0_01() {
     let r = run(&case_8(), 0.01);
     assert!(height_change(&r) >= -0.1, "{}", height_change(&r));

@@ -104,6 +104,14 @@
 //! | corrective matrix | gentle, 0.01 m | 0.031 (replicate 0) | −9.3 % | 0.90 | +3.5 % | 0.10 | 78 s |
 //! | default | case 8, 0.02 m (2 runs) | 0.200 ± 0.020 | crest to trough −24.1 ± 0.4 % | 0.78 | +0.1 ± 0.2 % (cnoidal) | 0.24 | 31 s |
 //! | corrective matrix | case 8, 0.02 m (2 runs) | 0.186 ± 0.002 | crest to trough −13.5 ± 3.6 % | 0.87 | −4.4 ± 0.1 % (cnoidal) | 0.49 | 37 s |
+//! | default (`numerics.5`) | case 8, 0.01 m | 0.18 | crest to trough −3.9 % | 0.80 | −2.1 % (cnoidal) | 0.42 | 568 s |
+//! | corrective matrix | case 8, 0.01 m (replicate 0) | 0.19 | crest to trough −34.5 % (127 → 162 mm at 2 m → 83 mm) | 0.88 | −5.0 % (cnoidal) | 0.48 | 681 s* |
+//!
+//! (* on a busy machine.) Case 8 at 0.01 m steepens further with the corrective matrix: its
+//! crest-to-trough height reaches 162 mm at 2 m, H/h = 0.81, above the 0.78 at which a solitary
+//! wave breaks, and falls after; `numerics.5`'s wave lost height before it steepened that far.
+//! So the ≤ 10 % target is not met there, by a wave that breaks (two particles also leave behind
+//! the paddle, the first at t = 0.83 s).
 //!
 //! The gentle wave at l0 = 0.02 m is three quarters to one spacing high and still chaotic with
 //! the corrective matrix (the height change of one run lies anywhere from +2 to −45 %; 3 of 5
