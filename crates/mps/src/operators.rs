@@ -163,21 +163,8 @@ pub fn matrix_gradient_with(
     reference: f64,
     include: impl Fn(usize) -> bool,
 ) -> [f64; 2] {
-    let (mut gx, mut gy) = (0.0, 0.0);
-    let (mut axx, mut axy, mut ayy) = (0.0, 0.0, 0.0);
-    for (k, &j) in neighbours.iter().enumerate() {
-        let j = j as usize;
-        if include(j) {
-            let (dx, dy, r2) = at.offset(i, j);
-            let w = weights.at(k, r2) / r2;
-            let s = (phi[j] - reference) * w;
-            gx += s * dx;
-            gy += s * dy;
-            axx += w * dx * dx;
-            axy += w * dx * dy;
-            ayy += w * dy * dy;
-        }
-    }
+    let ([gx, gy], [axx, axy, ayy]) =
+        pair_sums::<true>(at, i, neighbours, weights, include, |j| phi[j] - reference);
     let det = axx * ayy - axy * axy;
     let full = c.n0 / DIM;
     if det > MOMENT_DETERMINANT_FLOOR * full * full {
@@ -204,18 +191,41 @@ fn pair_gradient(
     include: impl Fn(usize) -> bool,
     difference: impl Fn(usize) -> f64,
 ) -> [f64; 2] {
+    let ([gx, gy], _) = pair_sums::<false>(at, i, neighbours, weights, include, difference);
+    [DIM / c.n0 * gx, DIM / c.n0 * gy]
+}
+
+/// Σ f(j) r_ij / r² w over the included neighbours and, with `MOMENT`, the moment matrix
+/// Σ w r_ij ⊗ r_ij / r² as [xx, xy, yy] (zero without: the plain gradient does not pay for it).
+#[inline(always)]
+fn pair_sums<const MOMENT: bool>(
+    at: Positions<'_>,
+    i: usize,
+    neighbours: &[u32],
+    weights: Weights<'_>,
+    include: impl Fn(usize) -> bool,
+    difference: impl Fn(usize) -> f64,
+) -> ([f64; 2], [f64; 3]) {
     let (mut gx, mut gy) = (0.0, 0.0);
+    let mut moment = [0.0; 3];
     for (k, &j) in neighbours.iter().enumerate() {
         let j = j as usize;
         if include(j) {
             let (dx, dy, r2) = at.offset(i, j);
-            let w = weights.at(k, r2);
-            let s = difference(j) / r2 * w;
+            let s = if MOMENT {
+                let w = weights.at(k, r2) / r2;
+                moment[0] += w * dx * dx;
+                moment[1] += w * dx * dy;
+                moment[2] += w * dy * dy;
+                difference(j) * w
+            } else {
+                difference(j) / r2 * weights.at(k, r2)
+            };
             gx += s * dx;
             gy += s * dy;
         }
     }
-    [DIM / c.n0 * gx, DIM / c.n0 * gy]
+    ([gx, gy], moment)
 }
 
 /// The smallest φ over i and its included neighbours within re (the minimum pressure p̂_i).

@@ -25,6 +25,7 @@
 use overtop_mps::flume::gauges::{harmonic_fit, incident_and_reflected};
 use overtop_mps::flume::result::AbsorptionReport;
 use overtop_mps::flume::{FlumeCase, FlumeRun, wavemaker};
+use overtop_mps::stats::Spread;
 
 /// One run's windows: (start s, incident amplitude I, reflected amplitude R), I and R complex
 /// ([re, im], m) at the paddle's rest face, and the run's absorption report.
@@ -106,10 +107,6 @@ fn runs() -> (Windows, Vec<(Windows, AbsorptionReport)>) {
     })
 }
 
-fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len() as f64
-}
-
 #[test]
 fn the_paddle_absorbs_what_the_end_wall_reflects() {
     let (without, with) = runs();
@@ -151,7 +148,9 @@ fn the_paddle_absorbs_what_the_end_wall_reflects() {
     // A reflecting paddle sends back all that arrives; the absorbing one about a quarter
     // (measured 0.27 over the replicates).
     assert!(k_without > 0.8, "{k_without}");
-    assert!(mean(&k_with) < 0.35, "{k_with:?}");
+    let spread = Spread::of(&k_with).unwrap();
+    println!("the absorbing paddle's |K| over the replicates: {spread:?}");
+    assert!(spread.mean < 0.35, "{k_with:?}");
 }
 
 /// The target: the paddle sends back at most a tenth of what arrives. Measured 0.27 ±
@@ -162,5 +161,5 @@ fn the_paddle_absorbs_what_the_end_wall_reflects() {
 fn the_paddle_sends_back_at_most_a_tenth() {
     let (_, with) = runs();
     let k: Vec<f64> = with.iter().map(|(w, _)| paddle_reflection(w)).collect();
-    assert!(mean(&k) <= 0.1, "{k:?}");
+    assert!(Spread::of(&k).unwrap().mean <= 0.1, "{k:?}");
 }

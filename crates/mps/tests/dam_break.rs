@@ -85,3 +85,18 @@ fn dam_break_fixed_shift_deviation_shrinks_from_a_over_64_to_a_over_90() {
     let fine = run(90.0, SourceTerm::default());
     assert!(fine.mean_relative_deviation < coarse.mean_relative_deviation);
 }
+
+/// Issue 15's target for the default scheme: the front within 5 % of Martin & Moyce with the
+/// conventional lag of 0.175, no lag fitted. Not met by `numerics.7`: 7.53 ± 0.23 % at a/45
+/// (replicates 0–3; 0.70 ± 0.07 % at the fitted lag, 0.320); `numerics.6`'s minimum gradient
+/// gave 4.95 ± 0.33 %, and its Fickian shifting 3.76 % (`tests/numerics.rs`).
+#[test]
+#[ignore = "not met by numerics.7: 7.50 % at a/45 with the conventional lag (0.80 % with the fitted one); the corrective matrix's front runs ahead"]
+fn dam_break_default_follows_martin_moyce_within_5_percent_without_a_fitted_lag() {
+    let r = run(45.0, SourceTerm::default());
+    assert!(
+        r.mean_relative_deviation <= 0.05,
+        "{}",
+        r.mean_relative_deviation
+    );
+}

@@ -88,13 +88,19 @@ fn a_replicate_moves_the_fluid_by_round_off_only() {
 /// (l0 = 0.02 m, 3 s): bottom pressure +2.49 % (default +2.24 %), gauge std 362 Pa (306).
 #[test]
 fn shifting_keeps_still_water_still() {
+    still_water_stays_still(shifting(), "shifting");
+}
+
+/// Runs still water with `numerics` and checks it stays hydrostatic (within 5 % of ρgh), flat
+/// (within one spacing) and whole.
+fn still_water_stays_still(numerics: Numerics, label: &str) {
     let params = SolverParams {
-        numerics: shifting(),
+        numerics,
         ..Default::default()
     };
     let r = StillWaterCase::default().run(&params, |_| {}).unwrap();
     println!(
-        "still water with shifting: bottom p {:+.2} %, std {:.1} Pa, surface {:.3} l0, lost {}",
+        "still water with {label}: bottom p {:+.2} %, std {:.1} Pa, surface {:.3} l0, lost {}",
         100.0 * r.bottom_pressure_relative_error,
         r.bottom_pressure_std,
         r.surface_max_deviation_over_l0,
@@ -133,22 +139,9 @@ fn shifting_dam_break_follows_martin_and_moyce_without_a_fitted_lag() {
 /// 331 ± 28 Pa (the default corrective matrix: −2.86 ± 0.09 %, 259 ± 63 Pa).
 #[test]
 fn the_minimum_gradient_keeps_still_water_still() {
-    let params = SolverParams {
-        numerics: Numerics {
-            pressure_gradient: PressureGradient::Minimum,
-            ..Default::default()
-        },
+    let minimum = Numerics {
+        pressure_gradient: PressureGradient::Minimum,
         ..Default::default()
     };
-    let r = StillWaterCase::default().run(&params, |_| {}).unwrap();
-    println!(
-        "still water with the minimum gradient: bottom p {:+.2} %, std {:.1} Pa, surface {:.3} l0, lost {}",
-        100.0 * r.bottom_pressure_relative_error,
-        r.bottom_pressure_std,
-        r.surface_max_deviation_over_l0,
-        r.particles_lost
-    );
-    assert!(r.bottom_pressure_relative_error.abs() <= 0.05);
-    assert!(r.surface_max_deviation_over_l0 <= 1.0);
-    assert_eq!(r.particles_lost, 0);
+    still_water_stays_still(minimum, "the minimum gradient");
 }
