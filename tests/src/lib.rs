@@ -1,5 +1,7 @@
 //! Helpers of the end-to-end tests (in `tests/tests/`), which run the real `overtop` binary.
 
+pub mod browser;
+
 use std::path::PathBuf;
 use std::process::Command;
 use std::sync::OnceLock;

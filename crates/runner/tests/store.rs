@@ -417,3 +417,43 @@ async fn a_queued_job_whose_spec_has_since_succeeded_takes_that_result_at_claim(
     );
     assert!(s.claim("w2", 10_000).await.unwrap().is_none());
 }
+
+/// The dashboard's worker list: last seen at a claim or a heartbeat, with the jobs held now.
+#[tokio::test]
+async fn workers_are_listed_with_their_last_heartbeat_and_jobs() {
+    use overtop_runner::store::WorkerInfo;
+    let s = store("workers").await;
+    for (id, slots) in [("w1", 2), ("w2", 1)] {
+        s.register_worker(&WorkerInfo {
+            id: id.into(),
+            host: "lab".into(),
+            pid: 7,
+            slots,
+            metadata: json!({"slurm_job": "42"}),
+        })
+        .await
+        .unwrap();
+        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+    }
+    let listed = s.workers(10).await.unwrap();
+    assert_eq!(
+        listed.iter().map(|w| w.id.as_str()).collect::<Vec<_>>(),
+        ["w2", "w1"],
+        "the last seen first"
+    );
+    assert!(listed.iter().all(|w| w.running == 0));
+    assert_eq!(listed[1].slots, 2);
+    assert_eq!(listed[1].metadata, json!({"slurm_job": "42"}));
+    s.submit(job(0.1), true).await.unwrap();
+    let lease = s.claim("w1", 10_000).await.unwrap().unwrap();
+    let before = s.workers(10).await.unwrap()[1].last_seen;
+    tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+    s.heartbeat(&lease.token, "w1", &json!({}), 10_000)
+        .await
+        .unwrap();
+    let listed = s.workers(10).await.unwrap();
+    assert_eq!(listed[0].id, "w1", "its heartbeat made it the last seen");
+    assert!(listed[0].last_seen > before);
+    assert_eq!((listed[0].running, listed[1].running), (1, 0));
+    assert_eq!(s.workers(1).await.unwrap().len(), 1, "the limit holds");
+}

@@ -38,6 +38,7 @@ use overtop_runner::spec::RunSpec;
 use overtop_runner::store::{Job, JobState, NewJob, Store, StoreError, Submitted};
 
 mod admin;
+mod dashboard;
 mod extract;
 mod jobs;
 mod leases;

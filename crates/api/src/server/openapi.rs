@@ -14,7 +14,7 @@ use serde_json::{Value, json};
 use super::AppState;
 use overtop_mps::flume::result::FlumeResult;
 use overtop_runner::spec::RunSpec;
-use overtop_runner::store::{HeartbeatReply, Job, JobEvent, JobState, Lease, Sweep};
+use overtop_runner::store::{HeartbeatReply, Job, JobEvent, JobState, Lease, Sweep, WorkerView};
 use overtop_runner::sweep::PointSummary;
 
 /// Makes the schema of one type (a reference into `components/schemas` for named types).
@@ -264,6 +264,21 @@ pub struct SweepResults {
     pub points: Vec<PointSummary>,
 }
 
+/// `GET /api/v1/queue`: the queue at a glance.
+#[derive(Debug, Serialize, JsonSchema)]
+pub struct QueueView {
+    /// Jobs by state, every state named.
+    pub counts: BTreeMap<String, i64>,
+    /// Jobs in all.
+    pub total: i64,
+    /// The 100 workers seen last, newest first.
+    pub workers: Vec<WorkerView>,
+    /// A worker silent this long loses its leases (`server.lease_seconds`).
+    pub lease_seconds: f64,
+    /// The server's clock (Unix ms), to read `last_seen` against.
+    pub now: i64,
+}
+
 /// Jobs queued again by a retry.
 #[derive(Debug, Serialize, JsonSchema)]
 pub struct Requeued {
@@ -299,6 +314,7 @@ pub struct FailReply {
 /// Every route of the API.
 pub fn routes() -> Vec<Route> {
     use super::admin;
+    use super::dashboard;
     use super::jobs::*;
     use super::leases::*;
     use super::ops::*;
@@ -330,6 +346,30 @@ pub fn routes() -> Vec<Route> {
         r
     };
     vec![
+        with(
+            route(
+                "get",
+                "/",
+                "none",
+                "The dashboard: queue, sweeps, jobs, plots and a submit form (HTML)",
+                get(dashboard::index),
+            ),
+            None,
+            None,
+            &[Media(200, "text/html")],
+        ),
+        with(
+            route(
+                "get",
+                "/ui/{asset}",
+                "none",
+                "The dashboard's script and style sheet",
+                get(dashboard::asset),
+            ),
+            None,
+            None,
+            &[Media(200, "text/javascript"), Media(200, "text/css")],
+        ),
         with(
             route("get", "/healthz", "none", "Liveness", get(healthz)),
             None,
@@ -371,6 +411,18 @@ pub fn routes() -> Vec<Route> {
             None,
             None,
             &[Media(200, "application/json")],
+        ),
+        with(
+            route(
+                "get",
+                "/api/v1/queue",
+                "read",
+                "The queue at a glance: jobs by state and the workers seen last",
+                get(queue),
+            ),
+            None,
+            None,
+            &[Json(200, schema::<QueueView>)],
         ),
         with(
             route(
@@ -665,11 +717,14 @@ pub fn document() -> Value {
                 Reply::Media(status, media) => (status, Some(json!({media: {}}))),
                 Reply::Empty(status) => (status, None),
             };
-            let mut response = json!({"description": r.summary});
-            if let Some(content) = content {
-                response["content"] = content;
+            // Two replies of one status are one response with both media types.
+            let response = responses
+                .entry(status.to_string())
+                .or_insert_with(|| json!({"description": r.summary}));
+            if let Some(Value::Object(content)) = content {
+                let merged = response["content"].as_object().cloned().unwrap_or_default();
+                response["content"] = Value::Object(merged.into_iter().chain(content).collect());
             }
-            responses.insert(status.to_string(), response);
         }
         responses.insert(
             "default".into(),

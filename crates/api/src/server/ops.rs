@@ -88,6 +88,34 @@ pub(super) async fn metrics(State(s): State<AppState>, _: Allowed<ToRead>) -> Ap
     Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], out).into_response())
 }
 
+/// The queue at a glance: jobs by state (every state, zeros included) and the workers seen last,
+/// with the lease time after which a silent worker's jobs go back to the queue.
+pub(super) async fn queue(State(s): State<AppState>, _: Allowed<ToRead>) -> ApiResult {
+    let counts: BTreeMap<String, i64> = s.store.counts().await?.into_iter().collect();
+    let counts: BTreeMap<String, i64> = JobState::ALL
+        .iter()
+        .map(|st| {
+            (
+                st.as_str().to_string(),
+                *counts.get(st.as_str()).unwrap_or(&0),
+            )
+        })
+        .collect();
+    reply(
+        StatusCode::OK,
+        &openapi::QueueView {
+            total: counts.values().sum(),
+            counts,
+            workers: s.store.workers(WORKERS_LISTED).await?,
+            lease_seconds: s.config.server.lease_seconds,
+            now: overtop_runner::store::now_ms(),
+        },
+    )
+}
+
+/// Workers `GET /api/v1/queue` lists (the last seen).
+const WORKERS_LISTED: i64 = 100;
+
 pub(super) async fn openapi(_: Allowed<ToRead>) -> ApiResult {
     static DOCUMENT: std::sync::OnceLock<Value> = std::sync::OnceLock::new();
     ok(

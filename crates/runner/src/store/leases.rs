@@ -28,6 +28,33 @@ impl Store {
         )
     }
 
+    /// The `limit` workers seen last, newest first, each with the jobs it holds now.
+    pub async fn workers(&self, limit: i64) -> Result<Vec<WorkerView>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT w.id, w.host, w.pid, w.slots, w.metadata, w.first_seen, w.last_seen, \
+             (SELECT COUNT(*) FROM jobs j WHERE j.state = 'running' AND j.lease_owner = w.id) AS running \
+             FROM workers w ORDER BY w.last_seen DESC, w.id LIMIT ?",
+        )
+        .bind(limit)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                Ok(WorkerView {
+                    id: r.try_get("id")?,
+                    host: r.try_get("host")?,
+                    pid: r.try_get("pid")?,
+                    slots: r.try_get("slots")?,
+                    metadata: serde_json::from_str(&r.try_get::<String, _>("metadata")?)
+                        .unwrap_or(Value::Null),
+                    first_seen: r.try_get("first_seen")?,
+                    last_seen: r.try_get("last_seen")?,
+                    running: r.try_get("running")?,
+                })
+            })
+            .collect()
+    }
+
     /// Returns expired leases to the queue (attempts left) or fails them (exhausted), each with an
     /// event saying why. Returns how many it reaped.
     pub async fn reap(&self) -> Result<usize, StoreError> {
@@ -214,6 +241,11 @@ impl Store {
                 .await?
                 .rows_affected();
                 if renewed == 1 {
+                    sqlx::query("UPDATE workers SET last_seen = ? WHERE id = ?")
+                        .bind(now)
+                        .bind(worker)
+                        .execute(&self.pool)
+                        .await?;
                     return Ok(HeartbeatReply::Continue { expires_at });
                 }
                 let state: Option<JobState> =

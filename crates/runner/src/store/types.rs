@@ -266,6 +266,27 @@ pub struct WorkerInfo {
     pub metadata: Value,
 }
 
+/// A worker as the queue last saw it (the dashboard's and `GET /api/v1/queue`'s view).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+pub struct WorkerView {
+    /// Its id (fresh per process).
+    pub id: String,
+    /// Host name.
+    pub host: String,
+    /// Process id.
+    pub pid: i64,
+    /// Jobs it runs at once.
+    pub slots: i64,
+    /// Slurm / Kubernetes ids and the like.
+    pub metadata: Value,
+    /// First registered (Unix ms).
+    pub first_seen: i64,
+    /// Last claim or heartbeat (Unix ms).
+    pub last_seen: i64,
+    /// Jobs it holds a lease on now.
+    pub running: i64,
+}
+
 /// A sweep with its job counts.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Sweep {

@@ -1,0 +1,376 @@
+//! The dashboard in a real browser (issue 20): headless Chromium, driven over WebDriver, loads
+//! the pages the real `overtop serve` embeds, against a finished sweep, and what it shows is
+//! checked against the JSON API. Screenshots are kept in `target/dashboard-screenshots/` for a
+//! person to look at.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use overtop_e2e::browser::Browser;
+use overtop_e2e::{Server, Worker, get_json, http_with_token, post_json, scratch, wait_for};
+use serde_json::{Value, json};
+
+const MINUTE: Duration = Duration::from_secs(60);
+
+fn screenshot(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../target/dashboard-screenshots")
+        .join(format!("{name}.png"))
+}
+
+/// The number a cell shows, which the page rounds to 4 significant digits.
+fn close(cell: &str, value: f64, what: &str) {
+    let shown: f64 = cell
+        .parse()
+        .unwrap_or_else(|_| panic!("{what}: `{cell}` is not a number"));
+    assert!(
+        (shown - value).abs() <= 1e-3 * value.abs().max(1e-12),
+        "{what}: the page shows {shown}, the API says {value}"
+    );
+}
+
+#[test]
+fn the_pages_show_the_queue_a_sweep_and_a_job_as_the_api_does() {
+    let dir = scratch("dashboard");
+    let server = Server::start("127.0.0.1:0", &dir.join("q.db"), &["--slots", "0"]);
+    let worker = Worker::start(&server.url, &["--slots", "2"]);
+    let body = json!({"name": "toe depth x kind",
+        "base": {"wave": {"case": 8}, "solver": {"end_time": 0.1},
+            "outputs": {"frame_interval": 0.05, "snapshot_times": [0.1]}},
+        "grid": {"breakwater.toe_depth": [0.0, 0.05, 0.1], "breakwater.kind": ["reflective", "transmissive"]}});
+    let (status, v) = post_json(&server.addr, "/api/v1/sweeps", &body);
+    assert_eq!(status, 201, "{v}");
+    let sweep = v["sweep"]["id"].as_i64().unwrap();
+    wait_for(MINUTE, "the sweep", || {
+        let s = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}"));
+        (s["sweep"]["counts"]["succeeded"] == 6).then_some(())
+    });
+    let results = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}/results"));
+    let rows = results["results"].as_array().unwrap();
+    let browser = Browser::start();
+
+    // The sweep: one table row per job with the API's values, one plot mark per job.
+    browser.goto(&format!("{}/#/sweeps/{sweep}", server.url));
+    let table = browser.wait(
+        "the results table",
+        "const rows = document.querySelectorAll('#sweep-results-table tbody tr');
+         if (rows.length !== 6) return null;
+         const head = [...document.querySelectorAll('#sweep-results-table th')].map(th => th.textContent);
+         return {head, rows: [...rows].map(tr => ({job: Number(tr.dataset.job),
+             cells: [...tr.cells].map(td => td.textContent)}))};",
+    );
+    let head: Vec<&str> = table["head"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|h| h.as_str().unwrap())
+        .collect();
+    let col = |label: &str| {
+        head.iter()
+            .position(|h| *h == label)
+            .unwrap_or_else(|| panic!("no column `{label}` in {head:?}"))
+    };
+    for shown in table["rows"].as_array().unwrap() {
+        let job = shown["job"].as_i64().unwrap();
+        let row = rows
+            .iter()
+            .find(|r| r["job_id"] == job)
+            .expect("a job of the sweep");
+        let cells = shown["cells"].as_array().unwrap();
+        let cell = |label: &str| cells[col(label)].as_str().unwrap();
+        let result = &row["result"];
+        assert_eq!(cell("Job"), format!("#{job}"));
+        assert_eq!(cell("State"), "succeeded");
+        assert_eq!(
+            cell("breakwater.kind"),
+            row["parameters"]["breakwater.kind"].as_str().unwrap()
+        );
+        close(
+            cell("breakwater.toe_depth"),
+            row["parameters"]["breakwater.toe_depth"].as_f64().unwrap(),
+            "toe depth",
+        );
+        assert_eq!(cell("B"), result["overtopping"]["B"].to_string());
+        assert_eq!(cell("d"), result["overtopping"]["d"].to_string());
+        close(cell("H (m)"), result["waves"]["H"].as_f64().unwrap(), "H");
+        close(
+            cell("tanθ"),
+            result["structure"]["tan_theta"].as_f64().unwrap(),
+            "tanθ",
+        );
+        close(
+            cell("max Courant"),
+            result["run"]["max_courant"].as_f64().unwrap(),
+            "Courant",
+        );
+    }
+    let marks = browser.script(
+        "return [...document.querySelectorAll('#sweep-plot circle.mark')].map(c => Number(c.dataset.job)).sort((a, b) => a - b)",
+        json!([]),
+    );
+    let mut ids: Vec<i64> = rows.iter().map(|r| r["job_id"].as_i64().unwrap()).collect();
+    ids.sort_unstable();
+    assert_eq!(marks, json!(ids), "one mark per job");
+    let axes = browser.script(
+        "return [...document.querySelectorAll('#sweep-plot text.axis-title')].map(t => t.textContent)",
+        json!([]),
+    );
+    assert_eq!(axes, json!(["breakwater.toe_depth", "Q/HL"]));
+    assert!(
+        browser
+            .script(
+                "return document.querySelectorAll('#sweep-plot text.tick').length",
+                json!([])
+            )
+            .as_u64()
+            .unwrap()
+            >= 6,
+        "the axes have tick labels"
+    );
+    // Sorting: the job column, clicked twice, puts the last job first.
+    browser.click("#sweep-results-table th[data-key=job]");
+    browser.click("#sweep-results-table th[data-key=job]");
+    let first = browser.script(
+        "return Number(document.querySelector('#sweep-results-table tbody tr').dataset.job)",
+        json!([]),
+    );
+    assert_eq!(first, json!(ids[5]), "sorted by job, descending");
+    // Colour by kind: two colours, named in the legend.
+    browser.click("#plot-colour option[value='breakwater.kind']");
+    let colours = browser.wait(
+        "the plot coloured by kind",
+        "const fills = new Set([...document.querySelectorAll('#sweep-plot circle.mark')].map(c => c.getAttribute('fill')));
+         const legend = [...document.querySelectorAll('#sweep-plot text.legend')].map(t => t.textContent);
+         return fills.size === 2 ? legend : null;",
+    );
+    assert_eq!(
+        colours,
+        json!([
+            "breakwater.kind = \"reflective\"",
+            "breakwater.kind = \"transmissive\""
+        ])
+    );
+    browser.screenshot(&screenshot("sweep"));
+
+    // The queue: the counts and the worker the API reports.
+    let queue = get_json(&server.addr, "/api/v1/queue");
+    browser.goto(&format!("{}/#/", server.url));
+    let counts = browser.wait(
+        "the counts",
+        "const cards = document.querySelectorAll('.count');
+         return cards.length ? Object.fromEntries([...cards].map(c => [c.dataset.state, Number(c.querySelector('b').textContent)])) : null;",
+    );
+    for (state, n) in queue["counts"].as_object().unwrap() {
+        assert_eq!(&counts[state.as_str()], n, "{state}");
+    }
+    assert_eq!(counts["total"], 6);
+    let workers = browser.wait(
+        "the workers",
+        "const rows = document.querySelectorAll('#workers-table tbody tr');
+         return rows.length ? [...rows].map(r => r.cells[0].textContent) : null;",
+    );
+    let worker_ids: Vec<Value> = queue["workers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w["id"].clone())
+        .collect();
+    assert_eq!(workers, json!(worker_ids));
+    browser.screenshot(&screenshot("queue"));
+
+    // One job: its result, its series plotted, its snapshots, events and artifacts.
+    let job = ids[0];
+    let events = get_json(&server.addr, &format!("/api/v1/jobs/{job}/events"));
+    let artifacts = get_json(&server.addr, &format!("/api/v1/jobs/{job}/artifacts"));
+    let artifacts: Vec<&str> = artifacts["artifacts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a.as_str().unwrap())
+        .collect();
+    let snapshots = artifacts
+        .iter()
+        .filter(|a| a.starts_with("snapshots/"))
+        .count();
+    assert!(snapshots >= 2, "{artifacts:?}");
+    browser.goto(&format!("{}/#/jobs/{job}", server.url));
+    let page = browser.wait(
+        "the job page with its snapshots",
+        &format!(
+            "const imgs = [...document.querySelectorAll('.snapshots img')];
+             if (imgs.length !== {snapshots} || !imgs.every(i => i.complete && i.naturalWidth > 0)) return null;
+             return {{B: document.querySelector('#job-result tr[data-key=B] td').textContent,
+                 events: document.querySelectorAll('#job-events tbody tr').length,
+                 artifacts: [...document.querySelectorAll('#job-artifacts a')].map(a => a.textContent),
+                 plots: [...document.querySelectorAll('svg.plot > text[font-weight=bold]')].map(t => t.textContent)}};"
+        ),
+    );
+    let result = rows.iter().find(|r| r["job_id"] == job).unwrap();
+    assert_eq!(page["B"], result["result"]["overtopping"]["B"].to_string());
+    assert_eq!(page["events"], events["events"].as_array().unwrap().len());
+    assert_eq!(page["artifacts"], json!(artifacts));
+    assert_eq!(
+        page["plots"],
+        json!([
+            "Surface at the gauges and the paddle",
+            "Particles overtopped, B(t)"
+        ])
+    );
+    browser.screenshot(&screenshot("job"));
+    drop(worker);
+}
+
+#[test]
+fn the_submit_form_shows_the_apis_field_errors_and_creates_a_sweep() {
+    let dir = scratch("dashboard-submit");
+    let server = Server::start("127.0.0.1:0", &dir.join("q.db"), &["--slots", "0"]);
+    let browser = Browser::start();
+    browser.goto(&format!("{}/#/submit", server.url));
+    browser.wait(
+        "the form",
+        "return document.querySelector('#sweep-form') !== null",
+    );
+    browser.fill("#sweep-name", "toe depths");
+    let bad_grid = r#"{"breakwater.toe_depth": [0.0, -5.0]}"#;
+    browser.fill("#sweep-grid", bad_grid);
+    browser.click("#sweep-submit");
+    let shown = browser.wait(
+        "the grid's error",
+        "const e = document.querySelector('#sweep-grid-error');
+         return e && !e.hidden ? e.textContent : null;",
+    );
+    // The same body straight to the API: the page shows its field and message.
+    let [base, grid] = ["#sweep-base", "#sweep-grid"].map(|css| {
+        browser.script(
+            &format!("return JSON.parse(document.querySelector('{css}').value)"),
+            json!([]),
+        )
+    });
+    assert_eq!(grid, json!({"breakwater.toe_depth": [0, -5]}));
+    let (status, refusal) = post_json(
+        &server.addr,
+        "/api/v1/sweeps",
+        &json!({"name": "toe depths", "base": base, "grid": grid}),
+    );
+    assert_eq!(status, 422, "{refusal}");
+    let field = refusal["error"]["field"].as_str().unwrap();
+    let message = refusal["error"]["message"].as_str().unwrap();
+    assert_eq!(shown, json!(format!("{field}: {message}")));
+    assert_eq!(
+        browser.script(
+            "return document.querySelector('#sweep-grid').getAttribute('aria-invalid')",
+            json!([])
+        ),
+        json!("true")
+    );
+    // A bad replicate count is shown beside its own field.
+    browser.fill("#sweep-grid", r#"{"breakwater.toe_depth": [0.0, 0.05]}"#);
+    browser.fill("#sweep-replicates", "0");
+    browser.click("#sweep-submit");
+    let shown = browser.wait(
+        "the replicates' error",
+        "const e = document.querySelector('#sweep-replicates-error');
+         const g = document.querySelector('#sweep-grid-error');
+         return e && !e.hidden && g.hidden ? e.textContent : null;",
+    );
+    assert!(
+        shown.as_str().unwrap().starts_with("replicates: "),
+        "{shown}"
+    );
+    let sweeps = get_json(&server.addr, "/api/v1/sweeps");
+    assert_eq!(sweeps["sweeps"], json!([]), "nothing is stored");
+    browser.screenshot(&screenshot("submit-error"));
+    // Corrected, it creates the sweep and shows it.
+    browser.fill("#sweep-replicates", "2");
+    browser.click("#sweep-submit");
+    let heading = browser.wait(
+        "the new sweep's page",
+        "const h = document.querySelector('#sweep-head h1');
+         return location.hash.startsWith('#/sweeps/') && h ? [location.hash, h.textContent] : null;",
+    );
+    let id: i64 = heading[0]
+        .as_str()
+        .unwrap()
+        .trim_start_matches("#/sweeps/")
+        .parse()
+        .unwrap();
+    assert_eq!(heading[1], json!(format!("Sweep #{id}: toe depths")));
+    let sweep = get_json(&server.addr, &format!("/api/v1/sweeps/{id}"));
+    assert_eq!(sweep["sweep"]["name"], "toe depths");
+    assert_eq!(sweep["sweep"]["total"], 4, "2 depths x 2 replicates");
+}
+
+#[test]
+fn with_auth_on_the_pages_ask_for_a_token_and_work_with_one() {
+    let dir = scratch("dashboard-auth");
+    let server = Server::start_with_env(
+        "127.0.0.1:0",
+        &dir.join("q.db"),
+        &["--slots", "0"],
+        &[
+            ("OVERTOP_TOKENS", "lab:submit:lab-secret"),
+            ("OVERTOP_READ_WITHOUT_TOKEN", "false"),
+        ],
+    );
+    let browser = Browser::start();
+    browser.goto(&format!("{}/#/", server.url));
+    let refused = browser.wait(
+        "the refusal",
+        "const e = document.querySelector('#error'); return e && !e.hidden ? e.textContent : null;",
+    );
+    assert!(
+        refused.as_str().unwrap().contains("enter a token"),
+        "{refused}"
+    );
+    assert_eq!(
+        browser.script(
+            "return document.querySelectorAll('.count').length",
+            json!([])
+        ),
+        0
+    );
+    browser.fill("#token", "lab-secret");
+    browser.click("#token-save");
+    browser.wait(
+        "the counts, read with the token",
+        "const t = document.querySelector('.count[data-state=total] b');
+         return t && document.querySelector('#error').hidden ? t.textContent === '0' : null;",
+    );
+    // Kept for this tab's session only.
+    assert_eq!(
+        browser.script(
+            "return [localStorage.length, sessionStorage.getItem('overtop-token')]",
+            json!([])
+        ),
+        json!([0, "lab-secret"])
+    );
+    browser.goto(&format!("{}/#/submit", server.url));
+    browser.wait(
+        "the form",
+        "return document.querySelector('#sweep-form') !== null",
+    );
+    browser.fill("#sweep-name", "with a token");
+    browser.click("#sweep-submit");
+    let hash = browser.wait(
+        "the new sweep",
+        "return location.hash.startsWith('#/sweeps/') && document.querySelector('#sweep-head h1') ? location.hash : null;",
+    );
+    let id = hash.as_str().unwrap().trim_start_matches("#/sweeps/");
+    let (status, body) = http_with_token(
+        &server.addr,
+        "GET",
+        &format!("/api/v1/sweeps/{id}"),
+        None,
+        Some("lab-secret"),
+    )
+    .unwrap();
+    assert_eq!(status, 200, "{body}");
+    assert!(body.contains("\"name\":\"with a token\""), "{body}");
+    browser.screenshot(&screenshot("auth"));
+    // Forgotten, the token no longer reads.
+    browser.click("#token-clear");
+    browser.wait(
+        "the refusal again",
+        "const e = document.querySelector('#error'); return e && !e.hidden ? e.textContent.includes('enter a token') : null;",
+    );
+}
