@@ -3,6 +3,8 @@
 
 use std::fmt::Write as _;
 
+use overtop_runner::raster::{Anchor, Canvas};
+
 /// One series of points.
 #[derive(Debug, Clone)]
 pub struct Series {
@@ -14,6 +16,8 @@ pub struct Series {
     pub colour: &'static str,
     /// Draw as a line (true) or markers (false).
     pub line: bool,
+    /// Error bars: (x, [low, high]) drawn as vertical lines with caps.
+    pub bars: Vec<(f64, [f64; 2])>,
 }
 
 /// A figure.
@@ -57,13 +61,23 @@ impl Plot {
             .series
             .iter()
             .flat_map(|s| s.points.iter().map(|p| p.0));
-        let ys = self
-            .series
-            .iter()
-            .flat_map(|s| s.points.iter().map(|p| p.1));
+        let ys = self.series.iter().flat_map(|s| {
+            s.points
+                .iter()
+                .map(|p| p.1)
+                .chain(s.bars.iter().map(|b| b.1[1]))
+        });
         let x_max = nice_max(xs.fold(0.0, f64::max) * 1.1);
         let y_max = nice_max(ys.fold(self.band.as_ref().map_or(0.0, |b| b.0), f64::max) * 1.1);
         (x_max, y_max)
+    }
+
+    /// The widest legend label at 12 px (the same font the SVG names first).
+    fn legend_width(&self) -> f64 {
+        self.series
+            .iter()
+            .map(|s| Canvas::text_width(&s.label, 12.0))
+            .fold(0.0, f64::max)
     }
 
     /// The SVG document (640 × 420 px).
@@ -75,7 +89,7 @@ impl Plot {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">"
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"DejaVu Sans, sans-serif\" font-size=\"12\">"
         );
         let _ = writeln!(s, "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>");
         let _ = writeln!(
@@ -144,6 +158,7 @@ impl Plot {
             (top + h - bottom) / 2.0,
             escape(&self.y_label)
         );
+        let legend_x = w - right - 22.0 - self.legend_width();
         for (k, series) in self.series.iter().enumerate() {
             let mut pts = series.points.clone();
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -159,6 +174,17 @@ impl Plot {
                     series.colour
                 );
             } else {
+                for (x, [lo, hi]) in &series.bars {
+                    let (x, lo, hi) = (px(*x), py(lo.max(0.0)), py(hi.min(y_max)));
+                    let _ = writeln!(
+                        s,
+                        "<path d=\"M{:.1},{lo:.1}V{hi:.1}M{:.1},{lo:.1}h8M{:.1},{hi:.1}h8\" stroke=\"{}\" fill=\"none\"/>",
+                        x,
+                        x - 4.0,
+                        x - 4.0,
+                        series.colour
+                    );
+                }
                 for (x, y) in &pts {
                     let _ = writeln!(
                         s,
@@ -173,10 +199,10 @@ impl Plot {
             let _ = writeln!(
                 s,
                 "<rect x=\"{}\" y=\"{}\" width=\"12\" height=\"4\" fill=\"{}\"/><text x=\"{}\" y=\"{}\">{}</text>",
-                w - right - 190.0,
+                legend_x,
                 ly - 4.0,
                 series.colour,
-                w - right - 172.0,
+                legend_x + 18.0,
                 ly,
                 escape(&series.label)
             );
@@ -185,77 +211,95 @@ impl Plot {
         s
     }
 
-    /// A raster of the same figure (markers, lines, band, axes and ticks; the labels are in the
-    /// SVG): (width, height, RGB).
+    /// A raster of the same figure, with its title, axis titles, tick labels, legend and the
+    /// band's label set in the embedded font ([`overtop_runner::raster`]): (width, height, RGB).
     pub fn raster(&self) -> (usize, usize, Vec<u8>) {
         let (w, h, left, right, top, bottom) = (640usize, 420usize, 80.0, 20.0, 40.0, 60.0);
+        let (wf, hf) = (w as f64, h as f64);
         let (x_max, y_max) = self.ranges();
-        let px = |x: f64| left + x / x_max * (w as f64 - left - right);
-        let py = |y: f64| h as f64 - bottom - y / y_max * (h as f64 - top - bottom);
-        let mut img = vec![255u8; w * h * 3];
-        let put = |x: f64, y: f64, c: [u8; 3], img: &mut Vec<u8>| {
-            let (x, y) = (x.round() as i64, y.round() as i64);
-            if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
-                let o = (y as usize * w + x as usize) * 3;
-                img[o..o + 3].copy_from_slice(&c);
-            }
-        };
-        if let Some((band, _)) = &self.band {
-            for yy in py(*band) as usize..py(0.0) as usize {
-                for xx in left as usize..(w as f64 - right) as usize {
-                    put(xx as f64, yy as f64, [225, 225, 225], &mut img);
-                }
-            }
+        let px = |x: f64| left + x / x_max * (wf - left - right);
+        let py = |y: f64| hf - bottom - y / y_max * (hf - top - bottom);
+        let (black, grey) = ([0, 0, 0], [85, 85, 85]);
+        let mut c = Canvas::new(w, h);
+        c.text(wf / 2.0, 22.0, &self.title, 14.0, black, Anchor::Middle);
+        if let Some((band, label)) = &self.band {
+            c.fill_rect(left, py(*band), wf - right, py(0.0), [225, 225, 225]);
+            c.text(
+                left + 4.0,
+                py(*band) - 3.0,
+                label,
+                10.0,
+                grey,
+                Anchor::Start,
+            );
         }
-        let line = |x0: f64, y0: f64, x1: f64, y1: f64, c: [u8; 3], img: &mut Vec<u8>| {
-            let n = ((x1 - x0).abs().max((y1 - y0).abs()) as usize).max(1);
-            for k in 0..=n {
-                let t = k as f64 / n as f64;
-                put(x0 + t * (x1 - x0), y0 + t * (y1 - y0), c, img);
-            }
-        };
-        line(
-            left,
-            py(0.0),
-            w as f64 - right,
-            py(0.0),
-            [0, 0, 0],
-            &mut img,
-        );
-        line(left, py(0.0), left, top, [0, 0, 0], &mut img);
+        c.line(left, py(0.0), wf - right, py(0.0), black);
+        c.line(left, py(0.0), left, top, black);
         for k in 0..=5 {
-            let (xv, yv) = (px(x_max * k as f64 / 5.0), py(y_max * k as f64 / 5.0));
-            line(xv, py(0.0), xv, py(0.0) + 5.0, [0, 0, 0], &mut img);
-            line(left - 5.0, yv, left, yv, [0, 0, 0], &mut img);
+            let (xv, yv) = (x_max * k as f64 / 5.0, y_max * k as f64 / 5.0);
+            c.line(px(xv), py(0.0), px(xv), py(0.0) + 5.0, black);
+            c.text(
+                px(xv),
+                py(0.0) + 18.0,
+                &fmt(xv),
+                12.0,
+                black,
+                Anchor::Middle,
+            );
+            c.line(left - 5.0, py(yv), left, py(yv), black);
+            c.text(left - 8.0, py(yv) + 4.0, &fmt(yv), 12.0, black, Anchor::End);
         }
-        for series in &self.series {
-            let c = rgb(series.colour);
+        c.text(
+            (left + wf - right) / 2.0,
+            hf - 20.0,
+            &self.x_label,
+            12.0,
+            black,
+            Anchor::Middle,
+        );
+        c.text_up(
+            22.0,
+            (top + hf - bottom) / 2.0,
+            &self.y_label,
+            12.0,
+            black,
+            Anchor::Middle,
+        );
+        let legend_x = wf - right - 22.0 - self.legend_width();
+        for (k, series) in self.series.iter().enumerate() {
+            let colour = rgb(series.colour);
             let mut pts = series.points.clone();
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
             if series.line {
                 for p in pts.windows(2) {
-                    line(
-                        px(p[0].0),
-                        py(p[0].1.min(y_max)),
-                        px(p[1].0),
-                        py(p[1].1.min(y_max)),
-                        c,
-                        &mut img,
-                    );
+                    let (x0, y0) = (px(p[0].0), py(p[0].1.min(y_max)));
+                    let (x1, y1) = (px(p[1].0), py(p[1].1.min(y_max)));
+                    c.line(x0, y0, x1, y1, colour);
+                    c.line(x0, y0 + 1.0, x1, y1 + 1.0, colour);
                 }
             } else {
-                for (x, y) in pts {
-                    for dy in -4i64..=4 {
-                        for dx in -4i64..=4 {
-                            if dx * dx + dy * dy <= 16 {
-                                put(px(x) + dx as f64, py(y) + dy as f64, c, &mut img);
-                            }
-                        }
-                    }
+                for &(x, [lo, hi]) in &series.bars {
+                    let (x, lo, hi) = (px(x), py(lo.max(0.0)), py(hi.min(y_max)));
+                    c.line(x, lo, x, hi, colour);
+                    c.line(x - 4.0, lo, x + 4.0, lo, colour);
+                    c.line(x - 4.0, hi, x + 4.0, hi, colour);
+                }
+                for &(x, y) in &pts {
+                    c.disc(px(x), py(y), 4.0, colour);
                 }
             }
+            let ly = top + 14.0 + 16.0 * k as f64;
+            c.fill_rect(legend_x, ly - 4.0, legend_x + 12.0, ly, colour);
+            c.text(
+                legend_x + 18.0,
+                ly,
+                &series.label,
+                12.0,
+                black,
+                Anchor::Start,
+            );
         }
-        (w, h, img)
+        (w, h, c.rgb)
     }
 }
 
@@ -272,5 +316,48 @@ fn fmt(v: f64) -> String {
         format!("{}", (v * 1000.0).round() / 1000.0)
     } else {
         format!("{v:.1e}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The PNG carries its text: ink where the title, the axis titles and the tick labels go,
+    /// none there without them.
+    #[test]
+    fn the_raster_has_its_labels() {
+        let plot = |title: &str, x: &str, y: &str| Plot {
+            title: title.into(),
+            x_label: x.into(),
+            y_label: y.into(),
+            series: vec![Series {
+                label: "MPS".into(),
+                points: vec![(0.01, 1e-3), (0.02, 2e-3)],
+                colour: "#1f5fbf",
+                line: false,
+                bars: vec![(0.01, [5e-4, 1.5e-3])],
+            }],
+            band: Some((5e-4, "one particle".into())),
+        };
+        let ink =
+            |(w, _, rgb): &(usize, usize, Vec<u8>), x0: usize, x1: usize, y0: usize, y1: usize| {
+                (y0..y1)
+                    .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+                    .filter(|&(x, y)| rgb[(y * w + x) * 3] < 128)
+                    .count()
+            };
+        let labelled = plot("Figure 7", "wave steepness H/L (-)", "Q/(H·L) (-)").raster();
+        let bare = plot("", "", "").raster();
+        for (what, x0, x1, y0, y1) in [
+            ("title", 250, 390, 8, 28),
+            ("x-axis title", 250, 450, 385, 405),
+            ("y-axis title", 8, 26, 150, 320),
+        ] {
+            assert!(ink(&labelled, x0, x1, y0, y1) > 30, "{what}");
+            assert_eq!(ink(&bare, x0, x1, y0, y1), 0, "{what} without text");
+        }
+        assert!(ink(&bare, 20, 75, 40, 370) > 30, "the y tick labels");
+        assert!(ink(&bare, 80, 630, 366, 380) > 30, "the x tick labels");
     }
 }

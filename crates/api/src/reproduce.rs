@@ -589,6 +589,11 @@ fn write_outputs(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)]) -> Result<
             .filter(|p| p.q_hl.is_finite())
             .map(|p| (x_of(f, p), p.q_hl))
             .collect();
+        let bars: Vec<(f64, [f64; 2])> = points
+            .iter()
+            .filter(|p| p.q_hl.is_finite())
+            .filter_map(|p| p.q_hl_ci.map(|ci| (x_of(f, p), ci)))
+            .collect();
         let eu: Vec<(f64, f64)> = points
             .iter()
             .filter(|p| p.eurotop_q_hl.is_finite())
@@ -604,16 +609,22 @@ fn write_outputs(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)]) -> Result<
             y_label: "Q/(H·L) (-)".into(),
             series: vec![
                 Series {
-                    label: "MPS (overtop)".into(),
+                    label: if bars.is_empty() {
+                        "MPS (overtop)".into()
+                    } else {
+                        "MPS (overtop), 95 % interval over the waves".into()
+                    },
                     points: pts,
                     colour: "#1f5fbf",
                     line: false,
+                    bars,
                 },
                 Series {
                     label: "EurOtop 2018, smooth slope".into(),
                     points: eu,
                     colour: "#d04020",
                     line: true,
+                    bars: Vec::new(),
                 },
             ],
             band: Some((quantum, format!("one particle: l0²/(HL) ≤ {quantum:.2e}"))),

@@ -10,6 +10,8 @@ use overtop_mps::flume::audit::Hole;
 use overtop_mps::flume::{FlumeCase, FlumeResult, FlumeRun};
 use overtop_mps::{ParticleKind, Particles};
 
+use crate::raster::{Anchor, Canvas};
+
 /// `series.csv`: time, paddle position, the (hat) strip, top-particle and box-strip elevation of
 /// every gauge, B(t); when the run measures waves one by one, also the measured wave a sample
 /// falls in (`wave`, from 0; empty outside them) and that wave's overtopped volume
@@ -196,6 +198,66 @@ pub fn render(p: &Particles, view: View, l0: f64, p_max: f64) -> (usize, usize, 
         }
     }
     (w, h, img)
+}
+
+/// A snapshot: [`render`]'s image of `view` with a strip beneath it that gives the time `t`
+/// (s), a length scale and the pressure colour bar from 0 to `p_max` (Pa). `.png()` encodes it.
+pub fn snapshot(p: &Particles, view: View, l0: f64, p_max: f64, t: f64) -> Canvas {
+    const STRIP: usize = 44;
+    let (w, h, rgb) = render(p, view, l0, p_max);
+    let mut c = Canvas::new(w, h + STRIP);
+    c.rgb[..rgb.len()].copy_from_slice(&rgb);
+    let (black, base) = ([0, 0, 0], (h + 30) as f64);
+    let size = 13.0;
+    c.text(
+        8.0,
+        base,
+        &format!("t = {t:.3} s"),
+        size,
+        black,
+        Anchor::Start,
+    );
+    // The scale bar: the longest round length within a sixth of the view.
+    let metres = [0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0]
+        .into_iter()
+        .rev()
+        .find(|&m| m * view.scale <= w as f64 / 6.0)
+        .unwrap_or(0.01);
+    let (x0, x1) = (110.0, 110.0 + metres * view.scale);
+    let bar_y = base - 5.0;
+    c.fill_rect(x0, bar_y - 1.0, x1, bar_y + 1.0, black);
+    c.line(x0, bar_y - 5.0, x0, bar_y + 5.0, black);
+    c.line(x1, bar_y - 5.0, x1, bar_y + 5.0, black);
+    let label = if metres < 1.0 {
+        format!("{} cm", (metres * 100.0).round())
+    } else {
+        format!("{metres} m")
+    };
+    c.text(x1 + 6.0, base, &label, size, black, Anchor::Start);
+    // The colour bar, right-aligned.
+    let bar_w = (w as f64 / 4.0).clamp(60.0, 240.0);
+    let title = "pressure (Pa)";
+    let (b1, b0) = (
+        w as f64 - 8.0 - Canvas::text_width(&format!("{p_max:.0}"), 11.0) / 2.0,
+        0.0,
+    );
+    let b0 = (b1 - bar_w).max(b0);
+    let (top, bottom) = ((h + 8) as f64, (h + 20) as f64);
+    for x in b0.round() as i64..b1.round() as i64 {
+        let v = (x as f64 - b0) / (b1 - b0);
+        c.fill_rect(x as f64, top, x as f64 + 1.0, bottom, colour(v));
+    }
+    for (v, text) in [
+        (0.0, "0".to_string()),
+        (0.5, format!("{:.0}", p_max / 2.0)),
+        (1.0, format!("{p_max:.0}")),
+    ] {
+        let x = b0 + v * (b1 - b0);
+        c.line(x, bottom, x, bottom + 3.0, black);
+        c.text(x, bottom + 14.0, &text, 11.0, black, Anchor::Middle);
+    }
+    c.text(b0 - 8.0, bottom, title, size, black, Anchor::End);
+    c
 }
 
 /// The two views of a run's snapshots: the whole flume (200 px/m) and the structure close up
@@ -516,6 +578,34 @@ mod tests {
         assert_eq!(inflate(&packed), data);
         assert_eq!(inflate(&deflate(b"")), b"");
         assert_eq!(inflate(&deflate(b"ab")), b"ab");
+    }
+
+    #[test]
+    fn a_snapshot_carries_its_time_scale_and_colour_bar_beneath_the_flume() {
+        let mut p = Particles::default();
+        for k in 0..50 {
+            p.push(0.1 + 0.02 * f64::from(k), 0.05, ParticleKind::Fluid, 0);
+        }
+        let view = View {
+            x0: 0.0,
+            x1: 2.0,
+            y0: 0.0,
+            y1: 0.2,
+            scale: 200.0,
+        };
+        let (w, h, rgb) = render(&p, view, 0.02, 3000.0);
+        let c = snapshot(&p, view, 0.02, 3000.0, 1.25);
+        assert_eq!((c.width, c.height), (w, h + 44));
+        assert_eq!(&c.rgb[..rgb.len()], &rgb[..], "the flume as rendered");
+        let inked = |x0: usize, x1: usize| {
+            (h..h + 44)
+                .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+                .filter(|&(x, y)| c.rgb[(y * w + x) * 3] < 200)
+                .count()
+        };
+        assert!(inked(0, 100) > 50, "the time");
+        assert!(inked(110, 180) > 50, "the scale bar");
+        assert!(inked(w - 130, w) > 500, "the colour bar");
     }
 
     #[test]

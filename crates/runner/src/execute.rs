@@ -144,9 +144,9 @@ fn execute_in_pool(
             let s = snapshots.pop().unwrap_or(t);
             std::fs::create_dir_all(dir.join("snapshots"))?;
             for (suffix, view) in [("flume", full), ("structure", close)] {
-                let (w, h, rgb) = artifacts::render(sim.particles(), view, l0, p_max);
                 let name = format!("snapshots/t{s:07.3}_{suffix}.png");
-                std::fs::write(dir.join(&name), artifacts::png(w, h, &rgb))?;
+                let png = artifacts::snapshot(sim.particles(), view, l0, p_max, t).png();
+                std::fs::write(dir.join(&name), png)?;
                 files.push(PathBuf::from(name));
             }
         }

@@ -8,6 +8,7 @@ pub mod artifacts;
 pub mod execute;
 pub mod http;
 pub mod protocol;
+pub mod raster;
 pub mod spec;
 pub mod store;
 pub mod sweep;
