@@ -69,16 +69,25 @@ pub struct Browser {
 
 impl Browser {
     /// Starts chromedriver on a free port and a headless Chromium session in a fresh profile.
-    /// Panics, saying how to install them, when either is missing.
-    pub fn start() -> Self {
+    /// Where either program is missing: `None`, after saying so on stderr, so that
+    /// `cargo test` passes on a machine with only a Rust toolchain; with `OVERTOP_REQUIRE_BROWSER`
+    /// set (as `.ci/run` sets it, having installed them) a panic instead.
+    pub fn start() -> Option<Self> {
         let chromium = program("OVERTOP_CHROMIUM", "/usr/bin/chromium");
         let chromedriver = program("OVERTOP_CHROMEDRIVER", "/usr/bin/chromedriver");
         for p in [&chromium, &chromedriver] {
-            assert!(
-                std::path::Path::new(p).exists(),
-                "`{p}` is missing: the dashboard's tests need Debian's chromium and \
-                 chromium-driver (`apt-get install chromium chromium-driver`; .ci/run installs them)"
-            );
+            if !std::path::Path::new(p).exists() {
+                let why = format!(
+                    "`{p}` is missing: the dashboard's browser tests need Debian's chromium and \
+                     chromium-driver (`apt-get install chromium chromium-driver`; .ci/run installs them)"
+                );
+                assert!(
+                    std::env::var_os("OVERTOP_REQUIRE_BROWSER").is_none(),
+                    "{why}"
+                );
+                eprintln!("SKIPPED: {why}");
+                return None;
+            }
         }
         let port = std::net::TcpListener::bind("127.0.0.1:0")
             .and_then(|l| l.local_addr())
@@ -119,11 +128,11 @@ impl Browser {
             .as_str()
             .unwrap_or_else(|| panic!("no browser session ({status}): {body}"))
             .to_string();
-        Self {
+        Some(Self {
             driver,
             addr,
             session,
-        }
+        })
     }
 
     /// One command of the session; panics with the driver's message when it fails.

@@ -31,6 +31,9 @@ fn close(cell: &str, value: f64, what: &str) {
 
 #[test]
 fn the_pages_show_the_queue_a_sweep_and_a_job_as_the_api_does() {
+    let Some(browser) = Browser::start() else {
+        return;
+    };
     let dir = scratch("dashboard");
     let server = Server::start("127.0.0.1:0", &dir.join("q.db"), &["--slots", "0"]);
     let worker = Worker::start(&server.url, &["--slots", "2"]);
@@ -47,7 +50,6 @@ fn the_pages_show_the_queue_a_sweep_and_a_job_as_the_api_does() {
     });
     let results = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}/results"));
     let rows = results["results"].as_array().unwrap();
-    let browser = Browser::start();
 
     // The sweep: one table row per job with the API's values, one plot mark per job.
     browser.goto(&format!("{}/#/sweeps/{sweep}", server.url));
@@ -92,7 +94,13 @@ fn the_pages_show_the_queue_a_sweep_and_a_job_as_the_api_does() {
         );
         assert_eq!(cell("B"), result["overtopping"]["B"].to_string());
         assert_eq!(cell("d"), result["overtopping"]["d"].to_string());
-        close(cell("H (m)"), result["waves"]["H"].as_f64().unwrap(), "H");
+        // H is marked where it is theory's, the run having measured none.
+        let h = cell("H (m)");
+        let (h, theory) = h
+            .strip_suffix(" (theory)")
+            .map_or((h, false), |v| (v, true));
+        assert_eq!(theory, result["waves"]["h_measured"] == false, "{h}");
+        close(h, result["waves"]["H"].as_f64().unwrap(), "H");
         close(
             cell("tanθ"),
             result["structure"]["tan_theta"].as_f64().unwrap(),
@@ -151,6 +159,19 @@ fn the_pages_show_the_queue_a_sweep_and_a_job_as_the_api_does() {
         ])
     );
     browser.screenshot(&screenshot("sweep"));
+    // The choice is in the address, so a link shows the same plot.
+    let hash = browser.script("return location.hash", json!([]));
+    assert!(
+        hash.as_str().unwrap().contains("colour=breakwater.kind"),
+        "{hash}"
+    );
+    browser.goto(&format!("{}/#/sweeps/{sweep}?x=tan_theta&y=B", server.url));
+    let axes = browser.wait(
+        "the plot from the link",
+        "const t = [...document.querySelectorAll('#sweep-plot text.axis-title')].map(t => t.textContent);
+         return t.length && t[0] === 'tanθ' ? t : null;",
+    );
+    assert_eq!(axes, json!(["tanθ", "B (particles)"]));
 
     // The queue: the counts and the worker the API reports.
     let queue = get_json(&server.addr, "/api/v1/queue");
@@ -224,7 +245,9 @@ fn the_pages_show_the_queue_a_sweep_and_a_job_as_the_api_does() {
 fn the_submit_form_shows_the_apis_field_errors_and_creates_a_sweep() {
     let dir = scratch("dashboard-submit");
     let server = Server::start("127.0.0.1:0", &dir.join("q.db"), &["--slots", "0"]);
-    let browser = Browser::start();
+    let Some(browser) = Browser::start() else {
+        return;
+    };
     browser.goto(&format!("{}/#/submit", server.url));
     browser.wait(
         "the form",
@@ -312,7 +335,9 @@ fn with_auth_on_the_pages_ask_for_a_token_and_work_with_one() {
             ("OVERTOP_READ_WITHOUT_TOKEN", "false"),
         ],
     );
-    let browser = Browser::start();
+    let Some(browser) = Browser::start() else {
+        return;
+    };
     browser.goto(&format!("{}/#/", server.url));
     let refused = browser.wait(
         "the refusal",

@@ -236,15 +236,16 @@ async function sweepsPage(g) {
   });
 }
 
-// Result values shown per job: [key, label, value(result)].
+// Result values shown per job: [key, label, value(result), note(result)?] (the note says where
+// a value is theory's because the run could not measure it).
 const RESULT_COLUMNS = [
   ["B", "B", (r) => r.overtopping.B],
   ["d", "d", (r) => r.overtopping.d],
   ["Q", "Q (m²)", (r) => r.overtopping.Q],
   ["Q_over_HL", "Q/HL", (r) => r.overtopping.Q_over_HL],
   ["Q_over_HL_ci", "Q/HL 95 %", (r) => ci(r, "Q_over_HL")],
-  ["H", "H (m)", (r) => r.waves.H],
-  ["L", "L (m)", (r) => r.waves.L],
+  ["H", "H (m)", (r) => r.waves.H, (r) => (r.waves.h_measured ? "" : " (theory)")],
+  ["L", "L (m)", (r) => r.waves.L, (r) => (r.waves.c_measured ? "" : " (theory)")],
   ["steepness", "H/L", (r) => r.waves.steepness],
   ["tan_theta", "tanθ", (r) => r.structure.tan_theta],
   ["max_courant", "max Courant", (r) => r.run.max_courant],
@@ -285,7 +286,15 @@ async function sweepPage(g, id) {
   const table = h("div", { id: "sweep-results" });
   replace(main, head, actions, h("h2", {}, "Plot"), controls, plotBox, points, h("h2", {}, "Jobs"), table);
   let built = false;
+  // The plot's choices come from the address (`#/sweeps/7?x=steepness&colour=…`, a link to
+  // share), else from the last visit; every change is written back to the address.
+  const query = new URLSearchParams(location.hash.split("?")[1] || "");
   const choice = plotChoice[id] || (plotChoice[id] = { x: null, y: "Q_over_HL", colour: "" });
+  for (const k of ["x", "y", "colour"]) if (query.has(k)) choice[k] = query.get(k);
+  const remember = () => {
+    const q = new URLSearchParams({ x: choice.x, y: choice.y, colour: choice.colour });
+    history.replaceState(null, "", `#/sweeps/${id}?${q}`);
+  };
   let latest = null;
 
   const act = async (what) => {
@@ -335,7 +344,7 @@ async function sweepPage(g, id) {
       }));
   };
 
-  const select = (id, options, value, set) => h("select", { id, onchange: (e) => { set(e.target.value); drawPlot(); } },
+  const select = (id, options, value, set) => h("select", { id, onchange: (e) => { set(e.target.value); remember(); drawPlot(); } },
     options.map(([k, label]) => h("option", { value: k, selected: k === value }, label)));
 
   const refresh = async () => {
@@ -377,7 +386,8 @@ async function sweepPage(g, id) {
       { key: "job", label: "Job", value: (r) => r.job_id, cell: (r) => h("a", { href: `#/jobs/${r.job_id}` }, `#${r.job_id}`) },
       { key: "state", label: "State", value: (r) => r.state, cell: (r) => stateBadge(r.state) },
       ...gridKeys.map((k) => ({ key: `p:${k}`, label: k, value: (r) => r.parameters[k], num: typeof (rows[0] || { parameters: {} }).parameters[k] === "number" })),
-      ...RESULT_COLUMNS.map(([key, label, f]) => ({ key, label, value: (r) => (r.result ? f(r.result) : undefined), num: key !== "Q_over_HL_ci" })),
+      ...RESULT_COLUMNS.map(([key, label, f, note]) => ({ key, label, value: (r) => (r.result ? f(r.result) : undefined), num: key !== "Q_over_HL_ci",
+        cell: (r) => (r.result ? num(f(r.result)) + (note ? note(r.result) : "") : "") })),
     ], rows, (r) => ({ "data-job": r.job_id })));
     return rows.some((r) => r.state === "queued" || r.state === "running");
   };
@@ -445,7 +455,7 @@ async function jobPage(g, id) {
       if (v.result) {
         const r = v.result;
         parts.push(h("h2", {}, "Result"), h("table", { id: "job-result" }, h("tbody", {},
-          RESULT_COLUMNS.map(([key, label, f]) => h("tr", { "data-key": key }, h("th", {}, label), h("td", { class: "num" }, num(f(r))))),
+          RESULT_COLUMNS.map(([key, label, f, note]) => h("tr", { "data-key": key }, h("th", {}, label), h("td", { class: "num" }, num(f(r)) + (note ? note(r) : "")))),
           h("tr", {}, h("th", {}, "solver"), h("td", {}, r.run.solver_version)))));
         if (r.overtopping.per_wave) {
           const w = r.overtopping.per_wave;
@@ -545,7 +555,7 @@ async function submitPage() {
 const ROUTES = [
   [/^#?\/?$/, "queue", queuePage],
   [/^#\/sweeps\/?$/, "sweeps", sweepsPage],
-  [/^#\/sweeps\/(\d+)$/, "sweeps", sweepPage],
+  [/^#\/sweeps\/(\d+)(?:\?.*)?$/, "sweeps", sweepPage],
   [/^#\/jobs\/(\d+)$/, "queue", jobPage],
   [/^#\/submit$/, "submit", submitPage],
 ];
