@@ -399,3 +399,65 @@ fn with_auth_on_the_pages_ask_for_a_token_and_work_with_one() {
         "const e = document.querySelector('#error'); return e && !e.hidden ? e.textContent.includes('enter a token') : null;",
     );
 }
+
+#[test]
+fn a_running_job_shows_its_progress_live_and_can_be_cancelled() {
+    let Some(browser) = Browser::start() else {
+        return;
+    };
+    let dir = scratch("dashboard-live");
+    // A short lease: the worker heartbeats its progress every half second.
+    let server = Server::start_with_env(
+        "127.0.0.1:0",
+        &dir.join("q.db"),
+        &["--slots", "0"],
+        &[("OVERTOP_LEASE_SECONDS", "1.5")],
+    );
+    let _worker = Worker::start(&server.url, &["--slots", "1"]);
+    let spec = json!({"wave": {"case": 8}, "solver": {"end_time": 30.0}});
+    let (status, v) = post_json(&server.addr, "/api/v1/jobs", &spec);
+    assert_eq!(status, 201, "{v}");
+    let job = v["job"]["id"].as_i64().unwrap();
+    browser.goto(&format!("{}/#/", server.url));
+    let shown = browser.wait(
+        "the running job's progress",
+        "const row = document.querySelector('#running-jobs tbody tr');
+         if (!row) return null;
+         const bar = row.querySelector('[role=progressbar]');
+         const eta = row.cells[5].textContent;
+         return Number(bar.getAttribute('aria-valuenow')) > 0 && eta ? [Number(row.dataset.job), eta] : null;",
+    );
+    assert_eq!(shown[0], job);
+    let api = get_json(&server.addr, &format!("/api/v1/jobs/{job}"));
+    assert_eq!(api["job"]["state"], "running");
+    assert!(api["job"]["progress"]["eta_seconds"].as_f64().unwrap() > 0.0);
+    // The page follows the job without a reload.
+    let first: f64 = browser
+        .script(
+            "return Number(document.querySelector('#running-jobs [role=progressbar]').getAttribute('aria-valuenow'))",
+            json!([]),
+        )
+        .as_f64()
+        .unwrap();
+    browser.wait(
+        "the progress to move on",
+        &format!(
+            "const bar = document.querySelector('#running-jobs [role=progressbar]');
+             return bar && Number(bar.getAttribute('aria-valuenow')) > {first};"
+        ),
+    );
+    // Cancelled from its page (auth is off on loopback without tokens).
+    browser.goto(&format!("{}/#/jobs/{job}", server.url));
+    browser.wait(
+        "the cancel button",
+        "return document.querySelector('#job-cancel') !== null",
+    );
+    browser.click("#job-cancel");
+    browser.wait(
+        "the job cancelled on its page",
+        "const s = document.querySelector('#job-head .state');
+         return s && s.textContent === 'cancelled' && !document.querySelector('#job-cancel');",
+    );
+    let api = get_json(&server.addr, &format!("/api/v1/jobs/{job}"));
+    assert_eq!(api["job"]["state"], "cancelled");
+}

@@ -32,10 +32,20 @@ pub struct QueueBench {
     pub ms_per_job: f64,
 }
 
-async fn fresh_store(tag: &str, jobs: usize) -> Result<Store> {
+/// A benchmark's scratch folder, removed when dropped (each store fills 140 MB with series).
+struct Scratch(std::path::PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+async fn fresh_store(tag: &str, jobs: usize) -> Result<(Store, Scratch)> {
     let dir = std::env::temp_dir().join(format!("overtop-bench-{}-{tag}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let store = Store::open(&dir.join("q.db")).await?;
+    let scratch = Scratch(dir);
     let base = RunSpec::from_value(json!({"wave": {"case": 8}, "solver": {"end_time": 0.01}}))?;
     let new: Vec<NewJob> = (0..jobs)
         .map(|k| {
@@ -52,7 +62,7 @@ async fn fresh_store(tag: &str, jobs: usize) -> Result<Store> {
     store
         .create_sweep("bench", &json!({}), &json!({}), &new, false)
         .await?;
-    Ok(store)
+    Ok((store, scratch))
 }
 
 /// Runs the benchmark.
@@ -79,7 +89,7 @@ pub async fn run(jobs: usize) -> Result<Vec<QueueBench>> {
         } else {
             series.clone()
         };
-        let store = fresh_store(&format!("{path}{workers}"), jobs).await?;
+        let (store, _scratch) = fresh_store(&format!("{path}{workers}"), jobs).await?;
         let started = Instant::now();
         let mut tasks = Vec::new();
         for w in 0..workers {
@@ -107,7 +117,7 @@ pub async fn run(jobs: usize) -> Result<Vec<QueueBench>> {
         ));
     }
     for workers in [1usize, 8] {
-        let store = fresh_store(&format!("http{workers}"), jobs / 2).await?;
+        let (store, _scratch) = fresh_store(&format!("http{workers}"), jobs / 2).await?;
         let state = AppState::new(store, Config::default(), &[]);
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let addr = listener.local_addr()?;
