@@ -461,3 +461,77 @@ fn a_running_job_shows_its_progress_live_and_can_be_cancelled() {
     let api = get_json(&server.addr, &format!("/api/v1/jobs/{job}"));
     assert_eq!(api["job"]["state"], "cancelled");
 }
+
+#[test]
+fn a_reader_without_a_token_sees_no_button_it_may_not_use() {
+    let Some(browser) = Browser::start() else {
+        return;
+    };
+    let dir = scratch("dashboard-reader");
+    // Reads open (the default), submissions need the token.
+    let server = Server::start_with_env(
+        "127.0.0.1:0",
+        &dir.join("q.db"),
+        &["--slots", "0"],
+        &[(
+            "OVERTOP_TOKENS",
+            "lab:submit:lab-secret,ops:admin:ops-secret",
+        )],
+    );
+    let whoami = |token: Option<&str>| {
+        let (status, body) =
+            http_with_token(&server.addr, "GET", "/api/v1/whoami", None, token).unwrap();
+        assert_eq!(status, 200, "{body}");
+        serde_json::from_str::<Value>(&body).unwrap()
+    };
+    assert_eq!(
+        whoami(None),
+        json!({"auth": true, "token": null, "may": []})
+    );
+    assert_eq!(
+        whoami(Some("lab-secret")),
+        json!({"auth": true, "token": "lab", "may": ["submit"]})
+    );
+    assert_eq!(
+        whoami(Some("ops-secret"))["may"],
+        json!(["submit", "work", "admin"])
+    );
+    let body = json!({"name": "queued", "base": {"wave": {"case": 8}},
+        "grid": {"breakwater.toe_depth": [0.0, 0.1]}});
+    let (status, created) = http_with_token(
+        &server.addr,
+        "POST",
+        "/api/v1/sweeps",
+        Some(&body.to_string()),
+        Some("lab-secret"),
+    )
+    .unwrap();
+    assert_eq!(status, 201, "{created}");
+    let sweep = serde_json::from_str::<Value>(&created).unwrap()["sweep"]["id"].clone();
+    let buttons = "const h = document.querySelector('#sweep-head h1');
+         return h ? [!!document.querySelector('#retry'), !!document.querySelector('#cancel'),
+             document.querySelector('#token-state').textContent] : null;";
+    browser.goto(&format!("{}/#/sweeps/{sweep}", server.url));
+    assert_eq!(
+        browser.wait("the sweep, read without a token", buttons),
+        json!([false, false, "no token"])
+    );
+    browser.goto(&format!("{}/#/submit", server.url));
+    let disabled = browser.wait(
+        "the form",
+        "const b = document.querySelector('#sweep-submit');
+         return b ? [b.disabled, !!document.querySelector('#sweep-needs-token')] : null;",
+    );
+    assert_eq!(disabled, json!([true, true]));
+    browser.fill("#token", "lab-secret");
+    browser.click("#token-save");
+    browser.wait(
+        "the form enabled by the token",
+        "const b = document.querySelector('#sweep-submit'); return b && !b.disabled;",
+    );
+    browser.goto(&format!("{}/#/sweeps/{sweep}", server.url));
+    assert_eq!(
+        browser.wait("the sweep, read with the token", buttons),
+        json!([true, true, "token “lab”: submit"])
+    );
+}

@@ -309,8 +309,10 @@ async function sweepPage(g, id) {
   };
   replace(actions,
     h("button", { id: "csv", onclick: () => download(`/api/v1/sweeps/${id}/results.csv`, `sweep-${id}.csv`).catch(showError) }, "Download CSV"),
-    h("button", { id: "retry", onclick: () => act("retry") }, "Retry failed and cancelled"),
-    h("button", { id: "cancel", onclick: () => act("cancel") }, "Cancel the rest"),
+    may("submit") ? [
+      h("button", { id: "retry", onclick: () => act("retry") }, "Retry failed and cancelled"),
+      h("button", { id: "cancel", onclick: () => act("cancel") }, "Cancel the rest"),
+    ] : h("span", { class: "notice" }, "A token with the submit role can retry or cancel."),
     h("span", { class: "outcome notice" }));
 
   const drawPlot = () => {
@@ -446,7 +448,7 @@ async function jobPage(g, id) {
         ` · created ${when(j.created_at)}`, j.finished_at ? ` · finished ${when(j.finished_at)}` : ""),
       j.state === "running" ? h("p", {}, bar(p.fraction), ` ${num(p.time, 3)} of ${num(p.end_time, 3)} s simulated, ${p.steps || 0} steps, ETA ${duration(p.eta_seconds)}`) : null,
       j.error ? h("p", { class: "field-error" }, `${j.error_kind || "error"}: ${j.error}`) : null,
-      live ? h("div", { class: "actions" }, h("button", { id: "job-cancel", onclick: async () => {
+      live && may("submit") ? h("div", { class: "actions" }, h("button", { id: "job-cancel", onclick: async () => {
         try { await api(`/api/v1/jobs/${id}/cancel`, { method: "POST", json: {} }); clearError(); } catch (e) { showError(e); }
       } }, "Cancel")) : null);
     if (shown !== j.state) {
@@ -510,7 +512,8 @@ async function submitPage() {
     field("replicates", "Replicates per grid point", h("input", { id: "sweep-replicates", type: "number", value: 1, min: 1, max: 100 })),
     field("priority", "Priority", h("input", { id: "sweep-priority", type: "number", value: 0, min: -1000, max: 1000 })),
     h("label", {}, h("input", { id: "sweep-cache", type: "checkbox", checked: true }), " answer grid points from the cache"),
-    h("p", {}, h("button", { type: "submit", id: "sweep-submit" }, "Submit")),
+    h("p", {}, h("button", { type: "submit", id: "sweep-submit", disabled: !may("submit") }, "Submit"),
+      may("submit") ? null : h("span", { class: "notice", id: "sweep-needs-token" }, " Submitting needs a token with the submit role (above).")),
     h("div", { class: "field-error", id: "sweep-error", hidden: true }));
   const fail = (name, message) => {
     const box = document.getElementById(`sweep-${name}-error`) || document.getElementById("sweep-error");
@@ -560,9 +563,24 @@ const ROUTES = [
   [/^#\/submit$/, "submit", submitPage],
 ];
 
-function navigate() {
+// Who the server says the caller is (`GET /api/v1/whoami`), read at every navigation: the
+// pages show only the buttons the caller's roles allow (the API refuses the rest anyway).
+let identity = null;
+
+function may(role) {
+  return !!identity && identity.may.includes(role);
+}
+
+async function navigate() {
   const g = ++generation;
   clearError();
+  try {
+    identity = await api("/api/v1/whoami");
+  } catch (_) {
+    identity = null; // the page's own reads say why
+  }
+  if (g !== generation) return;
+  showTokenState();
   const hash = location.hash || "#/";
   const found = ROUTES.map(([re, nav, page]) => [hash.match(re), nav, page]).find(([m]) => m);
   document.querySelectorAll("nav a").forEach((a) => a.classList.toggle("current", found && a.dataset.page === found[1]));
@@ -575,7 +593,10 @@ function navigate() {
 }
 
 function showTokenState() {
-  document.getElementById("token-state").textContent = token() ? "token in use" : "no token";
+  let text = token() ? "token in use" : "no token";
+  if (identity && !identity.auth) text = "auth off: open to all on loopback";
+  else if (identity && identity.token) text = `token “${identity.token}”: ${identity.may.join(", ") || "read"}`;
+  document.getElementById("token-state").textContent = text;
 }
 
 document.getElementById("token-form").addEventListener("submit", (e) => {

@@ -193,12 +193,10 @@ impl AppState {
         (self.config.server.lease_seconds * 1000.0) as i64
     }
 
-    /// Checks the bearer token for `need` (None: a read): a configured one, or a live one of the
-    /// store (looked up on every request, so that a revocation holds from the next one on).
-    async fn authorize(&self, headers: &HeaderMap, need: Option<Role>) -> Result<(), ApiError> {
-        if !self.auth {
-            return Ok(());
-        }
+    /// The name and roles of the bearer token `headers` carry (None: no bearer token), a
+    /// configured one or a live one of the store (looked up on every request, so that a
+    /// revocation holds from the next one on); 401 for a token that is neither.
+    async fn identify(&self, headers: &HeaderMap) -> Result<Option<(String, Vec<Role>)>, ApiError> {
         // The scheme's name is case-insensitive (RFC 7235, §2.1).
         let bearer = headers
             .get(header::AUTHORIZATION)
@@ -207,6 +205,28 @@ impl AppState {
             .filter(|(scheme, _)| scheme.eq_ignore_ascii_case("bearer"))
             .map(|(_, secret)| secret);
         let Some(secret) = bearer else {
+            return Ok(None);
+        };
+        let hash = hash_secret(secret.trim());
+        match self.tokens.iter().find(|(h, _, _)| *h == hash) {
+            Some((_, name, roles)) => Ok(Some((name.clone(), roles.clone()))),
+            None => match self.store.token_by_hash(&hash).await? {
+                Some((name, role)) => Ok(Some((name, role_from_name(&role).into_iter().collect()))),
+                None => Err(ApiError::new(
+                    StatusCode::UNAUTHORIZED,
+                    "unauthorized",
+                    "unknown token",
+                )),
+            },
+        }
+    }
+
+    /// Checks the bearer token for `need` (None: a read) ([`AppState::identify`]).
+    async fn authorize(&self, headers: &HeaderMap, need: Option<Role>) -> Result<(), ApiError> {
+        if !self.auth {
+            return Ok(());
+        }
+        let Some((name, roles)) = self.identify(headers).await? else {
             if need.is_none() && self.config.server.read_without_token {
                 return Ok(());
             }
@@ -215,20 +235,6 @@ impl AppState {
                 "unauthorized",
                 "this request needs an `Authorization: Bearer <token>` header",
             ));
-        };
-        let hash = hash_secret(secret.trim());
-        let (name, roles) = match self.tokens.iter().find(|(h, _, _)| *h == hash) {
-            Some((_, name, roles)) => (name.clone(), roles.clone()),
-            None => match self.store.token_by_hash(&hash).await? {
-                Some((name, role)) => (name, role_from_name(&role).into_iter().collect()),
-                None => {
-                    return Err(ApiError::new(
-                        StatusCode::UNAUTHORIZED,
-                        "unauthorized",
-                        "unknown token",
-                    ));
-                }
-            },
         };
         tracing::Span::current().record("client", name.as_str());
         match need {

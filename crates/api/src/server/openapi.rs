@@ -279,6 +279,18 @@ pub struct QueueView {
     pub now: i64,
 }
 
+/// `GET /api/v1/whoami`: the caller's token and what it may do.
+#[derive(Debug, Serialize, JsonSchema)]
+pub struct Identity {
+    /// Whether the server checks tokens (off: anyone on loopback may do anything).
+    pub auth: bool,
+    /// The name of the caller's token (none without one).
+    pub token: Option<String>,
+    /// The roles the caller may act in: `submit`, `work`, `admin` (all of them with auth off
+    /// or an admin token; none without a token).
+    pub may: Vec<String>,
+}
+
 /// Jobs queued again by a retry.
 #[derive(Debug, Serialize, JsonSchema)]
 pub struct Requeued {
@@ -423,6 +435,18 @@ pub fn routes() -> Vec<Route> {
             None,
             None,
             &[Json(200, schema::<QueueView>)],
+        ),
+        with(
+            route(
+                "get",
+                "/api/v1/whoami",
+                "read",
+                "The caller's token and the roles it may act in",
+                get(whoami),
+            ),
+            None,
+            None,
+            &[Json(200, schema::<Identity>)],
         ),
         with(
             route(

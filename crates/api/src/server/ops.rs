@@ -113,6 +113,39 @@ pub(super) async fn queue(State(s): State<AppState>, _: Allowed<ToRead>) -> ApiR
     )
 }
 
+/// Who the caller is and what it may do (the dashboard shows only the buttons it may use).
+/// A read like any other: 401 where reads need a token and none or an unknown one is given.
+pub(super) async fn whoami(
+    State(s): State<AppState>,
+    _: Allowed<ToRead>,
+    headers: HeaderMap,
+) -> ApiResult {
+    let caller = if s.auth {
+        s.identify(&headers).await?
+    } else {
+        None
+    };
+    let roles: Vec<Role> = match (&caller, s.auth) {
+        (_, false) => vec![Role::Submit, Role::Work, Role::Admin],
+        (Some((_, roles)), true) if roles.contains(&Role::Admin) => {
+            vec![Role::Submit, Role::Work, Role::Admin]
+        }
+        (Some((_, roles)), true) => roles.clone(),
+        (None, true) => Vec::new(),
+    };
+    reply(
+        StatusCode::OK,
+        &openapi::Identity {
+            auth: s.auth,
+            token: caller.map(|(name, _)| name),
+            may: roles
+                .into_iter()
+                .map(|r| role_name(r).to_string())
+                .collect(),
+        },
+    )
+}
+
 /// Workers `GET /api/v1/queue` lists (the last seen).
 const WORKERS_LISTED: i64 = 100;
 
