@@ -76,7 +76,7 @@ async fn lifecycle_with_results_written_once_and_cache() {
         .await
         .unwrap()
         .into_iter()
-        .map(|e| e.to_state)
+        .map(|e| e.to_state.as_str().to_string())
         .collect();
     assert_eq!(states, ["queued", "running", "succeeded"]);
 }
@@ -456,4 +456,123 @@ async fn workers_are_listed_with_their_last_heartbeat_and_jobs() {
     assert!(listed[0].last_seen > before);
     assert_eq!((listed[0].running, listed[1].running), (1, 0));
     assert_eq!(s.workers(1).await.unwrap().len(), 1, "the limit holds");
+}
+
+/// Every transition leaves its event through one mechanism (issue 19, item 3): submission,
+/// claim, completion, failure, reaping, cancel, retry and cache hit each give their (from, to,
+/// reason, worker), and a state changed without a reason is refused by the database itself.
+#[tokio::test]
+async fn every_transition_is_logged_one_way_and_none_without_a_reason() {
+    let dir = std::env::temp_dir().join(format!("overtop-store-{}-history", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let s = Store::open(&dir.join("queue.db")).await.unwrap();
+    let history = |events: Vec<overtop_runner::store::JobEvent>| -> Vec<(Option<String>, String, String, Option<String>)> {
+        events
+            .into_iter()
+            .map(|e| {
+                (
+                    e.from_state.map(|s| s.as_str().to_string()),
+                    e.to_state.as_str().to_string(),
+                    e.reason,
+                    e.worker_id,
+                )
+            })
+            .collect()
+    };
+    let row = |from: Option<&str>, to: &str, reason: &str, worker: Option<&str>| {
+        (
+            from.map(String::from),
+            to.to_string(),
+            reason.to_string(),
+            worker.map(String::from),
+        )
+    };
+    // Claimed, expired and reaped, claimed again, failed (retryable), claimed, completed.
+    let mut one = job(0.1);
+    one.max_attempts = 3;
+    let a = id_of(s.submit(one, true).await.unwrap());
+    s.claim("w1", 20).await.unwrap().unwrap();
+    tokio::time::sleep(std::time::Duration::from_millis(40)).await;
+    assert_eq!(s.reap().await.unwrap(), 1);
+    let l = s.claim("w2", 10_000).await.unwrap().unwrap();
+    s.fail(&l.token, &l.worker, FailureKind::Retryable, "disk full")
+        .await
+        .unwrap();
+    let l = s.claim("w3", 10_000).await.unwrap().unwrap();
+    s.complete(&l.token, &l.worker, &json!({"overtopping": {"B": 1}}), &[])
+        .await
+        .unwrap();
+    assert_eq!(
+        history(s.events(a).await.unwrap()),
+        [
+            row(None, "queued", "submitted", None),
+            row(Some("queued"), "running", "claimed (attempt 1)", Some("w1")),
+            row(
+                Some("running"),
+                "queued",
+                "lease lost: expired (attempt 1 of 3); queued again",
+                Some("w1")
+            ),
+            row(Some("queued"), "running", "claimed (attempt 2)", Some("w2")),
+            row(
+                Some("running"),
+                "queued",
+                "retryable failure: disk full",
+                Some("w2")
+            ),
+            row(Some("queued"), "running", "claimed (attempt 3)", Some("w3")),
+            row(Some("running"), "succeeded", "result stored", Some("w3")),
+        ]
+    );
+    // A sweep: one point cancelled then retried, one answered from the cache.
+    let mut cached = job(0.1);
+    cached.parameters = json!({"p": 0});
+    let (sweep, hits) = s
+        .create_sweep("h", &json!({}), &json!({}), &[cached, job(0.2)], true)
+        .await
+        .unwrap();
+    assert_eq!(hits, 1);
+    let rows = s.sweep_results(sweep).await.unwrap();
+    let (hit, other) = (rows[0].0.id, rows[1].0.id);
+    assert_eq!(
+        history(s.events(hit).await.unwrap()),
+        [
+            row(None, "queued", "submitted", None),
+            row(
+                Some("queued"),
+                "succeeded",
+                &format!("cache hit: result of job {a}"),
+                None
+            ),
+        ]
+    );
+    s.cancel_sweep(sweep).await.unwrap();
+    s.retry_sweep(sweep).await.unwrap();
+    assert_eq!(
+        history(s.events(other).await.unwrap()),
+        [
+            row(None, "queued", "submitted", None),
+            row(Some("queued"), "cancelled", "sweep cancelled", None),
+            row(Some("cancelled"), "queued", "sweep retried", None),
+        ]
+    );
+    // No path around it: a bare state change is refused and changes nothing.
+    let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", dir.join("queue.db").display()))
+        .await
+        .unwrap();
+    let err = sqlx::query("UPDATE jobs SET state = 'failed' WHERE id = ?")
+        .bind(other)
+        .execute(&pool)
+        .await
+        .unwrap_err();
+    assert!(err.to_string().contains("needs a reason"), "{err}");
+    assert_eq!(s.job(other).await.unwrap().state, JobState::Queued);
+    let err = sqlx::query(
+        "INSERT INTO jobs (spec, spec_hash, parameters, priority, max_attempts, created_at, updated_at) \
+         VALUES ('{}', 'x', '{}', 0, 1, 0, 0)",
+    )
+    .execute(&pool)
+    .await
+    .unwrap_err();
+    assert!(err.to_string().contains("needs a reason"), "{err}");
 }

@@ -141,16 +141,14 @@ impl Store {
                     )));
                 }
                 sqlx::query(
-                    "UPDATE jobs SET state = 'cancelled', finished_at = ?, updated_at = ?, lease_expires_at = NULL, \
-                     error_kind = 'cancelled', error = ? WHERE id = ?",
+                    "UPDATE jobs SET state = 'cancelled', finished_at = ?1, updated_at = ?1, lease_expires_at = NULL, \
+                     error_kind = 'cancelled', error = ?2, log_reason = ?2 WHERE id = ?3",
                 )
-                .bind(now)
                 .bind(now)
                 .bind(reason)
                 .bind(id)
                 .execute(&mut *tx)
                 .await?;
-                Self::event(&mut tx, id, Some(state), JobState::Cancelled, reason, None).await?;
                 tx.commit().await?;
                 self.job(id).await
             }

@@ -76,31 +76,16 @@ impl Store {
                     "UPDATE jobs SET state = CASE WHEN attempts < max_attempts THEN 'queued' ELSE 'failed' END, \
                      error_kind = 'lease_lost', error = 'lease of worker ' || COALESCE(lease_owner, '?') || ' expired', \
                      lease_token = NULL, lease_expires_at = NULL, updated_at = ?1, \
-                     finished_at = CASE WHEN attempts < max_attempts THEN NULL ELSE ?1 END \
-                     WHERE state = 'running' AND lease_expires_at < ?1 RETURNING id, state, lease_owner, attempts, max_attempts",
+                     finished_at = CASE WHEN attempts < max_attempts THEN NULL ELSE ?1 END, \
+                     log_reason = CASE WHEN attempts < max_attempts \
+                         THEN 'lease lost: expired (attempt ' || attempts || ' of ' || max_attempts || '); queued again' \
+                         ELSE 'lease lost: expired on the last attempt (' || attempts || ' of ' || max_attempts || ')' END, \
+                     log_worker = lease_owner \
+                     WHERE state = 'running' AND lease_expires_at < ?1 RETURNING id",
                 )
                 .bind(now)
                 .fetch_all(&mut *tx)
                 .await?;
-                for r in &rows {
-                    let (id, state): (i64, JobState) = (r.try_get("id")?, r.try_get("state")?);
-                    let owner: Option<String> = r.try_get("lease_owner")?;
-                    let (attempts, max): (i64, i64) = (r.try_get("attempts")?, r.try_get("max_attempts")?);
-                    let reason = if state == JobState::Queued {
-                        format!("lease lost: expired (attempt {attempts} of {max}); queued again")
-                    } else {
-                        format!("lease lost: expired on the last attempt ({attempts} of {max})")
-                    };
-                    Self::event(
-                        &mut tx,
-                        id,
-                        Some(JobState::Running),
-                        state,
-                        &reason,
-                        owner.as_deref(),
-                    )
-                    .await?;
-                }
                 tx.commit().await?;
                 Ok(rows.len())
             }
@@ -376,9 +361,13 @@ impl Store {
                     FailureKind::Retryable => (JobState::Failed, attempts, "retryable"),
                     FailureKind::Shutdown => (JobState::Queued, (attempts - 1).max(0), "shutdown"),
                 };
+                let reason = match kind {
+                    FailureKind::Shutdown => format!("handed back by a worker shutting down: {message}"),
+                    _ => format!("{label} failure: {message}"),
+                };
                 sqlx::query(
                     "UPDATE jobs SET state = ?, attempts = ?, error_kind = ?, error = ?, lease_token = NULL, \
-                     lease_expires_at = NULL, updated_at = ?, finished_at = ? WHERE id = ?",
+                     lease_expires_at = NULL, updated_at = ?, finished_at = ?, log_reason = ?, log_worker = ? WHERE id = ?",
                 )
                 .bind(next.as_str())
                 .bind(attempts)
@@ -386,21 +375,10 @@ impl Store {
                 .bind(message)
                 .bind(now)
                 .bind(next.is_finished().then_some(now))
+                .bind(reason)
+                .bind(owner)
                 .bind(id)
                 .execute(&mut *tx)
-                .await?;
-                let reason = match kind {
-                    FailureKind::Shutdown => format!("handed back by a worker shutting down: {message}"),
-                    _ => format!("{label} failure: {message}"),
-                };
-                Self::event(
-                    &mut tx,
-                    id,
-                    Some(JobState::Running),
-                    next,
-                    &reason,
-                    owner.as_deref(),
-                )
                 .await?;
                 tx.commit().await?;
                 Ok(next)

@@ -260,28 +260,6 @@ impl Store {
         sqlx::query("SELECT 1").execute(&self.pool).await.is_ok()
     }
 
-    async fn event(
-        tx: &mut sqlx::SqliteConnection,
-        job_id: i64,
-        from: Option<JobState>,
-        to: JobState,
-        reason: &str,
-        worker: Option<&str>,
-    ) -> Result<(), StoreError> {
-        sqlx::query(
-            "INSERT INTO job_events (job_id, at, from_state, to_state, reason, worker_id) VALUES (?, ?, ?, ?, ?, ?)",
-        )
-        .bind(job_id)
-        .bind(now_ms())
-        .bind(from)
-        .bind(to)
-        .bind(reason)
-        .bind(worker)
-        .execute(&mut *tx)
-        .await?;
-        Ok(())
-    }
-
     async fn insert_job(
         tx: &mut sqlx::SqliteConnection,
         sweep_id: Option<i64>,
@@ -290,8 +268,8 @@ impl Store {
     ) -> Result<i64, StoreError> {
         let now = now_ms();
         let id: i64 = sqlx::query_scalar(
-            "INSERT INTO jobs (sweep_id, spec, spec_hash, parameters, priority, max_attempts, created_at, updated_at, use_cache) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+            "INSERT INTO jobs (sweep_id, spec, spec_hash, parameters, priority, max_attempts, created_at, updated_at, use_cache, log_reason) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'submitted') RETURNING id",
         )
         .bind(sweep_id)
         .bind(job.spec.canonical_json())
@@ -304,7 +282,6 @@ impl Store {
         .bind(use_cache)
         .fetch_one(&mut *tx)
         .await?;
-        Self::event(tx, id, None, JobState::Queued, "submitted", None).await?;
         Ok(id)
     }
 }

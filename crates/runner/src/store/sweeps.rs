@@ -67,10 +67,10 @@ impl Store {
         );
         let now = now_ms();
         sqlx::query(
-            "UPDATE jobs SET state = 'succeeded', finished_at = ?, updated_at = ? WHERE id = ?",
+            "UPDATE jobs SET state = 'succeeded', finished_at = ?1, updated_at = ?1, log_reason = ?2 WHERE id = ?3",
         )
         .bind(now)
-        .bind(now)
+        .bind(format!("cache hit: result of job {source}"))
         .bind(job_id)
         .execute(&mut *tx)
         .await?;
@@ -90,15 +90,6 @@ impl Store {
         .bind(source)
         .execute(&mut *tx)
         .await?;
-        Self::event(
-            tx,
-            job_id,
-            Some(JobState::Queued),
-            JobState::Succeeded,
-            &format!("cache hit: result of job {source}"),
-            None,
-        )
-        .await?;
         Ok(true)
     }
 
@@ -111,23 +102,13 @@ impl Store {
                 let mut tx = self.write().await?;
                 let rows = sqlx::query(
                     "UPDATE jobs SET state = 'queued', attempts = 0, lease_token = NULL, lease_owner = NULL, \
-                     lease_expires_at = NULL, finished_at = NULL, updated_at = ? \
-                     WHERE sweep_id = ? AND state IN ('failed', 'cancelled') RETURNING id, error_kind",
+                     lease_expires_at = NULL, finished_at = NULL, updated_at = ?, log_reason = 'sweep retried' \
+                     WHERE sweep_id = ? AND state IN ('failed', 'cancelled') RETURNING id",
                 )
                 .bind(now)
                 .bind(sweep)
                 .fetch_all(&mut *tx)
                 .await?;
-                for r in &rows {
-                    let id: i64 = r.try_get("id")?;
-                    let was: Option<String> = r.try_get("error_kind")?;
-                    let from = if was.as_deref() == Some("cancelled") {
-                        JobState::Cancelled
-                    } else {
-                        JobState::Failed
-                    };
-                    Self::event(&mut tx, id, Some(from), JobState::Queued, "sweep retried", None).await?;
-                }
                 tx.commit().await?;
                 Ok(rows.len())
             }

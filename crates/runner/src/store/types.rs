@@ -200,9 +200,9 @@ pub struct JobEvent {
     /// Time (Unix ms).
     pub at: i64,
     /// State before (none at creation).
-    pub from_state: Option<String>,
+    pub from_state: Option<JobState>,
     /// State after.
-    pub to_state: String,
+    pub to_state: JobState,
     /// Why.
     pub reason: String,
     /// Worker involved.
