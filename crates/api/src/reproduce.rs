@@ -1465,7 +1465,7 @@ fn report(
     );
     let _ = writeln!(
         s,
-        "* Snapshots of an overtopping moment for each type are in `snapshots/` (fluid coloured by pressure). The PNG copies of the plots carry the same marks, band and line without text; the SVGs carry the axes and labels."
+        "* Snapshots of an overtopping moment for each type are in `snapshots/` (fluid coloured by pressure). Each snapshot carries its time, a length scale and the pressure colour bar; the PNG and SVG copies of each plot carry the same title, axes, tick labels, legend and one-particle band."
     );
     let _ = writeln!(s, "\nRegenerate: `{}`.", regenerate_command(o));
     s
