@@ -1,5 +1,5 @@
 //! The extractors every handler starts with, so that a handler reads as what it does: who may
-//! call it ([`Allowed`]), its JSON body under the API's rules ([`JsonBody`]), its path ([`Path`]).
+//! call it ([`Allowed`]) or who calls ([`Caller`]), its JSON body under the API's rules ([`JsonBody`]), its path ([`Path`]).
 
 use std::marker::PhantomData;
 
@@ -52,6 +52,25 @@ impl<N: Need> FromRequestParts<AppState> for Allowed<N> {
     ) -> Result<Self, Self::Rejection> {
         state.authorize(&parts.headers, N::ROLE).await?;
         Ok(Self(PhantomData))
+    }
+}
+
+/// Who calls: the name and roles of the caller's token (`None` without one, or with auth off),
+/// after the same check as [`Allowed<ToRead>`] (401 where reads need a token).
+pub(super) struct Caller(pub Option<(String, Vec<Role>)>);
+
+impl FromRequestParts<AppState> for Caller {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(
+        parts: &mut axum::http::request::Parts,
+        state: &AppState,
+    ) -> Result<Self, Self::Rejection> {
+        state.authorize(&parts.headers, None).await?;
+        if !state.auth {
+            return Ok(Self(None));
+        }
+        Ok(Self(state.identify(&parts.headers).await?))
     }
 }
 

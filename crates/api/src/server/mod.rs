@@ -45,7 +45,7 @@ mod leases;
 pub mod openapi;
 mod ops;
 mod sweeps;
-use extract::{Allowed, JsonBody, Path, ToRead, ToSubmit, ToWork};
+use extract::{Allowed, Caller, JsonBody, Path, ToRead, ToSubmit, ToWork};
 pub mod wire;
 
 /// A JSON error reply.

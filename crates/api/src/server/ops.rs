@@ -115,16 +115,7 @@ pub(super) async fn queue(State(s): State<AppState>, _: Allowed<ToRead>) -> ApiR
 
 /// Who the caller is and what it may do (the dashboard shows only the buttons it may use).
 /// A read like any other: 401 where reads need a token and none or an unknown one is given.
-pub(super) async fn whoami(
-    State(s): State<AppState>,
-    _: Allowed<ToRead>,
-    headers: HeaderMap,
-) -> ApiResult {
-    let caller = if s.auth {
-        s.identify(&headers).await?
-    } else {
-        None
-    };
+pub(super) async fn whoami(State(s): State<AppState>, Caller(caller): Caller) -> ApiResult {
     let roles: Vec<Role> = match (&caller, s.auth) {
         (_, false) => vec![Role::Submit, Role::Work, Role::Admin],
         (Some((_, roles)), true) if roles.contains(&Role::Admin) => {
