@@ -7,6 +7,42 @@ use serde::{Deserialize, Serialize};
 /// few hours of compute; the flume at l0 = 0.005 m has about 70 000.
 pub const MAX_PARTICLES: usize = 2_000_000;
 
+/// Lattice points a scenario may sample ([`check_lattice_points`]): a box's air and solid may
+/// outnumber its particles, but not without bound.
+pub const MAX_LATTICE_POINTS: u128 = 4 * MAX_PARTICLES as u128;
+
+/// The particle cap, one guard for every way a count is known (issue 19, item 1): the estimate
+/// a flume spec is checked with before anything is built ([`crate::flume::FlumeCase::validate`])
+/// and the particles a simulation is given ([`crate::Simulation::new`]). The error names
+/// `particle_spacing`, the setting that decides the count (`solver.particle_spacing` in a flume
+/// spec, whose errors name the RunSpec's dotted paths).
+pub fn check_particle_count(count: f64, l0: f64) -> Result<()> {
+    if count > MAX_PARTICLES as f64 {
+        return Err(MpsError::parameter(
+            "particle_spacing",
+            format!(
+                "l0 = {l0} m means {count:.0} particles here, more than the cap of {MAX_PARTICLES}"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The bound on a lattice box before it is sampled ([`MAX_LATTICE_POINTS`]), so that a spacing
+/// too fine for the cap is refused before memory is taken for it.
+pub fn check_lattice_points(points: u128, l0: f64) -> Result<()> {
+    if points > MAX_LATTICE_POINTS {
+        return Err(MpsError::parameter(
+            "particle_spacing",
+            format!(
+                "l0 = {l0} m would sample {points} lattice points here, more than \
+                 {MAX_LATTICE_POINTS} (four times the cap of {MAX_PARTICLES} particles)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Source term of the pressure Poisson equation.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,

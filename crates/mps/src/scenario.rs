@@ -63,21 +63,11 @@ pub struct LatticeSampler {
 }
 
 impl LatticeSampler {
-    /// Refuses, before anything is allocated, a lattice box whose point count alone exceeds the
-    /// particle cap ([`crate::params::MAX_PARTICLES`]); the error names `particle_spacing`.
+    /// Refuses, before anything is allocated, a lattice box of more points than
+    /// [`crate::params::check_lattice_points`] allows; the error names `particle_spacing`.
     pub fn check_capacity(&self, (i0, i1): (i64, i64), (j0, j1): (i64, i64)) -> crate::Result<()> {
         let points = (i1 - i0 + 1).max(0) as u128 * (j1 - j0 + 1).max(0) as u128;
-        if points > crate::params::MAX_PARTICLES as u128 {
-            return Err(crate::MpsError::parameter(
-                "particle_spacing",
-                format!(
-                    "l0 = {} m would need up to {points} lattice points, more than the cap of {} particles",
-                    self.l0,
-                    crate::params::MAX_PARTICLES
-                ),
-            ));
-        }
-        Ok(())
+        crate::params::check_lattice_points(points, self.l0)
     }
 
     /// Adds the particles of the lattice points `[i0, i1] × [j0, j1]`: solid ones by `solid_depth`, fluid

@@ -438,3 +438,28 @@ fn an_absorbing_flume_is_bit_identical_on_one_and_two_threads() {
         "{absorption}"
     );
 }
+
+/// One particle cap, named one way (issue 19, item 1): a flume spec too fine for the cap is
+/// refused on its estimate before anything is sampled, and the error names the RunSpec's
+/// dotted path, as the same guard in `Simulation::new` names the bare setting.
+#[test]
+fn the_particle_cap_names_the_spacing_as_the_spec_does() {
+    use overtop_mps::flume::{FlumeCase, FlumeRun};
+    let mut case: FlumeCase =
+        serde_json::from_str(r#"{"wave": {"case": 8}, "solver": {"particle_spacing": 0.02}}"#)
+            .unwrap();
+    case.solver.params.particle_spacing = 0.0007;
+    let refused = |e: MpsError| match e {
+        MpsError::InvalidParameter { name, message } => (name, message),
+        other => panic!("expected the particle cap, got {other:?}"),
+    };
+    let (name, message) = refused(FlumeRun::new(&case).err().expect("refused"));
+    assert_eq!(name, "solver.particle_spacing");
+    assert!(message.contains("cap of 2000000"), "{message}");
+    // The spec's own check refuses it, before any particle is sampled.
+    assert_eq!(case.validate().map_err(refused).unwrap_err().0, name);
+    let (name, message) =
+        refused(overtop_mps::params::check_particle_count(2.5e6, 0.0007).unwrap_err());
+    assert_eq!(name, "particle_spacing");
+    assert!(message.contains("2500000 particles"), "{message}");
+}

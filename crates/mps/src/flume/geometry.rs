@@ -18,7 +18,7 @@
 use super::audit::GeometryAudit;
 use super::spec::{BreakwaterKind, FlumeCase};
 use crate::error::{MpsError, Result};
-use crate::params::MAX_PARTICLES;
+use crate::params::check_lattice_points;
 use crate::particles::{MotionGroup, ParticleKind, Particles, STATIC};
 use crate::scenario::Domain;
 
@@ -290,16 +290,8 @@ pub fn sample(case: &FlumeCase) -> Result<FlumeGeometry> {
     );
     let (j0, j1) = (-layers - 1, index(f.wall_height));
     let (ni, nj) = ((i1 - i0 + 1) as usize, (j1 - j0 + 1) as usize);
-    // The cap applies to the lattice box before anything is allocated for it.
-    let points = ni as u128 * nj as u128;
-    if points > MAX_PARTICLES as u128 * 4 {
-        return Err(MpsError::parameter(
-            "solver.particle_spacing",
-            format!(
-                "l0 = {l0} m would sample {points} lattice points for this flume; the cap is {MAX_PARTICLES} particles"
-            ),
-        ));
-    }
+    // The box is bounded before anything is allocated for it.
+    check_lattice_points(ni as u128 * nj as u128, l0).map_err(super::spec::in_solver_section)?;
     let wettable: Vec<bool> = (0..nj)
         .flat_map(|jj| (0..ni).map(move |ii| (ii, jj)))
         .map(|(ii, jj)| layout.wettable((i0 + ii as i64) as f64 * l0, (j0 + jj as i64) as f64 * l0))
@@ -413,15 +405,6 @@ pub fn sample(case: &FlumeCase) -> Result<FlumeGeometry> {
     }
     if case.flume.paddle_foot {
         particles.push(0.0, PADDLE_FOOT * l0, ParticleKind::Wall, PADDLE);
-    }
-    if particles.len() > MAX_PARTICLES {
-        return Err(MpsError::parameter(
-            "solver.particle_spacing",
-            format!(
-                "l0 = {l0} m gives {} particles, more than the cap of {MAX_PARTICLES}",
-                particles.len()
-            ),
-        ));
     }
     let audit = super::audit::audit(&layout, &particles, re_max, f.wall_height);
     let water_area = fine_water_area(&layout);

@@ -252,7 +252,9 @@ impl FlumeRun {
             domain: geometry.domain,
             motions: vec![motion],
         };
-        let simulation = Simulation::new(scenario, case.solver.params.clone())?;
+        // The particle cap on the count built (the spec passed it on its estimate).
+        let simulation = Simulation::new(scenario, case.solver.params.clone())
+            .map_err(spec::in_solver_section)?;
         let mut run = Self {
             case: case.clone(),
             amplitude,

@@ -318,19 +318,25 @@ pub struct FlumeCase {
 /// Longest simulated time a spec may ask for (s).
 pub const MAX_END_TIME: f64 = 120.0;
 
+/// An error of the solver's settings as a flume spec names it: `particle_spacing` becomes
+/// `solver.particle_spacing`, the RunSpec's dotted path.
+pub(crate) fn in_solver_section(e: MpsError) -> MpsError {
+    match e {
+        MpsError::InvalidParameter { name, message } => MpsError::InvalidParameter {
+            name: format!("solver.{name}"),
+            message,
+        },
+        other => other,
+    }
+}
+
 impl FlumeCase {
     /// Checks every field and their combinations; the error names the field (dotted path) and the
-    /// bound. Does not allocate particles (the particle cap is checked by the geometry before it
-    /// samples anything).
+    /// bound. Does not allocate particles: the particle cap is checked on an estimate of the
+    /// count ([`crate::params::check_particle_count`]).
     pub fn validate(&self) -> Result<()> {
         self.wave.validate()?;
-        self.solver.params.validate().map_err(|e| match e {
-            MpsError::InvalidParameter { name, message } => MpsError::InvalidParameter {
-                name: format!("solver.{name}"),
-                message,
-            },
-            other => other,
-        })?;
+        self.solver.params.validate().map_err(in_solver_section)?;
         // Before the end time, which may have followed from an impossible measurement.
         self.validate_measurement()?;
         check_range(
@@ -360,16 +366,8 @@ impl FlumeCase {
             10.0,
             false,
         )?;
-        let estimate = self.estimated_particles();
-        if estimate > crate::params::MAX_PARTICLES as f64 {
-            return Err(MpsError::parameter(
-                "solver.particle_spacing",
-                format!(
-                    "l0 = {l0} m would need about {estimate:.0} particles for this flume, more than the cap of {}",
-                    crate::params::MAX_PARTICLES
-                ),
-            ));
-        }
+        crate::params::check_particle_count(self.estimated_particles().round(), l0)
+            .map_err(in_solver_section)?;
         let (amplitude, _) = self.wave.amplitude_period()?;
         if amplitude > 0.25 * f.breakwater_x {
             return Err(MpsError::parameter(

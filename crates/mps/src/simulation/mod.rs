@@ -15,8 +15,8 @@ use crate::operators::{
 };
 use crate::parallel;
 use crate::params::{
-    AUTO_RECHECK_STEPS, MAX_PARTICLES, PressureGradient, PressureSolver, REPLICATE_PERTURBATION,
-    Shifting, SolverParams, SourceTerm,
+    AUTO_RECHECK_STEPS, PressureGradient, PressureSolver, REPLICATE_PERTURBATION, Shifting,
+    SolverParams, SourceTerm,
 };
 use crate::particles::{ParticleKind, Particles, STATIC};
 use crate::scenario::{BoundaryMotion, Domain, Scenario};
@@ -247,12 +247,7 @@ impl Simulation {
             motions,
         } = scenario;
         let n = particles.len();
-        if n > MAX_PARTICLES {
-            return Err(MpsError::parameter(
-                "particle_spacing",
-                format!("gives {n} particles, more than the cap of {MAX_PARTICLES}"),
-            ));
-        }
+        crate::params::check_particle_count(n as f64, params.particle_spacing)?;
         if particles.count(ParticleKind::Fluid) == 0 {
             return Err(MpsError::InvalidScenario(
                 "the domain holds no fluid particle".into(),
