@@ -453,7 +453,10 @@ fn the_particle_cap_names_the_spacing_as_the_spec_does() {
         MpsError::InvalidParameter { name, message } => (name, message),
         other => panic!("expected the particle cap, got {other:?}"),
     };
-    let (name, message) = refused(FlumeRun::new(&case).err().expect("refused"));
+    let (name, message) = match FlumeRun::new(&case) {
+        Ok(_) => panic!("a flume over the particle cap was built"),
+        Err(e) => refused(e),
+    };
     assert_eq!(name, "solver.particle_spacing");
     assert!(message.contains("cap of 2000000"), "{message}");
     // The spec's own check refuses it, before any particle is sampled.
