@@ -535,3 +535,63 @@ fn a_reader_without_a_token_sees_no_button_it_may_not_use() {
         json!([true, true, "token “lab”: submit"])
     );
 }
+
+#[test]
+fn a_replicated_sweep_plots_each_points_mean_with_its_interval() {
+    let Some(browser) = Browser::start() else {
+        return;
+    };
+    let dir = scratch("dashboard-replicates");
+    let server = Server::start("127.0.0.1:0", &dir.join("q.db"), &["--slots", "0"]);
+    let _worker = Worker::start(&server.url, &["--slots", "2"]);
+    let body = json!({"name": "replicated", "replicates": 2,
+        "base": {"wave": {"case": 8}, "solver": {"end_time": 0.1}},
+        "grid": {"breakwater.toe_depth": [0.0, 0.1]}});
+    let (status, v) = post_json(&server.addr, "/api/v1/sweeps", &body);
+    assert_eq!(status, 201, "{v}");
+    let sweep = v["sweep"]["id"].as_i64().unwrap();
+    wait_for(MINUTE, "the sweep", || {
+        let s = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}"));
+        (s["sweep"]["counts"]["succeeded"] == 4).then_some(())
+    });
+    let results = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}/results"));
+    browser.goto(&format!("{}/#/sweeps/{sweep}", server.url));
+    browser.wait(
+        "a mark per run",
+        "return document.querySelectorAll('#sweep-plot circle.mark[data-job]').length === 4;",
+    );
+    browser.click("#plot-means");
+    let marks = browser.wait(
+        "a mark per grid point",
+        "const m = [...document.querySelectorAll('#sweep-plot circle.mark')];
+         return m.length === 2 && m.every(c => c.dataset.point !== undefined)
+             ? m.map(c => c.querySelector('title').textContent) : null;",
+    );
+    for (k, point) in results["points"].as_array().unwrap().iter().enumerate() {
+        let title = marks[k].as_str().unwrap();
+        let shown = title
+            .strip_prefix("2 runs of ")
+            .and_then(|t| t.split_once(": Q/HL"))
+            .map(|(p, _)| serde_json::from_str::<Value>(p).unwrap())
+            .unwrap_or_else(|| panic!("{title}"));
+        let depth = |v: &Value| v["breakwater.toe_depth"].as_f64().unwrap();
+        assert_eq!(depth(&shown), depth(&point["parameters"]), "{title}");
+        let mean = point["values"]["Q_over_HL"]["mean"].as_f64().unwrap();
+        assert!(
+            title.contains(&format!("Q/HL {mean}")),
+            "{title} against {mean}"
+        );
+    }
+    let legend = browser.script(
+        "return [...document.querySelectorAll('#sweep-plot text.legend')].map(t => t.textContent)",
+        json!([]),
+    );
+    assert_eq!(legend, json!(["2 grid points"]));
+    assert!(
+        browser
+            .script("return location.hash", json!([]))
+            .as_str()
+            .unwrap()
+            .contains("means=1")
+    );
+}

@@ -270,9 +270,10 @@ function plotAxes(gridKeys, rows) {
       ...numeric.map((k) => [`grid:${k}`, k, (r) => r.parameters[k]]),
     ],
     y: [
-      ["Q_over_HL", "Q/HL", (r) => r.result.overtopping.Q_over_HL, "Q_over_HL"],
-      ["Q", "Q (m²)", (r) => r.result.overtopping.Q, "Q"],
-      ["B", "B (particles)", (r) => r.result.overtopping.B, null],
+      // [key, label, value(row), its spread over a run's waves, its summary over replicates]
+      ["Q_over_HL", "Q/HL", (r) => r.result.overtopping.Q_over_HL, "Q_over_HL", "Q_over_HL"],
+      ["Q", "Q (m²)", (r) => r.result.overtopping.Q, "Q", "Q"],
+      ["B", "B (particles)", (r) => r.result.overtopping.B, null, "B"],
     ],
   };
 }
@@ -289,10 +290,11 @@ async function sweepPage(g, id) {
   // The plot's choices come from the address (`#/sweeps/7?x=steepness&colour=…`, a link to
   // share), else from the last visit; every change is written back to the address.
   const query = new URLSearchParams(location.hash.split("?")[1] || "");
-  const choice = plotChoice[id] || (plotChoice[id] = { x: null, y: "Q_over_HL", colour: "" });
+  const choice = plotChoice[id] || (plotChoice[id] = { x: null, y: "Q_over_HL", colour: "", means: false });
   for (const k of ["x", "y", "colour"]) if (query.has(k)) choice[k] = query.get(k);
+  if (query.has("means")) choice.means = query.get("means") === "1";
   const remember = () => {
-    const q = new URLSearchParams({ x: choice.x, y: choice.y, colour: choice.colour });
+    const q = new URLSearchParams({ x: choice.x, y: choice.y, colour: choice.colour, means: choice.means ? "1" : "0" });
     history.replaceState(null, "", `#/sweeps/${id}?${q}`);
   };
   let latest = null;
@@ -317,26 +319,45 @@ async function sweepPage(g, id) {
 
   const drawPlot = () => {
     if (!latest) return;
-    const { rows, axes } = latest;
+    const { rows, axes, points } = latest;
     const xAxis = axes.x.find((a) => a[0] === choice.x) || axes.x[0];
     const yAxis = axes.y.find((a) => a[0] === choice.y) || axes.y[0];
     const done = rows.filter((r) => r.result);
-    const groups = new Map();
-    for (const r of done) {
-      const key = choice.colour ? JSON.stringify(r.parameters[choice.colour]) : "";
-      if (!groups.has(key)) groups.set(key, []);
-      groups.get(key).push(r);
-    }
-    const keys = [...groups.keys()].sort((a, b) => a.localeCompare(b, undefined, { numeric: true }));
-    const series = keys.map((key, k) => ({
-      label: choice.colour ? `${choice.colour} = ${key}` : (done.length ? `${done.length} runs` : ""),
-      colour: Plot.PALETTE[k % Plot.PALETTE.length],
-      points: groups.get(key).map((r) => {
+    // One mark per run, or with `means` one per grid point: its replicates' mean and 95 %
+    // interval, at the mean x of its runs. Each item: [colour key, mark].
+    let items;
+    if (choice.means) {
+      const byJob = new Map(done.map((r) => [r.job_id, r]));
+      items = points.map((p, k) => {
+        const runs = p.jobs.map((j) => byJob.get(j)).filter(Boolean);
+        const xs = runs.map(xAxis[2]).filter((v) => typeof v === "number");
+        const v = p.values[yAxis[4]];
+        if (!v || !xs.length) return null;
+        const x = xs.reduce((a, b) => a + b, 0) / xs.length;
+        const [lo, hi] = v.ci95 || [null, null];
+        return [choice.colour ? JSON.stringify(p.parameters[choice.colour]) : "", { x, y: v.mean, lo, hi, point: k,
+          title: `${v.n} runs of ${JSON.stringify(p.parameters)}: ${yAxis[1]} ${num(v.mean)}` + (v.ci95 ? ` (${num(lo)} … ${num(hi)})` : "") }];
+      }).filter(Boolean);
+    } else {
+      items = done.map((r) => {
         const spread = yAxis[3] && r.result.overtopping.per_wave && r.result.overtopping.per_wave[yAxis[3]];
         const [lo, hi] = spread && spread.ci95 ? spread.ci95 : [null, null];
-        return { x: xAxis[2](r), y: yAxis[2](r), lo, hi, id: r.job_id,
-          title: `job ${r.job_id}: ${xAxis[1]} ${num(xAxis[2](r))}, ${yAxis[1]} ${num(yAxis[2](r))}` };
-      }).filter((p) => typeof p.x === "number" && typeof p.y === "number"),
+        return [choice.colour ? JSON.stringify(r.parameters[choice.colour]) : "", { x: xAxis[2](r), y: yAxis[2](r), lo, hi, id: r.job_id,
+          title: `job ${r.job_id}: ${xAxis[1]} ${num(xAxis[2](r))}, ${yAxis[1]} ${num(yAxis[2](r))}` }];
+      });
+    }
+    items = items.filter(([, p]) => typeof p.x === "number" && typeof p.y === "number");
+    const groups = new Map();
+    for (const [key, mark] of items) {
+      if (!groups.has(key)) groups.set(key, []);
+      groups.get(key).push(mark);
+    }
+    const keys = [...groups.keys()].sort((a, b) => a.localeCompare(b, undefined, { numeric: true }));
+    const what = choice.means ? "grid points" : "runs";
+    const series = keys.map((key, k) => ({
+      label: choice.colour ? `${choice.colour} = ${key}` : (items.length ? `${items.length} ${what}` : ""),
+      colour: Plot.PALETTE[k % Plot.PALETTE.length],
+      points: groups.get(key),
     }));
     const quantum = yAxis[0] === "Q_over_HL" && done.length ? Math.max(...done.map((r) => r.result.overtopping.quantum_Q_over_HL || 0)) : 0;
     replace(plotBox, done.length === 0 ? h("p", { class: "notice" }, "No result yet.") :
@@ -360,18 +381,21 @@ async function sweepPage(g, id) {
         Object.entries(s.counts).filter(([, n]) => n > 0).map(([st, n]) => [stateBadge(st), ` ${n} `])),
       h("details", {}, h("summary", {}, "Base spec and grid"), h("pre", {}, JSON.stringify({ base: s.base_spec, grid: s.grid }, null, 2))));
     const axes = plotAxes(gridKeys, rows);
-    latest = { rows, axes };
+    latest = { rows, axes, points: res.points };
+    const replicated = res.points.some((p) => p.jobs.length > 1);
     if (!built) {
       if (choice.x === null) choice.x = axes.x.find((a) => a[0].startsWith("grid:")) ? axes.x.find((a) => a[0].startsWith("grid:"))[0] : axes.x[0][0];
       replace(controls,
         h("label", {}, "x ", select("plot-x", axes.x, choice.x, (v) => { choice.x = v; })),
         h("label", {}, "y ", select("plot-y", axes.y, choice.y, (v) => { choice.y = v; })),
         h("label", {}, "colour by ", select("plot-colour", [["", "(nothing)"], ...gridKeys.map((k) => [k, k])], choice.colour, (v) => { choice.colour = v; })),
-        h("span", { class: "notice" }, "Error bars: the 95 % interval over a run's measured waves, where it has them."));
+        replicated ? h("label", {}, h("input", { type: "checkbox", id: "plot-means", checked: choice.means,
+          onchange: (e) => { choice.means = e.target.checked; remember(); drawPlot(); } }), " replicate means") : null,
+        h("span", { class: "notice" }, "Error bars: the 95 % interval over a run's measured waves (runs) or over the replicates (means), where there is one."));
       built = true;
     }
+    if (!replicated) choice.means = false;
     drawPlot();
-    const replicated = res.points.some((p) => p.jobs.length > 1);
     replace(points, !replicated ? null : [
       h("h2", {}, "Grid points over their replicates"),
       sortedTable("sweep-points-table", [

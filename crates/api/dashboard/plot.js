@@ -97,6 +97,7 @@ const Plot = (() => {
         }
         const c = el("circle", { class: "mark", cx: px(p.x), cy: py(p.y), r: 4.5, fill: colour, "fill-opacity": 0.85 });
         if (p.id !== undefined) c.setAttribute("data-job", p.id);
+        if (p.point !== undefined) c.setAttribute("data-point", p.point);
         c.appendChild(el("title", {}, p.title || `${format(p.x)}, ${format(p.y)}`));
         svg.appendChild(c);
       }
