@@ -44,6 +44,10 @@ pub struct ReproduceOptions {
     pub replicates: u32,
     /// Print progress on stderr.
     pub progress: bool,
+    /// A RunSpec fragment merged into every run's spec (`{}`: none), to reproduce the study with
+    /// another scheme, e.g. `{"flume": {"paddle_foot": true}}` or
+    /// `{"solver": {"numerics": {"pressure_gradient": "minimum"}}}`.
+    pub spec: Value,
 }
 
 /// One figure of the study.
@@ -204,7 +208,20 @@ fn base_spec(f: &Figure, o: &ReproduceOptions) -> Value {
         // The plate must be at least two spacings thick (0.04 m at the study's l0).
         spec["breakwater"]["plate_thickness"] = json!(2.0 * o.spacing);
     }
+    merge(&mut spec, &o.spec);
     spec
+}
+
+/// Merges `patch` into `spec`: objects key by key, anything else replaced.
+fn merge(spec: &mut Value, patch: &Value) {
+    match (spec, patch) {
+        (Value::Object(s), Value::Object(p)) => {
+            for (k, v) in p {
+                merge(s.entry(k.clone()).or_insert(Value::Null), v);
+            }
+        }
+        (s, p) => *s = p.clone(),
+    }
 }
 
 fn grid(f: &Figure) -> Value {
@@ -1356,6 +1373,9 @@ fn report(
         },
         overtop_mps::SOLVER_VERSION
     );
+    if o.spec.as_object().is_some_and(|m| !m.is_empty()) {
+        let _ = writeln!(s, "Every run's spec has `{}` merged into it.", o.spec);
+    }
     let _ = writeln!(
         s,
         "Wall time {:.0} s ({} runs from the cache); solver compute {:.0} s in all; through {}.\n",
@@ -1496,6 +1516,9 @@ fn regenerate_command(o: &ReproduceOptions) -> String {
     if o.replicates > 1 {
         cmd.push_str(&format!(" --replicates {}", o.replicates));
     }
+    if o.spec.as_object().is_some_and(|m| !m.is_empty()) {
+        cmd.push_str(&format!(" --spec-json '{}'", o.spec));
+    }
     cmd
 }
 
@@ -1519,6 +1542,7 @@ mod tests {
             slots: Some(2),
             replicates: 1,
             progress: false,
+            spec: json!({}),
         };
         assert_eq!(
             regenerate_command(&o),
@@ -1533,6 +1557,45 @@ mod tests {
             regenerate_command(&o),
             "overtop reproduce --out docs/reproduction/l0_0.01 --waves 10 --replicates 3"
         );
+        o.spec = json!({"flume": {"paddle_foot": true}});
+        assert!(
+            regenerate_command(&o).ends_with(" --spec-json '{\"flume\":{\"paddle_foot\":true}}'"),
+            "{}",
+            regenerate_command(&o)
+        );
+    }
+
+    /// `--spec-json` reaches every run: merged key by key into the figure's spec, replacing
+    /// only what it names.
+    #[test]
+    fn a_spec_fragment_is_merged_into_every_runs_spec() {
+        let mut o = ReproduceOptions {
+            server: None,
+            token: None,
+            out: "r".into(),
+            database: None,
+            spacing: 0.02,
+            ladder: vec![],
+            end_time: 8.0,
+            waves: 0,
+            quick: false,
+            only: vec![],
+            slots: None,
+            replicates: 1,
+            progress: false,
+            spec: json!({"flume": {"paddle_foot": true}, "solver": {"particle_spacing": 0.03}}),
+        };
+        for f in figures(false) {
+            let spec = base_spec(&f, &o);
+            assert_eq!(spec["flume"]["paddle_foot"], true);
+            assert_eq!(spec["solver"]["particle_spacing"], 0.03);
+            assert_eq!(spec["solver"]["end_time"], 8.0, "the rest kept");
+            assert_eq!(spec["breakwater"]["kind"], f.kind);
+            overtop_runner::spec::RunSpec::from_value(spec).expect("a RunSpec");
+        }
+        o.spec = json!({});
+        let f = &figures(false)[0];
+        assert!(base_spec(f, &o).get("flume").is_none());
     }
 
     fn point(case: u8, tan_theta: f64, steepness: f64, q: f64, half: f64) -> Point {

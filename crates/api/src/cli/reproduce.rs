@@ -47,6 +47,10 @@ pub(super) struct ReproduceArgs {
     /// Only these figures, comma separated (fig3, fig5, fig7, fig9, fig10, fig12).
     #[arg(long, value_delimiter = ',')]
     figures: Vec<String>,
+    /// A RunSpec fragment merged into every run's spec, to reproduce the study with another
+    /// scheme: e.g. '{"flume": {"paddle_foot": true}}'.
+    #[arg(long)]
+    spec_json: Option<String>,
 }
 
 pub(super) fn reproduce(args: ReproduceArgs) -> Result<()> {
@@ -74,6 +78,18 @@ pub(super) fn reproduce(args: ReproduceArgs) -> Result<()> {
         replicates: args.replicates,
         only: args.figures,
         progress: true,
+        spec: match &args.spec_json {
+            None => serde_json::json!({}),
+            Some(text) => {
+                let v: serde_json::Value =
+                    serde_json::from_str(text).context("--spec-json is not valid JSON")?;
+                anyhow::ensure!(
+                    v.is_object(),
+                    "--spec-json must be a JSON object (a RunSpec fragment)"
+                );
+                v
+            }
+        },
     };
     let report = runtime()?.block_on(overtop_api::reproduce::run(options))?;
     let table: Vec<&str> = report
