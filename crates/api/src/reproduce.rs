@@ -10,7 +10,10 @@ use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
 
 use crate::plot::{Plot, Series};
+use overtop_mps::SolverParams;
+use overtop_mps::flume::FlumeResult;
 use overtop_runner::http::Client;
+use overtop_runner::spec::RunSpec;
 
 /// How to reproduce.
 #[derive(Debug, Clone)]
@@ -374,10 +377,13 @@ pub async fn run(o: ReproduceOptions) -> Result<String> {
     if o.progress {
         eprintln!();
     }
-    let data = fetch_points(&client, &figs, &sweeps).await?;
+    let data = fetch_points(&client, &figs, &sweeps, &o).await?;
     let mut level_data = Vec::new();
-    for ids in &level_sweeps {
-        level_data.push(replicate(&fetch_points(&client, &figs, ids).await?, 0));
+    for (ids, level) in level_sweeps.iter().zip(&levels) {
+        level_data.push(replicate(
+            &fetch_points(&client, &figs, ids, level).await?,
+            0,
+        ));
     }
     let wall = started.elapsed().as_secs_f64();
     write_outputs(&o, &data)?;
@@ -486,62 +492,79 @@ async fn fetch_points(
     client: &Client,
     figs: &[Figure],
     sweeps: &[i64],
+    o: &ReproduceOptions,
 ) -> Result<Vec<(Figure, Vec<Point>)>> {
     let mut data = Vec::new();
     for (f, id) in figs.iter().zip(sweeps) {
         let v = request(client, "GET", &format!("/api/v1/sweeps/{id}/results"), None).await?;
         let rows = v["results"].as_array().cloned().unwrap_or_default();
-        data.push((f.clone(), rows.iter().map(|r| point(f, r)).collect()));
+        // g as the figure's runs had it (the solver's default unless --spec-json changes it).
+        let g = RunSpec::from_value(base_spec(f, o))
+            .map_or(SolverParams::default().gravity, |s| s.solver.params.gravity);
+        data.push((f.clone(), rows.iter().map(|r| point(f, r, g)).collect()));
     }
     Ok(data)
 }
 
-fn point(f: &Figure, r: &Value) -> Point {
-    let res = &r["result"];
-    let num = |p: &str| res.pointer(p).and_then(Value::as_f64).unwrap_or(f64::NAN);
-    let flag = |p: &str| res.pointer(p).and_then(Value::as_bool).unwrap_or(true);
+/// One row of a sweep's results as a point of its figure. The result is read as the
+/// [`FlumeResult`] the API checked it against when it was stored; a job without one (failed,
+/// cancelled) gives NaNs, which the report shows as missing.
+fn point(f: &Figure, r: &Value, g: f64) -> Point {
+    let result: Option<FlumeResult> = serde_json::from_value(r["result"].clone()).ok();
     let case = r["parameters"]["wave.case"]
         .as_u64()
         .map_or(f.cases[0], |c| c as u8);
     let toe = r["parameters"]["breakwater.toe_depth"]
         .as_f64()
         .unwrap_or(f.toe_depths[0]);
-    let (h, l, t) = (num("/waves/H"), num("/waves/L"), num("/waves/T"));
     let tan_theta = (f.crest_height + toe) / f.slope_length;
-    let eurotop = eurotop_q(h, t, f.crest_height, tan_theta, 9.81) * t / (h * l);
-    Point {
+    let nan = f64::NAN;
+    let mut p = Point {
         replicate: r["parameters"]["solver.replicate"]
             .as_u64()
             .map_or(0, |k| k as u32),
         case,
         toe_depth: toe,
         state: r["state"].as_str().unwrap_or("?").to_string(),
-        b: num("/overtopping/B"),
-        d: num("/overtopping/d"),
-        q: num("/overtopping/Q"),
-        q_hl: num("/overtopping/Q_over_HL"),
-        quantum: num("/overtopping/quantum_Q_over_HL"),
-        h,
-        l,
-        c: num("/waves/C"),
-        h_measured: flag("/waves/h_measured"),
-        c_measured: flag("/waves/c_measured"),
-        steepness: num("/waves/steepness"),
+        b: nan,
+        d: nan,
+        q: nan,
+        q_hl: nan,
+        quantum: nan,
+        h: nan,
+        l: nan,
+        c: nan,
+        h_measured: true,
+        c_measured: true,
+        steepness: nan,
         tan_theta,
-        wall: num("/run/wall_seconds"),
-        eurotop_q_hl: eurotop,
-        first_entry: res
-            .pointer("/overtopping/B_series/0/0")
-            .and_then(Value::as_f64),
-        end_time: num("/run/end_time"),
-        q_hl_ci: match (
-            res.pointer("/overtopping/per_wave/Q_over_HL/ci95/0"),
-            res.pointer("/overtopping/per_wave/Q_over_HL/ci95/1"),
-        ) {
-            (Some(lo), Some(hi)) => lo.as_f64().zip(hi.as_f64()).map(|(lo, hi)| [lo, hi]),
-            _ => None,
-        },
+        wall: nan,
+        eurotop_q_hl: nan,
+        first_entry: None,
+        end_time: nan,
+        q_hl_ci: None,
+    };
+    if let Some(res) = result {
+        let (o, w) = (&res.overtopping, &res.waves);
+        p.b = o.b as f64;
+        p.d = o.d as f64;
+        p.q = o.q;
+        p.q_hl = o.q_over_hl;
+        p.quantum = o.quantum_q_over_hl;
+        (p.h, p.l, p.c) = (w.h, w.l, w.c);
+        (p.h_measured, p.c_measured) = (w.h_measured, w.c_measured);
+        p.steepness = w.steepness;
+        p.wall = res.run.wall_seconds;
+        p.end_time = res.run.end_time;
+        p.eurotop_q_hl = eurotop_q(w.h, w.t, f.crest_height, tan_theta, g) * w.t / (w.h * w.l);
+        p.first_entry = o.b_series.first().map(|e| e[0]);
+        p.q_hl_ci = o
+            .per_wave
+            .as_ref()
+            .and_then(|pw| pw.q_over_hl.as_ref())
+            .and_then(|s| s.ci95);
     }
+    p
 }
 
 fn x_of(f: &Figure, p: &Point) -> f64 {
