@@ -158,6 +158,23 @@ fn the_pages_show_the_queue_a_sweep_and_a_job_as_the_api_does() {
             "breakwater.kind = \"transmissive\""
         ])
     );
+    // The CSV button saves what the API serves (fetched with the page's token).
+    browser.script(
+        "const made = URL.createObjectURL.bind(URL);
+         URL.createObjectURL = (blob) => { blob.text().then(t => { window.savedCsv = t; }); return made(blob); };",
+        json!([]),
+    );
+    browser.click("#csv");
+    let saved = browser.wait("the saved CSV", "return window.savedCsv || null;");
+    let (status, csv) = overtop_e2e::http(
+        &server.addr,
+        "GET",
+        &format!("/api/v1/sweeps/{sweep}/results.csv"),
+        None,
+    )
+    .unwrap();
+    assert_eq!(status, 200);
+    assert_eq!(saved, json!(csv));
     browser.screenshot(&screenshot("sweep"));
     // The choice is in the address, so a link shows the same plot.
     let hash = browser.script("return location.hash", json!([]));
