@@ -52,7 +52,7 @@ async fn fresh_store(tag: &str, jobs: usize) -> Result<(Store, Scratch)> {
             let mut spec = base.clone();
             spec.solver.end_time = 0.01 + k as f64 * 1e-6;
             NewJob {
-                spec,
+                spec: spec.check().expect("a valid spec"),
                 parameters: json!({}),
                 priority: 0,
                 max_attempts: 3,
@@ -68,7 +68,7 @@ async fn fresh_store(tag: &str, jobs: usize) -> Result<(Store, Scratch)> {
 /// Runs the benchmark.
 pub async fn run(jobs: usize) -> Result<Vec<QueueBench>> {
     // A real result (the API stores only flume results of its solver version): a 2 ms run.
-    let spec = overtop_runner::RunSpec::from_value(
+    let spec = overtop_runner::CheckedSpec::from_value(
         json!({"wave": {"case": 8}, "solver": {"end_time": 0.002}}),
     )?;
     let result = serde_json::to_value(

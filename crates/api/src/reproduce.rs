@@ -708,7 +708,7 @@ async fn snapshots(o: &ReproduceOptions, data: &[(Figure, Vec<Point>)]) -> Resul
             spec["wave"]["absorption"] = json!(true);
             spec["solver"]["end_time"] = json!(t);
         }
-        let spec = overtop_runner::RunSpec::from_value(spec)?;
+        let spec = overtop_runner::CheckedSpec::from_value(spec)?;
         let scratch =
             std::env::temp_dir().join(format!("overtop-reproduce-{}-{id}", std::process::id()));
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());

@@ -35,7 +35,7 @@ async fn state(name: &str, tokens: bool) -> AppState {
 
 /// A real flume result (of a 2 ms run of case 8), with B set to `b`.
 fn result_with_b(b: u64) -> Value {
-    let spec = overtop_runner::RunSpec::from_value(
+    let spec = overtop_runner::CheckedSpec::from_value(
         json!({"wave": {"case": 8}, "solver": {"end_time": 0.002}}),
     )
     .unwrap();

@@ -12,7 +12,7 @@ use axum::body::{Body, to_bytes};
 use axum::http::{Request, StatusCode};
 use overtop_api::config::Config;
 use overtop_api::server::{AppState, app};
-use overtop_runner::spec::RunSpec;
+use overtop_runner::spec::CheckedSpec;
 use overtop_runner::store::{FailureKind, JobState, NewJob, Store, Submitted};
 use serde_json::{Value, json};
 use tower::ServiceExt;
@@ -61,7 +61,7 @@ fn fill(path: &Path) -> usize {
 }
 
 fn job(k: usize) -> NewJob {
-    let spec = RunSpec::from_value(json!({
+    let spec = CheckedSpec::from_value(json!({
         "wave": {"case": 8},
         "solver": {"end_time": 0.1 + 1e-3 * k as f64}
     }))

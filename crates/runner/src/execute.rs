@@ -7,7 +7,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::artifacts;
-use crate::spec::RunSpec;
+use crate::spec::{CheckedSpec, RunSpec};
 use overtop_mps::MpsError;
 use overtop_mps::flume::{FlumeResult, FlumeRun};
 
@@ -89,12 +89,11 @@ const PROGRESS_EVERY: f64 = 0.25;
 /// frames and snapshots there. `progress` is called about every quarter second (and at the end);
 /// returning false stops the run with [`RunError::Stopped`].
 pub fn execute(
-    spec: &RunSpec,
+    spec: &CheckedSpec,
     threads: usize,
     output_dir: Option<&Path>,
     progress: &mut (dyn FnMut(&Progress) -> bool + Send),
 ) -> Result<RunOutcome, RunError> {
-    spec.validate()?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
         .build()

@@ -15,4 +15,4 @@ pub mod sweep;
 pub mod worker;
 
 pub use execute::{Progress, RunError, RunOutcome, execute};
-pub use spec::{RunSpec, SpecError};
+pub use spec::{CheckedSpec, RunSpec, SpecError};

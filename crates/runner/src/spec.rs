@@ -61,6 +61,40 @@ pub struct SpecError {
     pub message: String,
 }
 
+/// A [`RunSpec`] that passed [`RunSpec::validate`] (issue 19, item 1): the only kind the queue
+/// stores ([`crate::store::NewJob`]) and [`crate::execute`] runs. The edges make one — the CLI's
+/// file and flags, the HTTP body, each point of a sweep's grid, the spec a worker's lease
+/// carries — and everything below them trusts it without checking again.
+/// It serialises as the spec it holds; it is never deserialised, only checked into being.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(transparent)]
+pub struct CheckedSpec(RunSpec);
+
+impl CheckedSpec {
+    /// Parses and checks a spec's JSON.
+    pub fn from_value(value: serde_json::Value) -> Result<Self, SpecError> {
+        RunSpec::from_value(value)?.check()
+    }
+
+    /// The spec.
+    pub fn spec(&self) -> &RunSpec {
+        &self.0
+    }
+
+    /// The spec, to change it (and check it again).
+    pub fn into_spec(self) -> RunSpec {
+        self.0
+    }
+}
+
+impl std::ops::Deref for CheckedSpec {
+    type Target = RunSpec;
+
+    fn deref(&self) -> &RunSpec {
+        &self.0
+    }
+}
+
 impl From<MpsError> for SpecError {
     fn from(e: MpsError) -> Self {
         let field = match &e {
@@ -116,6 +150,12 @@ impl RunSpec {
             solver: self.solver.clone(),
             measurement: self.measurement,
         }
+    }
+
+    /// This spec, checked ([`RunSpec::validate`]).
+    pub fn check(self) -> Result<CheckedSpec, SpecError> {
+        self.validate()?;
+        Ok(CheckedSpec(self))
     }
 
     /// Checks every field; the error names the field and its bound.

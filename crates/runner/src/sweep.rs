@@ -7,15 +7,15 @@ use serde_json::Value;
 
 pub use overtop_mps::stats::{Spread, student_t_975};
 
-use crate::spec::{RunSpec, SpecError, set_path};
+use crate::spec::{CheckedSpec, SpecError, set_path};
 
 /// One expanded point: its grid values and its spec.
 #[derive(Debug, Clone)]
 pub struct Point {
     /// `{field path: value}` of this point.
     pub parameters: Value,
-    /// The spec.
-    pub spec: RunSpec,
+    /// The spec, checked.
+    pub spec: CheckedSpec,
 }
 
 /// Expands `grid` over `base` (Cartesian product, the last field varying fastest). Every spec is
@@ -61,12 +61,10 @@ pub fn expand(
             parameters.insert((*path).clone(), v.clone());
         }
         let described = Value::Object(parameters.clone());
-        let spec = RunSpec::from_value(spec)
-            .and_then(|s| s.validate().map(|()| s))
-            .map_err(|e| SpecError {
-                field: e.field.clone(),
-                message: format!("grid point {described}: {}", e.message),
-            })?;
+        let spec = CheckedSpec::from_value(spec).map_err(|e| SpecError {
+            field: e.field.clone(),
+            message: format!("grid point {described}: {}", e.message),
+        })?;
         points.push(Point {
             parameters: Value::Object(parameters),
             spec,

@@ -22,7 +22,7 @@ use crate::http::Client;
 use crate::protocol::{
     ClaimRequest, CompleteRequest, FailRequest, HeartbeatRequest, base64_encode,
 };
-use crate::spec::RunSpec;
+use crate::spec::CheckedSpec;
 use crate::store::{FailureKind, HeartbeatReply, Lease, WorkerInfo};
 
 /// How a worker runs.
@@ -289,7 +289,8 @@ async fn run_lease_in_span(
     shutdown: &mut watch::Receiver<bool>,
 ) -> SlotOutcome {
     let token = lease.token.clone();
-    let spec = match RunSpec::from_value(lease.spec.clone()) {
+    // The lease's spec came over the network: the worker's edge checks it.
+    let spec = match CheckedSpec::from_value(lease.spec.clone()) {
         Ok(s) => s,
         Err(e) => {
             report_failure(client, lease, FailureKind::Final, &e.to_string()).await;

@@ -7,7 +7,7 @@ use clap::Args;
 use serde_json::{Value, json};
 
 use overtop_runner::spec::set_path;
-use overtop_runner::{RunSpec, execute};
+use overtop_runner::{CheckedSpec, execute};
 
 /// The spec of one experiment: a RunSpec file and/or flags for its common fields (shared by
 /// `overtop run` and `overtop geometry`). Flags override the fields of the file.
@@ -123,19 +123,18 @@ impl SpecArgs {
     }
 
     /// The checked spec (file and flags, nothing else).
-    pub fn spec(&self) -> Result<RunSpec> {
+    pub fn spec(&self) -> Result<CheckedSpec> {
         finish(self.value()?)
     }
 }
 
-/// Parses and checks a spec's JSON; a spec without a wave is refused with what to pass.
-fn finish(value: Value) -> Result<RunSpec> {
+/// The CLI's edge: parses and checks a spec's JSON; a spec without a wave is refused with what
+/// to pass.
+fn finish(value: Value) -> Result<CheckedSpec> {
     if value.pointer("/wave").is_none() {
         bail!("no wave given: pass a spec file, --case N, or --amplitude A --period T");
     }
-    let spec = RunSpec::from_value(value)?;
-    spec.validate()?;
-    Ok(spec)
+    Ok(CheckedSpec::from_value(value)?)
 }
 
 /// Arguments of `overtop run`. Flags override the fields of the spec file.
@@ -162,7 +161,7 @@ pub struct RunArgs {
 
 impl RunArgs {
     /// The spec: the file (or `{}`), then every flag set on top.
-    pub fn spec(&self) -> Result<RunSpec> {
+    pub fn spec(&self) -> Result<CheckedSpec> {
         let mut value = self.spec.value()?;
         if let Some(v) = self.frame_interval {
             set_path(&mut value, "outputs.frame_interval", json!(v))?;

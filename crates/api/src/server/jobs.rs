@@ -60,10 +60,9 @@ pub(super) fn int_option(
     }
 }
 
-pub(super) fn spec_from(value: Value) -> Result<RunSpec, ApiError> {
-    let spec = RunSpec::from_value(value)?;
-    spec.validate()?;
-    Ok(spec)
+/// The HTTP edge: a body's RunSpec, checked.
+pub(super) fn spec_from(value: Value) -> Result<CheckedSpec, ApiError> {
+    Ok(CheckedSpec::from_value(value)?)
 }
 
 pub(super) async fn submit_job(

@@ -34,7 +34,7 @@ use crate::config::{Config, Role, hash_secret};
 use overtop_runner::protocol::{
     ClaimRequest, CompleteRequest, FailRequest, HeartbeatRequest, MAX_WAIT_SECONDS, base64_decode,
 };
-use overtop_runner::spec::RunSpec;
+use overtop_runner::spec::{CheckedSpec, RunSpec};
 use overtop_runner::store::{Job, JobState, NewJob, Store, StoreError, Submitted};
 
 mod admin;

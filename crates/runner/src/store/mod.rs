@@ -12,8 +12,6 @@ use serde_json::Value;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
 
-use crate::spec::RunSpec;
-
 mod admin;
 mod jobs;
 mod leases;

@@ -320,8 +320,8 @@ pub enum Submitted {
 /// A new job for [`Store::submit`] and [`Store::create_sweep`].
 #[derive(Debug, Clone)]
 pub struct NewJob {
-    /// The validated spec.
-    pub spec: RunSpec,
+    /// The checked spec.
+    pub spec: crate::spec::CheckedSpec,
     /// Grid values (for sweeps).
     pub parameters: Value,
     /// Priority (higher first).
