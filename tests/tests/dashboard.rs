@@ -445,6 +445,18 @@ fn a_running_job_shows_its_progress_live_and_can_be_cancelled() {
          return Number(bar.getAttribute('aria-valuenow')) > 0 && eta ? [Number(row.dataset.job), eta] : null;",
     );
     assert_eq!(shown[0], job);
+    // The bar is filled as far as it says (its width set under the page's CSP).
+    let filled = browser.script(
+        "const bar = document.querySelector('#running-jobs [role=progressbar]');
+         const fill = bar.querySelector('.fill').getBoundingClientRect().width;
+         return [100 * fill / bar.getBoundingClientRect().width, Number(bar.getAttribute('aria-valuenow'))];",
+        json!([]),
+    );
+    let (width, said) = (filled[0].as_f64().unwrap(), filled[1].as_f64().unwrap());
+    assert!(
+        (width - said).abs() <= 1.5 && width < 100.0,
+        "filled {width} % for {said} %"
+    );
     let api = get_json(&server.addr, &format!("/api/v1/jobs/{job}"));
     assert_eq!(api["job"]["state"], "running");
     assert!(api["job"]["progress"]["eta_seconds"].as_f64().unwrap() > 0.0);

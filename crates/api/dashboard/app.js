@@ -119,9 +119,11 @@ function duration(s) {
 
 function bar(fraction, label) {
   const f = Math.max(0, Math.min(1, fraction || 0));
+  // Set through the CSSOM: the page's Content-Security-Policy refuses style attributes.
+  const fill = h("span", { class: "fill" });
+  fill.style.width = `${(f * 100).toFixed(1)}%`;
   return h("span", { class: "progress" },
-    h("span", { class: "bar", role: "progressbar", "aria-valuenow": (f * 100).toFixed(0), "aria-valuemin": 0, "aria-valuemax": 100 },
-      h("span", { style: `width:${(f * 100).toFixed(1)}%` })),
+    h("span", { class: "bar", role: "progressbar", "aria-valuenow": (f * 100).toFixed(0), "aria-valuemin": 0, "aria-valuemax": 100 }, fill),
     " ", label !== undefined ? label : `${(f * 100).toFixed(0)} %`);
 }
 
