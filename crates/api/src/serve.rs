@@ -78,10 +78,11 @@ pub async fn serve(
                     next_prune += prune_every;
                     let (events, artifacts) = retention.cutoffs(now_ms());
                     match store.prune(events, artifacts).await {
-                        Ok(c) if c.events + c.artifacts > 0 => tracing::info!(
+                        Ok(c) if c.events + c.artifacts + c.workers > 0 => tracing::info!(
                             events = c.events,
                             artifacts = c.artifacts,
-                            "retention: pruned finished jobs' old events and artifacts"
+                            workers = c.workers,
+                            "retention: pruned finished jobs' old events and artifacts, and workers gone since"
                         ),
                         Ok(_) => {}
                         Err(e) => tracing::error!(error = %e, "retention prune failed"),

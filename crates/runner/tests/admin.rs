@@ -164,6 +164,21 @@ async fn retention_prunes_old_events_and_artifacts_of_finished_jobs_only() {
     let d = dir("prune");
     let s = Store::open(&d.join("queue.db")).await.unwrap();
     let done = finished_job(&s, 0.1).await;
+    // A worker that holds a job stays whenever it was last seen; `finished_job`'s worker goes.
+    for id in ["w1", "busy"] {
+        s.register_worker(&overtop_runner::store::WorkerInfo {
+            id: id.into(),
+            host: "lab".into(),
+            pid: 1,
+            slots: 1,
+            metadata: json!({}),
+        })
+        .await
+        .unwrap();
+    }
+    let busy = s.submit(job(0.5), false).await.unwrap();
+    let lease = s.claim("busy", 3_600_000).await.unwrap().unwrap();
+    assert_eq!(lease.job_id, id_of(busy));
     let queued = id_of(s.submit(job(0.3), false).await.unwrap());
     // Off (None) keeps everything, and so does a cutoff in the past.
     assert_eq!(s.prune(None, None).await.unwrap(), PruneCounts::default());
@@ -181,9 +196,18 @@ async fn retention_prunes_old_events_and_artifacts_of_finished_jobs_only() {
         counts,
         PruneCounts {
             events: 3,
-            artifacts: 1
+            artifacts: 1,
+            workers: 1,
         }
     );
+    let left: Vec<String> = s
+        .workers(10)
+        .await
+        .unwrap()
+        .into_iter()
+        .map(|w| w.id)
+        .collect();
+    assert_eq!(left, ["busy"]);
     assert!(s.events(done).await.unwrap().is_empty());
     assert!(s.artifact_names(done).await.unwrap().is_empty());
     assert_eq!(s.job(done).await.unwrap().state, JobState::Succeeded);

@@ -228,8 +228,8 @@ pub fn admin(args: AdminArgs) -> Result<()> {
                 let counts = store.prune(events, artifacts).await?;
                 store.close().await;
                 println!(
-                    "pruned {} events and {} artifacts",
-                    counts.events, counts.artifacts
+                    "pruned {} events, {} artifacts and {} workers",
+                    counts.events, counts.artifacts, counts.workers
                 );
             }
         }

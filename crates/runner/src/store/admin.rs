@@ -30,6 +30,9 @@ pub struct PruneCounts {
     pub events: u64,
     /// Artifacts removed.
     pub artifacts: u64,
+    /// Workers removed: not seen since the events' cutoff and holding no job (a worker
+    /// registers afresh, with a new id, every time it starts).
+    pub workers: u64,
 }
 
 /// What a database holds, as [`check_copy`] counted it.
@@ -342,6 +345,14 @@ impl Store {
                 .execute(&mut *tx)
                 .await?
                 .rows_affected();
+                counts.workers = sqlx::query(
+                    "DELETE FROM workers WHERE last_seen < ? AND id NOT IN \
+                     (SELECT lease_owner FROM jobs WHERE state = 'running' AND lease_owner IS NOT NULL)",
+                )
+                .bind(cutoff)
+                .execute(&mut *tx)
+                .await?
+                .rows_affected();
             }
             if let Some(cutoff) = artifacts_before {
                 counts.artifacts = sqlx::query(
@@ -357,6 +368,6 @@ impl Store {
             Ok(counts)
         }
         .await;
-        self.track(outcome, |c| c.events + c.artifacts > 0)
+        self.track(outcome, |c| c.events + c.artifacts + c.workers > 0)
     }
 }
