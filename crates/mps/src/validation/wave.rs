@@ -107,7 +107,23 @@
 //! | default (`numerics.5`) | case 8, 0.01 m | 0.18 | crest to trough −3.9 % | 0.80 | −2.1 % (cnoidal) | 0.42 | 568 s |
 //! | corrective matrix | case 8, 0.01 m (replicate 0) | 0.19 | crest to trough −34.5 % (127 → 162 mm at 2 m → 83 mm) | 0.88 | −5.0 % (cnoidal) | 0.48 | 681 s* |
 //!
-//! (* on a busy machine.) Case 8 at 0.01 m steepens further with the corrective matrix: its
+//! (* on a busy machine.)
+//!
+//! **The paddle's foot** (`flume.paddle_foot`, `overtop validate wave --paddle-foot`; with the
+//! corrective matrix, l0 = 0.02 m, both columns from one binary on 18 Dec 2026, replicates 0–4 of
+//! the gentle wave and 0–2 of case 8 with the foot, 0–1 without):
+//!
+//! | paddle | wave | decay 1–4.5 m (1/m) | H change 1 → 4.5 m | crest to trough | C vs theory | largest Courant |
+//! |---|---|---|---|---|---|---|
+//! | without foot | gentle | 0.074 ± 0.045 | −18 ± 17 % | −17 ± 14 % | +3.8 ± 0.8 % | 0.06–0.15 |
+//! | foot | gentle | 0.069 ± 0.025 | −21 ± 4 % | −23 ± 13 % | +4.5 ± 1.4 % | 0.05–0.07 |
+//! | without foot | case 8 | 0.186 ± 0.002 | −50 ± 2 % | −13.5 ± 3.6 % | −4.4 ± 0.1 % (cnoidal) | 0.37–0.49 |
+//! | foot | case 8 | 0.193 ± 0.006 | −50 ± 1 % | −17.0 ± 4.3 % | −4.8 ± 0.2 % (cnoidal) | 0.25–0.27 |
+//!
+//! The foot moves the wave by less than the replicates spread, and takes the largest Courant
+//! number down: that was the paddle's corner, where the lost particles came from.
+//!
+//! Case 8 at 0.01 m steepens further with the corrective matrix: its
 //! crest-to-trough height reaches 162 mm at 2 m, H/h = 0.81, above the 0.78 at which a solitary
 //! wave breaks, and falls after; `numerics.5`'s wave lost height before it steepened that far.
 //! So the ≤ 10 % target is not met there, by a wave that breaks (two particles also leave behind
@@ -165,6 +181,9 @@ pub struct WaveCase {
     pub first_gauge: f64,
     /// Distance between gauges (m). Default 0.5.
     pub gauge_spacing: f64,
+    /// The paddle with its foot (`flume.paddle_foot`), to measure what the foot does to the
+    /// wave. Default false, the flume's default.
+    pub paddle_foot: bool,
 }
 
 impl Default for WaveCase {
@@ -178,6 +197,7 @@ impl Default for WaveCase {
             ramp_periods: 1.0,
             first_gauge: 1.0,
             gauge_spacing: 0.5,
+            paddle_foot: false,
         }
     }
 }
@@ -285,6 +305,7 @@ impl WaveCase {
         case.flume.depth = self.depth;
         case.flume.breakwater_x = self.flume_length;
         case.flume.wall_height = case.flume.wall_height.max(3.0 * self.depth);
+        case.flume.paddle_foot = self.paddle_foot;
         case.solver.params = params.clone();
         case.solver.end_time = self.end_time(params.gravity);
         Ok(case)
