@@ -219,6 +219,30 @@ pub fn post_json(addr: &str, path: &str, body: &serde_json::Value) -> (u16, serd
     )
 }
 
+/// Submits the sweep `body` (which must be accepted), waits up to a minute until all `jobs` of
+/// it have succeeded, and returns its id and its `GET /sweeps/{id}/results`.
+pub fn finished_sweep(
+    addr: &str,
+    body: &serde_json::Value,
+    jobs: usize,
+) -> (i64, serde_json::Value) {
+    let (status, v) = post_json(addr, "/api/v1/sweeps", body);
+    assert_eq!(
+        (status, v["jobs"].as_u64()),
+        (201, Some(jobs as u64)),
+        "{v}"
+    );
+    let sweep = v["sweep"]["id"].as_i64().expect("a sweep id");
+    wait_for(std::time::Duration::from_secs(60), "the sweep", || {
+        let s = get_json(addr, &format!("/api/v1/sweeps/{sweep}"));
+        (s["sweep"]["counts"]["succeeded"] == jobs).then_some(())
+    });
+    (
+        sweep,
+        get_json(addr, &format!("/api/v1/sweeps/{sweep}/results")),
+    )
+}
+
 /// Polls `check` every 50 ms until it returns Some, or panics after `limit`.
 pub fn wait_for<T>(
     limit: std::time::Duration,

@@ -4,13 +4,10 @@
 //! person to look at.
 
 use std::path::PathBuf;
-use std::time::Duration;
 
 use overtop_e2e::browser::Browser;
-use overtop_e2e::{Server, Worker, get_json, http_with_token, post_json, scratch, wait_for};
+use overtop_e2e::{Server, Worker, finished_sweep, get_json, http_with_token, post_json, scratch};
 use serde_json::{Value, json};
-
-const MINUTE: Duration = Duration::from_secs(60);
 
 fn screenshot(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -41,14 +38,7 @@ fn the_pages_show_the_queue_a_sweep_and_a_job_as_the_api_does() {
         "base": {"wave": {"case": 8}, "solver": {"end_time": 0.1},
             "outputs": {"frame_interval": 0.05, "snapshot_times": [0.1]}},
         "grid": {"breakwater.toe_depth": [0.0, 0.05, 0.1], "breakwater.kind": ["reflective", "transmissive"]}});
-    let (status, v) = post_json(&server.addr, "/api/v1/sweeps", &body);
-    assert_eq!(status, 201, "{v}");
-    let sweep = v["sweep"]["id"].as_i64().unwrap();
-    wait_for(MINUTE, "the sweep", || {
-        let s = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}"));
-        (s["sweep"]["counts"]["succeeded"] == 6).then_some(())
-    });
-    let results = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}/results"));
+    let (sweep, results) = finished_sweep(&server.addr, &body, 6);
     let rows = results["results"].as_array().unwrap();
 
     // The sweep: one table row per job with the API's values, one plot mark per job.
@@ -576,14 +566,7 @@ fn a_replicated_sweep_plots_each_points_mean_with_its_interval() {
     let body = json!({"name": "replicated", "replicates": 2,
         "base": {"wave": {"case": 8}, "solver": {"end_time": 0.1}},
         "grid": {"breakwater.toe_depth": [0.0, 0.1]}});
-    let (status, v) = post_json(&server.addr, "/api/v1/sweeps", &body);
-    assert_eq!(status, 201, "{v}");
-    let sweep = v["sweep"]["id"].as_i64().unwrap();
-    wait_for(MINUTE, "the sweep", || {
-        let s = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}"));
-        (s["sweep"]["counts"]["succeeded"] == 4).then_some(())
-    });
-    let results = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}/results"));
+    let (sweep, results) = finished_sweep(&server.addr, &body, 4);
     browser.goto(&format!("{}/#/sweeps/{sweep}", server.url));
     browser.wait(
         "a mark per run",
@@ -605,10 +588,14 @@ fn a_replicated_sweep_plots_each_points_mean_with_its_interval() {
             .unwrap_or_else(|| panic!("{title}"));
         let depth = |v: &Value| v["breakwater.toe_depth"].as_f64().unwrap();
         assert_eq!(depth(&shown), depth(&point["parameters"]), "{title}");
-        let mean = point["values"]["Q_over_HL"]["mean"].as_f64().unwrap();
-        assert!(
-            title.contains(&format!("Q/HL {mean}")),
-            "{title} against {mean}"
+        let shown_mean = title
+            .split_once(": Q/HL ")
+            .and_then(|(_, rest)| rest.split(' ').next())
+            .unwrap_or_else(|| panic!("{title}"));
+        close(
+            shown_mean,
+            point["values"]["Q_over_HL"]["mean"].as_f64().unwrap(),
+            "the point's mean",
         );
     }
     let legend = browser.script(

@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use overtop_e2e::{Server, Worker, get_json, http, post_json, scratch, wait_for};
+use overtop_e2e::{Server, Worker, finished_sweep, get_json, http, post_json, scratch, wait_for};
 use serde_json::{Value, json};
 
 const MINUTE: Duration = Duration::from_secs(60);
@@ -48,14 +48,7 @@ fn a_sweep_runs_on_a_worker_process_and_reports_csv() {
     let body = json!({"name": "3x2", "base": {"wave": {"case": 8}, "solver": {"end_time": 0.05},
             "outputs": {"frame_interval": 0.025, "snapshot_times": [0.05]}},
         "grid": {"breakwater.toe_depth": [0.0, 0.05, 0.1], "breakwater.kind": ["reflective", "transmissive"]}});
-    let (status, v) = post_json(&server.addr, "/api/v1/sweeps", &body);
-    assert_eq!(status, 201, "{v}");
-    let sweep = v["sweep"]["id"].as_i64().unwrap();
-    wait_for(MINUTE, "the sweep", || {
-        let s = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}"));
-        (s["sweep"]["counts"]["succeeded"] == 6).then_some(())
-    });
-    let results = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}/results"));
+    let (sweep, results) = finished_sweep(&server.addr, &body, 6);
     let csv = results_csv(&server.addr, sweep);
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), 7, "{csv}");
@@ -189,14 +182,7 @@ fn a_sweep_with_replicates_reports_each_points_spread() {
     let base = json!({"wave": {"case": 8}, "solver": {"end_time": 0.05}});
     let body = json!({"name": "replicated", "base": base, "replicates": 3,
         "grid": {"breakwater.toe_depth": [0.0, 0.05]}});
-    let (status, v) = post_json(&server.addr, "/api/v1/sweeps", &body);
-    assert_eq!((status, v["jobs"].as_i64()), (201, Some(6)), "{v}");
-    let sweep = v["sweep"]["id"].as_i64().unwrap();
-    wait_for(MINUTE, "the sweep", || {
-        let s = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}"));
-        (s["sweep"]["counts"]["succeeded"] == 6).then_some(())
-    });
-    let results = get_json(&server.addr, &format!("/api/v1/sweeps/{sweep}/results"));
+    let (sweep, results) = finished_sweep(&server.addr, &body, 6);
     let rows = results["results"].as_array().unwrap();
     let points = results["points"].as_array().unwrap();
     assert_eq!(points.len(), 2, "{results}");

@@ -327,32 +327,43 @@ mod tests {
     /// none there without them.
     #[test]
     fn the_raster_has_its_labels() {
-        let plot = |title: &str, x: &str, y: &str| Plot {
+        let plot = |title: &str, x: &str, y: &str, legend: &str, band: &str| Plot {
             title: title.into(),
             x_label: x.into(),
             y_label: y.into(),
             series: vec![Series {
-                label: "MPS".into(),
+                label: legend.into(),
                 points: vec![(0.01, 1e-3), (0.02, 2e-3)],
                 colour: "#1f5fbf",
                 line: false,
                 bars: vec![(0.01, [5e-4, 1.5e-3])],
             }],
-            band: Some((5e-4, "one particle".into())),
+            band: Some((5e-4, band.into())),
         };
         let ink =
             |(w, _, rgb): &(usize, usize, Vec<u8>), x0: usize, x1: usize, y0: usize, y1: usize| {
                 (y0..y1)
                     .flat_map(|y| (x0..x1).map(move |x| (x, y)))
-                    .filter(|&(x, y)| rgb[(y * w + x) * 3] < 128)
+                    .filter(|&(x, y)| rgb[(y * w + x) * 3] < 200)
                     .count()
             };
-        let labelled = plot("Figure 7", "wave steepness H/L (-)", "Q/(H·L) (-)").raster();
-        let bare = plot("", "", "").raster();
+        let labelled = plot(
+            "Figure 7",
+            "wave steepness H/L (-)",
+            "Q/(H·L) (-)",
+            "MPS (overtop)",
+            "one particle",
+        )
+        .raster();
+        let bare = plot("", "", "", "", "").raster();
+        // y runs to 2.5e-3 over 320 px, so the band's top (5e-4) is at 296 px and its label
+        // just above it, at the left; the legend's text right of its swatch at the top right.
         for (what, x0, x1, y0, y1) in [
             ("title", 250, 390, 8, 28),
             ("x-axis title", 250, 450, 385, 405),
             ("y-axis title", 8, 26, 150, 320),
+            ("legend", 536, 596, 44, 60),
+            ("band label", 84, 160, 283, 296),
         ] {
             assert!(ink(&labelled, x0, x1, y0, y1) > 30, "{what}");
             assert_eq!(ink(&bare, x0, x1, y0, y1), 0, "{what} without text");
