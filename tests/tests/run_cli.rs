@@ -150,10 +150,11 @@ fn geometry_prints_counts_and_the_audit_and_draws_the_flume() {
     assert!(err.contains("breakwater.toe_depth"), "{err}");
 }
 
-/// `--paddle-foot` sets `flume.paddle_foot`: the flume gets the one extra wall particle under
-/// the paddle's face, and the written spec says so.
+/// The paddle has its foot by default (`numerics.8`); `--no-paddle-foot` sets
+/// `flume.paddle_foot = false`: the flume has one wall particle fewer, under the paddle's face,
+/// and the written spec says so (the default is left out of it).
 #[test]
-fn the_paddle_foot_flag_reaches_the_flume() {
+fn the_no_paddle_foot_flag_reaches_the_flume() {
     let mut walls = Vec::new();
     for foot in [false, true] {
         let dir = std::env::temp_dir().join(format!("overtop-foot-{}-{foot}", std::process::id()));
@@ -168,8 +169,8 @@ fn the_paddle_foot_flag_reaches_the_flume() {
             "--end-time",
             "0.02",
         ]);
-        if foot {
-            cmd.arg("--paddle-foot");
+        if !foot {
+            cmd.arg("--no-paddle-foot");
         }
         let out = cmd.arg("--out").arg(&dir).arg("--json").output().unwrap();
         assert!(
@@ -180,7 +181,7 @@ fn the_paddle_foot_flag_reaches_the_flume() {
         let result: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         walls.push(result["particles"]["wall"].as_u64().unwrap());
         let spec = std::fs::read_to_string(dir.join("spec.json")).unwrap_or_default();
-        assert_eq!(spec.contains("paddle_foot"), foot, "{spec}");
+        assert_eq!(spec.contains("\"paddle_foot\": false"), !foot, "{spec}");
     }
     assert_eq!(walls[1], walls[0] + 1, "{walls:?}");
 }

@@ -48,7 +48,7 @@ pub struct ReproduceOptions {
     /// Print progress on stderr.
     pub progress: bool,
     /// A RunSpec fragment merged into every run's spec (`{}`: none), to reproduce the study with
-    /// another scheme, e.g. `{"flume": {"paddle_foot": true}}` or
+    /// another scheme, e.g. `{"flume": {"paddle_foot": false}}` or
     /// `{"solver": {"numerics": {"pressure_gradient": "minimum"}}}`.
     pub spec: Value,
 }
@@ -1580,9 +1580,9 @@ mod tests {
             regenerate_command(&o),
             "overtop reproduce --out docs/reproduction/l0_0.01 --waves 10 --replicates 3"
         );
-        o.spec = json!({"flume": {"paddle_foot": true}});
+        o.spec = json!({"flume": {"paddle_foot": false}});
         assert!(
-            regenerate_command(&o).ends_with(" --spec-json '{\"flume\":{\"paddle_foot\":true}}'"),
+            regenerate_command(&o).ends_with(" --spec-json '{\"flume\":{\"paddle_foot\":false}}'"),
             "{}",
             regenerate_command(&o)
         );
@@ -1606,11 +1606,11 @@ mod tests {
             slots: None,
             replicates: 1,
             progress: false,
-            spec: json!({"flume": {"paddle_foot": true}, "solver": {"particle_spacing": 0.03}}),
+            spec: json!({"flume": {"paddle_foot": false}, "solver": {"particle_spacing": 0.03}}),
         };
         for f in figures(false) {
             let spec = base_spec(&f, &o);
-            assert_eq!(spec["flume"]["paddle_foot"], true);
+            assert_eq!(spec["flume"]["paddle_foot"], false);
             assert_eq!(spec["solver"]["particle_spacing"], 0.03);
             assert_eq!(spec["solver"]["end_time"], 8.0, "the rest kept");
             assert_eq!(spec["breakwater"]["kind"], f.kind);

@@ -87,6 +87,16 @@ pub use simulation::{Departure, RunStats, Simulation, StageTimes};
 /// Version of the solver's numerics. Part of every result and of the spec hash: bump it whenever a
 /// change can alter results.
 ///
+/// `numerics.8`: the flume's paddle has its foot ([`flume::geometry::PADDLE_FOOT`],
+/// `flume.paddle_foot` now defaults to true): one wall particle half a spacing over the bottom
+/// closes the corner under the paddle's face, where water slipped under the paddle and was thrown
+/// out of the flume at fine resolutions (2–3 particles in every 0.01 m run of figures 7 and 10,
+/// 5–8 in the 8 s case-8 runs at 0.005 m; none with the foot). Measured with `numerics.7` and
+/// the foot before the switch: B within the replicates' spread at 0.02 and 0.01 m, the gentle
+/// wave's decay 0.069 ± 0.025 against 0.074 ± 0.045 1/m, the largest Courant number of case 8
+/// 0.25–0.27 against 0.37–0.49 at 0.02 m. Flume results change; the dam break and still water
+/// do not. `flume.paddle_foot: false` gives `numerics.7`'s results bit for bit.
+///
 /// `numerics.7`: the pressure gradient takes the corrective matrix of Khayyer & Gotoh (2011)
 /// ([`PressureGradient::CorrectiveMatrix`]): exact for a linear pressure on the free surface's
 /// half neighbourhoods, where the plain gradient gave about half the force. The wave keeps its
@@ -112,4 +122,4 @@ pub use simulation::{Departure, RunStats, Simulation, StageTimes};
 /// step that ends above `courant_limit` (0.5) is taken again with half the Δt; spray above the
 /// side walls stays in the domain (its top is at four times their height). Flume results change;
 /// the dam break and still water do not.
-pub const SOLVER_VERSION: &str = concat!("overtop-mps ", env!("CARGO_PKG_VERSION"), "+numerics.7");
+pub const SOLVER_VERSION: &str = concat!("overtop-mps ", env!("CARGO_PKG_VERSION"), "+numerics.8");

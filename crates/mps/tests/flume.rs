@@ -83,9 +83,9 @@ fn geometry_is_complete_and_free_of_overlaps() {
         ("transmissive h'=0.05", transmissive(0.05)),
         ("transmissive h'=0.20", transmissive(0.20)),
         ("transmissive h'=0", transmissive(0.0)),
-        ("reflective h'=0.05 with the paddle's foot", {
+        ("reflective h'=0.05 without the paddle's foot", {
             let mut c = reflective();
-            c.flume.paddle_foot = true;
+            c.flume.paddle_foot = false;
             c
         }),
     ] {
@@ -674,22 +674,24 @@ fn water_behind_the_paddle(paddle_foot: bool) -> Vec<(f64, u32, f64, f64)> {
     behind
 }
 
-/// Issue 15, item 3, with `flume.paddle_foot`: at l0 = 0.01 m no fluid particle of case 8 ever
-/// gets behind the paddle's face (without the foot one does at 2.85 s, below).
+/// Issue 15, item 3, on the default paddle (with its foot, `numerics.8`): at l0 = 0.01 m no
+/// fluid particle of case 8 ever gets behind the paddle's face (without the foot one does at
+/// 2.85 s, below).
 #[test]
-fn the_paddle_foot_keeps_water_from_slipping_under_the_paddle() {
+fn no_water_slips_under_the_default_paddle_at_l0_0_01() {
     assert_eq!(water_behind_the_paddle(true), []);
 }
 
-/// Issue 15, item 3, on the default paddle: at l0 = 0.01 m case 8's water slips under it. A
-/// fluid particle sinks into the corner under the face's lowest particle (one spacing over the
-/// bottom) while the paddle retreats and is crushed there when it advances: particle 1572 goes
-/// behind the face at t = 2.847 s (0.06 l0 behind it, 0.64 l0 over the bottom) and leaves the
-/// flume at 5.15 s; every 0.01 m run of the resolution ladder lost one or two particles this way.
-/// The foot that closes the corner lowers the wave in a short flume at l0 = 0.025 m by 9 %
-/// ([`geometry::PADDLE_FOOT`]), so it is not the default, and this is not met.
+/// What the foot prevents, on the paddle without it (`flume.paddle_foot = false`, `numerics.7`'s
+/// paddle): at l0 = 0.01 m case 8's water slips under it. A fluid particle sinks into the corner
+/// under the face's lowest particle (one spacing over the bottom) while the paddle retreats and
+/// is crushed there when it advances: particle 1572 goes behind the face at t = 2.847 s (0.06 l0
+/// behind it, 0.64 l0 over the bottom) and leaves the flume at 5.15 s; every 0.01 m run of the
+/// resolution ladder lost one or two particles this way until `numerics.8`.
 #[test]
-#[ignore = "not met by the default paddle: a particle slips under it at t = 2.847 s (l0 = 0.01 m, case 8); flume.paddle_foot keeps it, at a price"]
-fn no_water_slips_under_the_default_paddle_at_l0_0_01() {
-    assert_eq!(water_behind_the_paddle(false), []);
+#[ignore = "slow (3 s at l0 = 0.01 m): shows the particle that slips under the paddle without its foot"]
+fn water_slips_under_the_paddle_without_its_foot() {
+    let behind = water_behind_the_paddle(false);
+    assert!(!behind.is_empty());
+    assert!(behind[0].0 < 3.0, "{behind:?}");
 }

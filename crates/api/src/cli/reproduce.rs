@@ -48,7 +48,7 @@ pub(super) struct ReproduceArgs {
     #[arg(long, value_delimiter = ',')]
     figures: Vec<String>,
     /// A RunSpec fragment merged into every run's spec, to reproduce the study with another
-    /// scheme: e.g. '{"flume": {"paddle_foot": true}}'.
+    /// scheme: e.g. '{"flume": {"paddle_foot": false}}'.
     #[arg(long)]
     spec_json: Option<String>,
 }

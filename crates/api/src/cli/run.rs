@@ -48,10 +48,10 @@ pub struct SpecArgs {
     /// Wave periods left out before the measured ones (measurement.skip_waves; default 1).
     #[arg(long, allow_negative_numbers = true)]
     skip_waves: Option<i64>,
-    /// Give the paddle a foot that keeps water from slipping under it at fine resolutions, at the
-    /// price of a lower wave at coarse ones (flume.paddle_foot).
+    /// Leave out the paddle's foot, the wall particle that keeps water from slipping under the
+    /// paddle at fine resolutions (flume.paddle_foot = false: the paddle of numerics.7).
     #[arg(long)]
-    paddle_foot: bool,
+    no_paddle_foot: bool,
 }
 
 impl SpecArgs {
@@ -112,7 +112,10 @@ impl SpecArgs {
             ),
             ("measurement.waves", self.waves.map(|v| json!(v))),
             ("measurement.skip_waves", self.skip_waves.map(|v| json!(v))),
-            ("flume.paddle_foot", self.paddle_foot.then_some(json!(true))),
+            (
+                "flume.paddle_foot",
+                self.no_paddle_foot.then_some(json!(false)),
+            ),
         ];
         for (path, v) in flags {
             if let Some(v) = v {

@@ -29,9 +29,9 @@ pub(super) struct WaveArgs {
     /// Simulated time (s); default: until the 4.5 m gauge has seen two full periods.
     #[arg(long, allow_negative_numbers = true)]
     end_time: Option<f64>,
-    /// Give the paddle its foot (flume.paddle_foot), to see what it does to the wave.
+    /// Leave out the paddle's foot (flume.paddle_foot = false), to see what it does to the wave.
     #[arg(long)]
-    paddle_foot: bool,
+    no_paddle_foot: bool,
     #[command(flatten)]
     solver: SolverArgs,
 }
@@ -138,7 +138,7 @@ pub(super) fn wave(args: WaveArgs) -> Result<()> {
         depth: args.depth,
         flume_length: args.flume_length,
         end_time: args.end_time,
-        paddle_foot: args.paddle_foot,
+        paddle_foot: !args.no_paddle_foot,
         ..Default::default()
     };
     let end = case.end_time(params.gravity);

@@ -30,38 +30,39 @@ pub const SPRAY_CEILING: f64 = 4.0;
 /// Motion group of the paddle's particles.
 pub const PADDLE: MotionGroup = 1;
 
-/// Height of the paddle's foot over the bottom, in spacings (`flume.paddle_foot`, off by
-/// default): a wall particle on the face at (0, l0/2), between the face's lowest lattice particle
-/// (0, l0) and the bottom's wall row (y = 0), which the paddle slides over. Without it the corner
-/// under the face is open: a fluid particle at about l0/2 above the bottom is half a spacing from
-/// both, where the collision guard (α_c = 0.5) does not reach it and the pressure, clipped at 0
-/// while the paddle retreats, does not hold it; the advancing face then crushes it against the
+/// Height of the paddle's foot over the bottom, in spacings (`flume.paddle_foot`, the default
+/// from `numerics.8`): a wall particle on the face at (0, l0/2), between the face's lowest lattice
+/// particle (0, l0) and the bottom's wall row (y = 0), which the paddle slides over. Without it the
+/// corner under the face is open: a fluid particle at about l0/2 above the bottom is half a spacing
+/// from both, where the collision guard (α_c = 0.5) does not reach it and the pressure, clipped at
+/// 0 while the paddle retreats, does not hold it; the advancing face then crushes it against the
 /// bottom. At l0 = 0.01 m, case 8 (reflective, l = 0.6, h' = 0.05, hc = 0.04 m, 8 s), every run
 /// of the resolution ladder lost one or two particles this way (one at t = 2.85 s: 0.06 l0 in
 /// front of the face at 0.64 l0, at 95 kPa and then 39 MPa within a step, thrown through the
 /// bottom); at 0.005 m the first went at 0.43 s. Measured without and with the foot (replicates,
-/// mean ± standard deviation):
+/// mean ± standard deviation), first with `numerics.6`'s `minimum` gradient:
 /// * case 8 at 0.01 m (3 replicates): lost 1, 1, 1 particles without it, 0, 0, 0 with it;
 ///   B 102 ± 6 against 99 ± 1, H at the toe 0.099 ± 0.002 against 0.101 ± 0.002 m;
 /// * case 8 at 0.005 m, 1 s: lost 1 without, 0 with;
 /// * case 8 at 0.02 m (4 replicates): B 10.8 ± 2.9 against 11.0 ± 2.2, H 0.097 ± 0.005 against
 ///   0.097 ± 0.002 m; the largest Courant number 0.21–0.28 against 0.27–0.40;
-/// * the gentle wave at 0.02 m (4 replicates): decay 0.38 ± 0.16 against 0.38 ± 0.17 per metre;
 /// * but a short flume (toe at 2.5 m, A = 0.08 m, T = 1.5 s, l0 = 0.025 m, six waves measured; 3
-///   replicates) makes a lower wave with it: H 0.089 ± 0.004 against 0.081 ± 0.002 m, B 22.3 ±
-///   0.6 against 17.0 ± 3.6. The foot is a wall particle half a spacing from its neighbours, so
-///   its number density and pressure stay high, and it pushes the water off the paddle's foot;
-///   a dummy foot (no pressure of its own) did the same (H 0.083 ± 0.004 m, B 16.0 ± 4.0).
+///   replicates) made a lower wave with it: H 0.089 ± 0.004 against 0.081 ± 0.002 m, B 22.3 ±
+///   0.6 against 17.0 ± 3.6 (the foot's number density and pressure stay high, and it pushed the
+///   water off the paddle's foot; a dummy foot did the same), so it stayed an option.
 ///
-/// So it is an option, not the default: it keeps every particle at fine resolutions, at the
-/// price of a lower wave at coarse ones. Those figures are `numerics.6`'s (the `minimum`
-/// gradient). With the corrective matrix (`numerics.7`) the short flume's wave is not lower
-/// with the foot: H 0.092 ± 0.006 m without and 0.097 ± 0.006 m with it, B 52.0 ± 2.6 and
-/// 52.3 ± 2.1, nothing lost (3 replicates each, crest 0.02 m); and case 8 at 0.01 m (h' = 0,
-/// reflective) loses nothing with it (B 79, H 0.110 m, largest Courant number 0.34; one run),
-/// where without it each of three replicates loses 2 particles behind the paddle, the first at
-/// t ≈ 0.8 s (B 88.7 ± 6.1, H 0.108 ± 0.002 m, Courant 0.41–0.48). So it is the candidate
-/// default of the next solver version, once 0.005 m and its replicates are measured.
+/// With the corrective-matrix gradient (`numerics.7`) that price is gone, and the foot became the
+/// default (`numerics.8`):
+/// * the short flume: H 0.092 ± 0.006 m without and 0.097 ± 0.006 m with it, B 52.0 ± 2.6 and
+///   52.3 ± 2.1, nothing lost (3 replicates each, crest 0.02 m);
+/// * figures 7 and 10 at 0.02 and 0.01 m (20 runs): nothing lost with it, 2–3 particles in every
+///   0.01 m run without; B moves within the replicates' spread (−3 … +2 at 0.02 m, −15 … +10 at
+///   0.01 m);
+/// * case 8 at 0.005 m for 8 s: nothing lost with it (5 and 8 without, `numerics.5` and `.6`);
+/// * the wave case at 0.02 m: the gentle wave's decay 0.069 ± 0.025 against 0.074 ± 0.045 1/m (5
+///   replicates), case 8's crest-to-trough change −17.0 ± 4.3 % against −13.5 ± 3.6 %, the
+///   celerities within 1 %, and case 8's largest Courant number 0.25–0.27 against 0.37–0.49 (the
+///   paddle's open corner was where it peaked).
 pub const PADDLE_FOOT: f64 = 0.5;
 
 /// A closed polygon (vertices in order, m).

@@ -204,10 +204,16 @@ pub struct FlumeSpec {
     /// Height of the side walls above the bottom (m), at least 2 h. Default 0.6.
     pub wall_height: f64,
     /// A foot under the paddle's face that keeps water from slipping under it at fine
-    /// resolutions ([`super::geometry::PADDLE_FOOT`], with what it costs). Default false, left out
-    /// of the serialised spec while false (so the specs and hashes without it stay).
-    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    /// resolutions ([`super::geometry::PADDLE_FOOT`], with what it was measured to do). Default
+    /// true from `numerics.8`; `false` gives the paddle of `numerics.7` and before (bit for bit
+    /// with the rest of `numerics.7`'s scheme). Left out of the serialised spec while it has its
+    /// default.
+    #[serde(skip_serializing_if = "is_true")]
     pub paddle_foot: bool,
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 impl Default for FlumeSpec {
@@ -217,7 +223,7 @@ impl Default for FlumeSpec {
             depth: 0.2,
             breakwater_x: 5.0,
             wall_height: 0.6,
-            paddle_foot: false,
+            paddle_foot: true,
         }
     }
 }

@@ -109,7 +109,8 @@
 //!
 //! (* on a busy machine.)
 //!
-//! **The paddle's foot** (`flume.paddle_foot`, `overtop validate wave --paddle-foot`; with the
+//! **The paddle's foot** (`flume.paddle_foot`, the default from `numerics.8`; `overtop validate
+//! wave --no-paddle-foot` leaves it out). Measured before the switch, with the
 //! corrective matrix, l0 = 0.02 m, both columns from one binary on 18 Dec 2026, replicates 0–4 of
 //! the gentle wave and 0–2 of case 8 with the foot, 0–1 without):
 //!
@@ -121,7 +122,8 @@
 //! | foot | case 8 | 0.193 ± 0.006 | −50 ± 1 % | −17.0 ± 4.3 % | −4.8 ± 0.2 % (cnoidal) | 0.25–0.27 |
 //!
 //! The foot moves the wave by less than the replicates spread, and takes the largest Courant
-//! number down: that was the paddle's corner, where the lost particles came from.
+//! number down: that was the paddle's corner, where the lost particles came from. So it is the
+//! default from `numerics.8`, and the rows "foot" are that default's.
 //!
 //! Case 8 at 0.01 m steepens further with the corrective matrix: its
 //! crest-to-trough height reaches 162 mm at 2 m, H/h = 0.81, above the 0.78 at which a solitary
@@ -181,8 +183,8 @@ pub struct WaveCase {
     pub first_gauge: f64,
     /// Distance between gauges (m). Default 0.5.
     pub gauge_spacing: f64,
-    /// The paddle with its foot (`flume.paddle_foot`), to measure what the foot does to the
-    /// wave. Default false, the flume's default.
+    /// The paddle with its foot (`flume.paddle_foot`). Default true, the flume's default from
+    /// `numerics.8`; false measures the paddle without it.
     pub paddle_foot: bool,
 }
 
@@ -197,7 +199,7 @@ impl Default for WaveCase {
             ramp_periods: 1.0,
             first_gauge: 1.0,
             gauge_spacing: 0.5,
-            paddle_foot: false,
+            paddle_foot: true,
         }
     }
 }
