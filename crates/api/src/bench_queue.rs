@@ -50,7 +50,7 @@ async fn fresh_store(tag: &str, jobs: usize) -> Result<(Store, Scratch)> {
     let new: Vec<NewJob> = (0..jobs)
         .map(|k| {
             let mut spec = base.clone();
-            spec.solver.end_time = 0.01 + k as f64 * 1e-6;
+            spec.case.solver.end_time = 0.01 + k as f64 * 1e-6;
             NewJob {
                 spec: spec.check().expect("a valid spec"),
                 parameters: json!({}),

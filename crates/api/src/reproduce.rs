@@ -499,8 +499,9 @@ async fn fetch_points(
         let v = request(client, "GET", &format!("/api/v1/sweeps/{id}/results"), None).await?;
         let rows = v["results"].as_array().cloned().unwrap_or_default();
         // g as the figure's runs had it (the solver's default unless --spec-json changes it).
-        let g = RunSpec::from_value(base_spec(f, o))
-            .map_or(SolverParams::default().gravity, |s| s.solver.params.gravity);
+        let g = RunSpec::from_value(base_spec(f, o)).map_or(SolverParams::default().gravity, |s| {
+            s.case.solver.params.gravity
+        });
         data.push((f.clone(), rows.iter().map(|r| point(f, r, g)).collect()));
     }
     Ok(data)

@@ -106,8 +106,8 @@ fn execute_in_pool(
     output_dir: Option<&Path>,
     progress: &mut (dyn FnMut(&Progress) -> bool + Send),
 ) -> Result<RunOutcome, RunError> {
-    let case = spec.case();
-    let mut run = FlumeRun::new(&case)?;
+    let case = &spec.case;
+    let mut run = FlumeRun::new(case)?;
     let end = case.solver.end_time;
     let l0 = case.solver.params.particle_spacing;
     let started = Instant::now();
@@ -123,7 +123,7 @@ fn execute_in_pool(
         std::fs::create_dir_all(dir)?;
     }
     let p_max = case.solver.params.density * case.solver.params.gravity * case.flume.depth * 1.5;
-    let [full, close] = artifacts::flume_views(&case);
+    let [full, close] = artifacts::flume_views(case);
     let mut write_outputs = |run: &FlumeRun, force_frame: bool| -> std::io::Result<()> {
         let Some(dir) = output_dir else {
             return Ok(());

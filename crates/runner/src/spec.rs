@@ -4,9 +4,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use overtop_mps::MpsError;
-use overtop_mps::flume::{
-    BreakwaterSpec, FlumeCase, FlumeSpec, MeasurementSpec, SolverSpec, WaveSpec,
-};
+use overtop_mps::flume::FlumeCase;
 
 /// Most frames or snapshots one run may write.
 pub const MAX_FRAMES: usize = 2000;
@@ -30,25 +28,72 @@ impl Default for OutputSpec {
     }
 }
 
-/// One experiment: the flume case plus its outputs. Unknown fields are rejected everywhere.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields, default)]
+/// One experiment: the solver's [`FlumeCase`] (wave, breakwater, flume, solver, measurement)
+/// plus what the run writes (`outputs`), all in one JSON object, unknown fields rejected
+/// everywhere. The case is the solver's own type, owned here rather than mirrored: its sections
+/// are parsed, defaulted and checked by `overtop-mps` ([`FlumeCase::validate`]), and only
+/// `outputs` is the runner's.
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct RunSpec {
-    /// The wave: `{"case": 1–8}` or `{"amplitude": m, "period": s}`, plus `ramp_periods`.
-    pub wave: WaveSpec,
-    /// The breakwater: kind, slope_length, toe_depth, crest_height (m), …
-    pub breakwater: BreakwaterSpec,
-    /// The flume: length, depth, breakwater_x, wall_height (m).
-    pub flume: FlumeSpec,
-    /// end_time (s) and the solver settings (particle_spacing, …).
-    pub solver: SolverSpec,
+    /// The experiment, as the solver takes it.
+    pub case: FlumeCase,
     /// Frames and snapshots.
     pub outputs: OutputSpec,
-    /// Waves measured one by one: `waves`, `skip_waves`. Off by default (and then left out of the
-    /// canonical JSON, so older specs keep their hash); when on and `solver.end_time` is not
-    /// given, the end time follows from them ([`FlumeCase::measurement_end_time`]).
-    #[serde(skip_serializing_if = "MeasurementSpec::is_default")]
-    pub measurement: MeasurementSpec,
+}
+
+/// The key of the runner's own section in a spec's JSON object; every other key is the case's.
+const OUTPUTS: &str = "outputs";
+
+impl Serialize for RunSpec {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        /// The case's sections, then `outputs`, in one object (flattening is fine this way
+        /// round: only deserialising it cannot deny unknown fields).
+        #[derive(Serialize)]
+        struct Sections<'a> {
+            #[serde(flatten)]
+            case: &'a FlumeCase,
+            outputs: &'a OutputSpec,
+        }
+        Sections {
+            case: &self.case,
+            outputs: &self.outputs,
+        }
+        .serialize(serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for RunSpec {
+    /// As [`RunSpec::from_value`], with its defaults that follow from the measurement.
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let value = serde_json::Value::deserialize(deserializer)?;
+        Self::from_value(value).map_err(serde::de::Error::custom)
+    }
+}
+
+impl schemars::JsonSchema for RunSpec {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "RunSpec".into()
+    }
+
+    /// The case's schema (which admits no other field) with `outputs` beside its sections.
+    fn json_schema(generator: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        let mut schema = FlumeCase::json_schema(generator);
+        let outputs = generator.subschema_for::<OutputSpec>();
+        let object = schema.ensure_object();
+        object.insert(
+            "description".into(),
+            "One experiment: the flume case (wave, breakwater, flume, solver, measurement) and \
+             what the run writes (outputs). Unknown fields are rejected everywhere."
+                .into(),
+        );
+        object
+            .entry("properties")
+            .or_insert_with(|| serde_json::Value::Object(Default::default()))
+            .as_object_mut()
+            .expect("a struct's schema has an object of properties")
+            .insert(OUTPUTS.into(), outputs.to_value());
+        schema
+    }
 }
 
 /// A spec that failed to parse or validate: the field (dotted path) and what is wrong.
@@ -124,32 +169,33 @@ impl RunSpec {
     pub fn from_value(value: serde_json::Value) -> Result<Self, SpecError> {
         let end_time_given = value.pointer("/solver/end_time").is_some();
         let absorption_given = value.pointer("/wave/absorption").is_some();
-        let solver = value.get("solver").cloned();
-        let mut spec: Self =
-            serde_path_to_error::deserialize(value).map_err(|e| parse_error(&e, solver))?;
+        let serde_json::Value::Object(mut sections) = value else {
+            return Err(SpecError {
+                field: None,
+                message: format!("invalid spec: expected a JSON object, got {value}"),
+            });
+        };
+        let outputs = match sections.remove(OUTPUTS) {
+            None => OutputSpec::default(),
+            Some(v) => serde_path_to_error::deserialize(v)
+                .map_err(|e| parse_error(&e, Some(OUTPUTS), None))?,
+        };
+        let solver = sections.get("solver").cloned();
+        let mut case: FlumeCase =
+            serde_path_to_error::deserialize(serde_json::Value::Object(sections))
+                .map_err(|e| parse_error(&e, None, solver))?;
         // A run over many waves absorbs at the paddle unless told not to (the standing wave
         // between paddle and structure would build up otherwise: `tests/absorption.rs`).
-        if spec.measurement.is_on() && !absorption_given {
-            spec.wave.absorption = true;
+        if case.measurement.is_on() && !absorption_given {
+            case.wave.absorption = true;
         }
-        if spec.measurement.is_on() && !end_time_given {
+        if case.measurement.is_on() && !end_time_given {
             // An invalid wave leaves the default end time for `validate` to report the wave.
-            if let Ok(end) = spec.case().measurement_end_time() {
-                spec.solver.end_time = end;
+            if let Ok(end) = case.measurement_end_time() {
+                case.solver.end_time = end;
             }
         }
-        Ok(spec)
-    }
-
-    /// The flume part.
-    pub fn case(&self) -> FlumeCase {
-        FlumeCase {
-            wave: self.wave.clone(),
-            breakwater: self.breakwater.clone(),
-            flume: self.flume.clone(),
-            solver: self.solver.clone(),
-            measurement: self.measurement,
-        }
+        Ok(Self { case, outputs })
     }
 
     /// This spec, checked ([`RunSpec::validate`]).
@@ -160,8 +206,8 @@ impl RunSpec {
 
     /// Checks every field; the error names the field and its bound.
     pub fn validate(&self) -> Result<(), SpecError> {
-        self.case().validate()?;
-        let end = self.solver.end_time;
+        self.case.validate()?;
+        let end = self.case.solver.end_time;
         let o = &self.outputs;
         let bad = |field: &str, message: String| SpecError {
             field: Some(field.to_string()),
@@ -210,15 +256,15 @@ impl RunSpec {
     /// √(g h) (at most `dt_max`). It is for refusing the absurd (a fixed Δt of 1e-7 s over 120 s),
     /// not for scheduling: a breaking wave takes smaller steps.
     pub fn estimated_work(&self) -> (f64, f64) {
-        let p = &self.solver.params;
-        let (l0, f) = (p.particle_spacing, &self.flume);
+        let p = &self.case.solver.params;
+        let (l0, f) = (p.particle_spacing, &self.case.flume);
         let layers = (p.re_max() / l0).ceil() + 1.0;
         let particles =
             f.depth * f.length / (l0 * l0) + (f.length + 2.0 * f.wall_height) * layers / l0;
         let dt = p
             .dt_fixed
             .unwrap_or_else(|| (p.courant * l0 / (p.gravity * f.depth).sqrt()).min(p.dt_max));
-        (particles, (self.solver.end_time / dt).ceil())
+        (particles, (self.case.solver.end_time / dt).ceil())
     }
 
     /// The spec with every default filled in, as canonical JSON (keys sorted, shortest floats).
@@ -238,11 +284,23 @@ impl RunSpec {
 }
 
 /// The dotted path of the field a spec failed to parse at, and serde's message.
+/// `section` names the object the error's path is inside (`outputs`; none: the case's top
+/// level), `solver` is the case's solver section as given.
 fn parse_error(
     e: &serde_path_to_error::Error<serde_json::Error>,
+    section: Option<&str>,
     solver: Option<serde_json::Value>,
 ) -> SpecError {
     let (mut path, mut message) = (e.path().to_string(), e.inner().to_string());
+    if let Some(section) = section {
+        path = match path.as_str() {
+            "." => section.to_string(),
+            below => format!("{section}.{below}"),
+        };
+    } else if !path.contains('.') && message.starts_with("unknown field") {
+        // An unknown section: the case's are all a spec has, but for the runner's own.
+        message = message.replace("`measurement`", "`measurement`, `outputs`");
+    }
     if path == "solver" {
         // The solver section is split by hand (`SolverSpec`'s deserialiser), which loses the
         // path below it: parse its settings again to find it.
@@ -335,7 +393,7 @@ mod tests {
         .unwrap();
         assert_eq!(spec.hash(), explicit.hash());
         let mut other = spec.clone();
-        other.breakwater.toe_depth = 0.1;
+        other.case.breakwater.toe_depth = 0.1;
         assert_ne!(spec.hash(), other.hash());
         assert_eq!(spec.hash().len(), 64);
     }
@@ -351,6 +409,20 @@ mod tests {
         assert!(err.message.contains("invalid type"), "{}", err.message);
         let err = RunSpec::from_json("{").unwrap_err();
         assert!(err.message.contains("malformed JSON"));
+        let err = RunSpec::from_json("[8]").unwrap_err();
+        assert!(
+            err.message.contains("expected a JSON object"),
+            "{}",
+            err.message
+        );
+        // An unknown section is told every section there is, the runner's own included.
+        let err = RunSpec::from_json(r#"{"colour": 1}"#).unwrap_err();
+        assert_eq!(err.field.as_deref(), Some("colour"));
+        assert!(
+            err.message.contains("`solver`, `measurement`, `outputs`"),
+            "{}",
+            err.message
+        );
         let mut spec = RunSpec::from_json(MINIMAL).unwrap();
         spec.outputs.snapshot_times = vec![9.0];
         assert_eq!(
@@ -358,7 +430,7 @@ mod tests {
             Some("outputs.snapshot_times")
         );
         spec.outputs.snapshot_times.clear();
-        spec.breakwater.crest_height = -0.02;
+        spec.case.breakwater.crest_height = -0.02;
         assert_eq!(
             spec.validate().unwrap_err().field.as_deref(),
             Some("breakwater.crest_height")
@@ -376,12 +448,12 @@ mod tests {
         measured.validate().unwrap();
         // Case 8 (T = 3 s): its first crest at the toe by linear theory at 1 T + 4.9 m / 1.38 m/s
         // = 6.55 s, then the skipped wave, the ten measured periods and half a period.
-        let expected = measured.case().first_crest_estimate().unwrap() + 11.5 * 3.0;
-        assert!((measured.solver.end_time - expected).abs() < 1e-12);
+        let expected = measured.case.first_crest_estimate().unwrap() + 11.5 * 3.0;
+        assert!((measured.case.solver.end_time - expected).abs() < 1e-12);
         assert!(
-            (measured.solver.end_time - 41.05).abs() < 0.01,
+            (measured.case.solver.end_time - 41.05).abs() < 0.01,
             "{}",
-            measured.solver.end_time
+            measured.case.solver.end_time
         );
         assert!(
             measured
@@ -390,14 +462,15 @@ mod tests {
         );
         // It absorbs at the paddle, and says so in its canonical form; unless told not to.
         assert!(
-            measured.wave.absorption && measured.canonical_json().contains(r#""absorption":true"#)
+            measured.case.wave.absorption
+                && measured.canonical_json().contains(r#""absorption":true"#)
         );
-        assert!(!plain.wave.absorption && !plain.canonical_json().contains("absorption"));
+        assert!(!plain.case.wave.absorption && !plain.canonical_json().contains("absorption"));
         let reflecting = RunSpec::from_value(json!({
             "wave": {"case": 8, "absorption": false}, "measurement": {"waves": 10}
         }))
         .unwrap();
-        assert!(!reflecting.wave.absorption);
+        assert!(!reflecting.case.wave.absorption);
         // The canonical spec parses back to itself: the end time is then given.
         let again = RunSpec::from_json(&measured.canonical_json()).unwrap();
         assert_eq!(again.hash(), measured.hash());
@@ -406,7 +479,7 @@ mod tests {
             "wave": {"case": 8}, "measurement": {"waves": 10}, "solver": {"end_time": 20}
         }))
         .unwrap();
-        assert_eq!(short.solver.end_time, 20.0);
+        assert_eq!(short.case.solver.end_time, 20.0);
         let err = short.validate().unwrap_err();
         assert_eq!(err.field.as_deref(), Some("solver.end_time"));
         assert!(err.message.contains("41.0"), "{}", err.message);
@@ -481,6 +554,45 @@ mod tests {
                 err.message
             );
         }
+    }
+
+    /// The case is the solver's own: a spec serialises as its sections and `outputs` in one
+    /// object, reads back to itself, and its schema names the same properties, no others.
+    #[test]
+    fn the_case_and_outputs_are_one_object() {
+        let mut spec = RunSpec::from_json(MINIMAL).unwrap();
+        spec.outputs.frame_interval = 0.5;
+        let value = serde_json::to_value(&spec).unwrap();
+        let keys: Vec<&str> = value
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(|k| k.as_str())
+            .collect();
+        assert_eq!(keys, ["breakwater", "flume", "outputs", "solver", "wave"]);
+        assert_eq!(value["outputs"]["frame_interval"], 0.5);
+        let again: RunSpec = serde_json::from_value(value).unwrap();
+        assert_eq!(again, spec);
+        let schema = serde_json::to_value(schemars::schema_for!(RunSpec)).unwrap();
+        let mut properties: Vec<&str> = schema["properties"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(|k| k.as_str())
+            .collect();
+        properties.sort();
+        assert_eq!(
+            properties,
+            [
+                "breakwater",
+                "flume",
+                "measurement",
+                "outputs",
+                "solver",
+                "wave"
+            ]
+        );
+        assert_eq!(schema["additionalProperties"], false);
     }
 
     #[test]

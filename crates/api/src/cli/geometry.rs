@@ -27,12 +27,12 @@ pub struct GeometryArgs {
 /// Fails (after printing and drawing) when the audit finds a hole.
 pub fn geometry(args: GeometryArgs) -> Result<()> {
     let spec = args.spec.spec()?;
-    let case = spec.case();
-    let g = geometry::sample(&case)?;
+    let case = &spec.case;
+    let g = geometry::sample(case)?;
     let counts = g.particles.counts();
     let l0 = g.spacing;
     if let Some(path) = &args.png {
-        let views = artifacts::flume_views(&case);
+        let views = artifacts::flume_views(case);
         let png = artifacts::geometry_png(&g.particles, &g.audit.holes, &views, l0);
         std::fs::write(path, png)?;
     }
