@@ -498,13 +498,15 @@ fn strip_gauge_reads_a_known_surface() {
 /// step at t = 6.89 s ended at Courant 0.605 and threw a particle out through the top of the
 /// flume at 7.7 m/s (left_domain = 1). Under the default Courant limit that step is taken again
 /// with half the Δt: nothing leaves and no step ends above the limit. The spike is that of
-/// `numerics.6`'s scheme (the `minimum` gradient), which the test therefore asks for; with the
-/// corrective matrix this run has no step to redo.
+/// `numerics.6`'s scheme (the `minimum` gradient and the paddle without its foot), which the
+/// test therefore asks for; with the corrective matrix, or with the foot, this run has no step
+/// to redo.
 #[test]
 fn a_pressure_spike_does_not_throw_water_out_of_the_flume() {
     let mut c = transmissive(0.15);
     c.breakwater.crest_height = 0.04;
     c.solver.params.numerics.pressure_gradient = overtop_mps::PressureGradient::Minimum;
+    c.flume.paddle_foot = false;
     let limit = c.solver.params.courant_limit.expect("on by default");
     let mut run = FlumeRun::new(&c).unwrap();
     run.run(|_| true).unwrap();

@@ -374,6 +374,8 @@ pub(super) fn dot_unrolled(a: &[f64], b: &[f64]) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    use super::super::test_systems::{laplacian_1d, laplacian_2d, max_difference, residual};
+    use super::super::{EnvelopeWorkspace, LinearError, cholesky, dot};
     use super::{SpatialOrder, total_order_key};
 
     #[test]
@@ -443,5 +445,44 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn envelope_cholesky_solves_exactly_and_matches_faer() {
+        let (s, kx, ky) = laplacian_2d(300, 12);
+        let mut env = EnvelopeWorkspace::default();
+        let work = env.analyse(&s, &kx, &ky);
+        // Ordered by x, each row reaches back about one column of 12 unknowns.
+        let n = s.len() as f64;
+        assert!(work <= n * 14.0 * 14.0, "envelope work {work}");
+        let mut x_env = vec![0.0; s.len()];
+        env.factor_and_solve(&s, &mut x_env).unwrap();
+        let norm_b = dot(&s.rhs, &s.rhs).sqrt();
+        assert!(residual(&s, &x_env) < 1e-12 * norm_b);
+        let mut x_ch = vec![0.0; s.len()];
+        cholesky(&s, &mut x_ch).unwrap();
+        let max_diff = max_difference(&x_env, &x_ch);
+        assert!(max_diff < 1e-10, "max difference {max_diff:e}");
+        // The workspace is reusable: a second, different system in the same buffers.
+        let (s2, kx2, ky2) = laplacian_2d(7, 5);
+        env.analyse(&s2, &kx2, &ky2);
+        let mut x2 = vec![0.0; s2.len()];
+        env.factor_and_solve(&s2, &mut x2).unwrap();
+        assert!(residual(&s2, &x2) < 1e-12 * dot(&s2.rhs, &s2.rhs).sqrt());
+    }
+
+    #[test]
+    fn envelope_cholesky_refuses_an_indefinite_matrix() {
+        let mut s = laplacian_1d(10);
+        s.diagonal[4] = -3.0;
+        let keys: Vec<f64> = (0..10).map(|i| i as f64).collect();
+        let mut env = EnvelopeWorkspace::default();
+        env.analyse(&s, &keys, &keys);
+        let err = env.factor_and_solve(&s, &mut [0.0; 10]).unwrap_err();
+        assert!(
+            matches!(err, LinearError::Pivot { row: 4, pivot } if pivot <= 0.0),
+            "{err:?}"
+        );
+        assert!(err.to_string().contains("not positive definite"), "{err}");
     }
 }

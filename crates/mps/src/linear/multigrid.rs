@@ -547,3 +547,154 @@ fn residual(
     }
     m.sync();
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_systems::{laplacian_1d, laplacian_2d, residual};
+    use super::super::*;
+    use super::*;
+
+    #[test]
+    fn multigrid_cycle_is_symmetric_and_preconditions_a_2d_laplacian() {
+        let (s, _, _) = laplacian_2d(90, 45);
+        let mut mg = MultigridWorkspace::default();
+        mg.setup(&s).unwrap();
+        let sizes = mg.level_sizes(&s);
+        println!("levels {sizes:?}");
+        assert_eq!(sizes[0], 90 * 45);
+        assert!(sizes.len() >= 3 && *sizes.last().unwrap() <= multigrid::COARSEST_UNKNOWNS);
+        assert!(
+            sizes.windows(2).all(|w| w[1] * 3 < w[0]),
+            "coarsening {sizes:?}"
+        );
+        // (B u, v) = (u, B v): the conjugate gradient needs a symmetric preconditioner.
+        let n = s.len();
+        let u: Vec<f64> = (0..n).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
+        let v: Vec<f64> = (0..n).map(|i| ((i * 104_729) % 37) as f64 - 18.0).collect();
+        let (mut bu, mut bv) = (vec![0.0; n], vec![0.0; n]);
+        mg.apply(&s, &u, &mut bu);
+        mg.apply(&s, &v, &mut bv);
+        let (left, right) = (dot(&bu, &v), dot(&u, &bv));
+        assert!(
+            (left - right).abs() <= 1e-12 * left.abs().max(right.abs()),
+            "{left} vs {right}"
+        );
+        assert!(dot(&bu, &u) > 0.0);
+        let mut iterations = Vec::new();
+        for preconditioner in [Preconditioner::Jacobi, Preconditioner::Multigrid] {
+            let mut x = vec![0.0; n];
+            let stats = conjugate_gradient(
+                &s,
+                &mut x,
+                1e-10,
+                10_000,
+                preconditioner,
+                &mut CgWorkspace::default(),
+            )
+            .unwrap();
+            assert!(residual(&s, &x) <= 1e-10 * dot(&s.rhs, &s.rhs).sqrt() * 1.01);
+            println!("{preconditioner:?}: {} iterations", stats.iterations);
+            iterations.push(stats.iterations);
+        }
+        assert!(
+            iterations[1] * 5 < iterations[0],
+            "multigrid {} vs Jacobi {} iterations",
+            iterations[1],
+            iterations[0]
+        );
+    }
+
+    #[test]
+    fn multigrid_on_a_tiny_system_is_an_exact_solve() {
+        let s = laplacian_1d(40);
+        let mut x = vec![0.0; s.len()];
+        let stats = conjugate_gradient(
+            &s,
+            &mut x,
+            1e-12,
+            100,
+            Preconditioner::Multigrid,
+            &mut CgWorkspace::default(),
+        )
+        .unwrap();
+        assert!(stats.iterations <= 2, "{} iterations", stats.iterations);
+    }
+
+    /// Regression guard: a large matrix that aggregation cannot coarsen (no off-diagonal entry) must
+    /// not get a dense n × n factor (it once had one: 200 MB).
+    #[test]
+    fn multigrid_on_an_uncoupled_matrix_does_not_factor_it_densely() {
+        let n = 5000;
+        let s = SparseSystem {
+            row_offsets: vec![0; n + 1],
+            diagonal: (0..n).map(|i| 1.0 + (i % 7) as f64).collect(),
+            rhs: (0..n).map(|i| (i as f64 * 0.1).sin()).collect(),
+            ..Default::default()
+        };
+        let mut x = vec![0.0; n];
+        let mut work = CgWorkspace::default();
+        let stats =
+            conjugate_gradient(&s, &mut x, 1e-12, 100, Preconditioner::Multigrid, &mut work)
+                .unwrap();
+        assert!(stats.iterations <= 2, "{} iterations", stats.iterations);
+        assert!(work.multigrid.level_sizes(&s).last().unwrap() > &multigrid::COARSEST_UNKNOWNS);
+        let entries = work.multigrid.coarsest_factor_entries();
+        assert!(entries > 0 && entries <= 2 * n, "{entries} factor entries");
+        assert!(residual(&s, &x) <= 1e-12 * dot(&s.rhs, &s.rhs).sqrt() * 1.01);
+    }
+
+    /// A star (one unknown coupled to all others) stalls the aggregation on a coupled level whose
+    /// envelope is full: it must be smoothed, not factored.
+    #[test]
+    fn multigrid_does_not_factor_a_wide_stalled_level() {
+        let leaves = 2000;
+        let mut s = SparseSystem {
+            row_offsets: vec![0],
+            ..Default::default()
+        };
+        s.columns.extend(1..=leaves as u32);
+        s.values.extend(std::iter::repeat_n(-1.0, leaves));
+        s.row_offsets.push(leaves as u32);
+        s.diagonal.push(leaves as f64 + 1.0);
+        s.rhs.push(1.0);
+        for i in 1..=leaves {
+            s.columns.push(0);
+            s.values.push(-1.0);
+            s.row_offsets.push(s.columns.len() as u32);
+            s.diagonal.push(2.0);
+            s.rhs.push((i as f64 * 0.3).cos());
+        }
+        let mut x = vec![0.0; s.len()];
+        let mut work = CgWorkspace::default();
+        let stats =
+            conjugate_gradient(&s, &mut x, 1e-10, 200, Preconditioner::Multigrid, &mut work)
+                .unwrap();
+        println!(
+            "levels {:?}, {} iterations",
+            work.multigrid.level_sizes(&s),
+            stats.iterations
+        );
+        assert!(work.multigrid.level_sizes(&s).last().unwrap() > &multigrid::COARSEST_UNKNOWNS);
+        assert_eq!(work.multigrid.coarsest_factor_entries(), 0);
+        assert!(residual(&s, &x) <= 1e-10 * dot(&s.rhs, &s.rhs).sqrt() * 1.01);
+    }
+
+    #[test]
+    fn multigrid_on_an_indefinite_matrix_falls_back_and_reports_it() {
+        let mut s = laplacian_1d(30);
+        s.diagonal[4] = -3.0;
+        let mut x = vec![0.0; s.len()];
+        let err = conjugate_gradient(
+            &s,
+            &mut x,
+            1e-10,
+            1000,
+            Preconditioner::Multigrid,
+            &mut CgWorkspace::default(),
+        )
+        .unwrap_err();
+        // The iteration's own check, not the multigrid setup's, reports it.
+        assert!(matches!(err, LinearError::Indefinite(_)), "{err:?}");
+        assert!(err.to_string().contains("pᵀAp"), "{err}");
+    }
+}

@@ -351,3 +351,105 @@ fn dense_cholesky(a: &mut [f64], m: usize) -> Result<(), LinearError> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_systems::{laplacian_2d, max_difference, residual};
+    use super::super::*;
+    use super::*;
+
+    #[test]
+    fn split_envelope_solves_exactly_in_two_slabs_and_a_border() {
+        let (s, kx, ky) = laplacian_2d(300, 12);
+        let mut split = SplitEnvelopeWorkspace::default();
+        let work = split.analyse(&s, &kx, &ky);
+        let mut env = EnvelopeWorkspace::default();
+        let whole = env.analyse(&s, &kx, &ky);
+        // Cut at x = 150: the border is the column of 12 unknowns there.
+        println!(
+            "sizes {:?}, work {work} against {whole} whole",
+            split.sizes()
+        );
+        assert_eq!(split.sizes(), [1800, 1788, 12]);
+        assert!(work < 1.1 * whole, "split work {work} against {whole}");
+        let mut x_split = vec![0.0; s.len()];
+        split.factor(&s).unwrap();
+        split.solve(&s, &mut x_split);
+        let norm_b = dot(&s.rhs, &s.rhs).sqrt();
+        assert!(residual(&s, &x_split) < 1e-12 * norm_b);
+        let mut x_env = vec![0.0; s.len()];
+        env.factor_and_solve(&s, &mut x_env).unwrap();
+        let max_diff = max_difference(&x_split, &x_env);
+        assert!(max_diff < 1e-10, "max difference {max_diff:e}");
+        // Reusable; a small system, and a tall column whose cut by x would put half of it in the
+        // border, are one slab with no border.
+        for (nx, ny) in [(7, 5), (2, 600)] {
+            let (s2, kx2, ky2) = laplacian_2d(nx, ny);
+            split.analyse(&s2, &kx2, &ky2);
+            assert_eq!(split.sizes(), [nx * ny, 0, 0], "{nx} × {ny}");
+            let mut x2 = vec![0.0; s2.len()];
+            split.factor(&s2).unwrap();
+            split.solve(&s2, &mut x2);
+            assert!(residual(&s2, &x2) < 1e-12 * dot(&s2.rhs, &s2.rhs).sqrt());
+        }
+    }
+
+    #[test]
+    fn split_envelope_gives_the_same_bits_on_any_pool() {
+        let (s, kx, ky) = laplacian_2d(120, 20);
+        let solutions: Vec<Vec<f64>> = (1..=3)
+            .map(|threads| {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let mut split = SplitEnvelopeWorkspace::default();
+                let mut x = vec![0.0; s.len()];
+                pool.install(|| {
+                    split.analyse(&s, &kx, &ky);
+                    split.factor(&s).unwrap();
+                    split.solve(&s, &mut x);
+                });
+                x
+            })
+            .collect();
+        for x in &solutions[1..] {
+            assert!(
+                x.iter()
+                    .zip(&solutions[0])
+                    .all(|(a, b)| a.to_bits() == b.to_bits())
+            );
+        }
+    }
+
+    #[test]
+    fn split_envelope_refuses_an_indefinite_slab_or_border() {
+        let (s, kx, ky) = laplacian_2d(40, 8);
+        // Unknown k = j·40 + i: i = 5 lies in the left slab, i = 20 (the cut) in the border.
+        for (k, part) in [(3 * 40 + 5, "slab"), (3 * 40 + 20, "border")] {
+            let mut bad = s.clone();
+            bad.diagonal[k] = -3.0;
+            let mut split = SplitEnvelopeWorkspace::default();
+            split.analyse(&bad, &kx, &ky);
+            let err = split.factor(&bad).unwrap_err();
+            assert!(
+                err.to_string().contains("not positive definite"),
+                "{part}: {err}"
+            );
+            match (&err, part) {
+                (LinearError::Pivot { pivot, .. }, "slab") => assert!(*pivot <= 0.0),
+                (
+                    LinearError::In {
+                        part: where_,
+                        source,
+                    },
+                    "border",
+                ) => {
+                    assert_eq!(*where_, "the border of the two-slab factor");
+                    assert!(matches!(**source, LinearError::Pivot { .. }), "{err}");
+                }
+                _ => panic!("{part}: {err:?}"),
+            }
+        }
+    }
+}
