@@ -102,7 +102,7 @@ pub(super) fn reproduce(args: ReproduceArgs) -> Result<()> {
         println!(
             "each point rests on one or two waves: for error bars run \
              `overtop reproduce --waves 10` (ten measured waves per point with 95 % intervals, \
-             the findings decided from them; about 35 minutes on two cores), or add \
+             the findings decided from them; about 20 minutes on two cores), or add \
              `--replicates N`"
         );
     }
