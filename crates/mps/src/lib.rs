@@ -94,8 +94,12 @@ pub use simulation::{Departure, RunStats, Simulation, StageTimes};
 /// 5–8 in the 8 s case-8 runs at 0.005 m; none with the foot). Measured with `numerics.7` and
 /// the foot before the switch: B within the replicates' spread at 0.02 and 0.01 m, the gentle
 /// wave's decay 0.069 ± 0.025 against 0.074 ± 0.045 1/m, the largest Courant number of case 8
-/// 0.25–0.27 against 0.37–0.49 at 0.02 m. Flume results change; the dam break and still water
-/// do not. `flume.paddle_foot: false` gives `numerics.7`'s results bit for bit.
+/// 0.25–0.27 against 0.37–0.49 at 0.02 m. It costs the gentle wave some height at 0.01 m: −15.1 ±
+/// 3.2 % from 1 to 4.5 m against −8.5 ± 3.5 % without it (fitted decay 0.036 ± 0.006 against
+/// 0.030 ± 0.005 1/m; four replicates each, measured after the switch), so that wave no longer
+/// meets issue 15's 10 % at that spacing. Flume results change (B within the replicates' spread
+/// over the study's 36 runs, −7 … +11 particles); the dam break and still water do not.
+/// `flume.paddle_foot: false` gives `numerics.7`'s results bit for bit.
 ///
 /// `numerics.7`: the pressure gradient takes the corrective matrix of Khayyer & Gotoh (2011)
 /// ([`PressureGradient::CorrectiveMatrix`]): exact for a linear pressure on the free surface's

@@ -125,6 +125,20 @@
 //! number down: that was the paddle's corner, where the lost particles came from. So it is the
 //! default from `numerics.8`, and the rows "foot" are that default's.
 //!
+//! After the switch, the gentle wave at l0 = 0.01 m (one `numerics.8` binary, replicates 0–3
+//! each) showed what the foot costs there:
+//!
+//! | paddle | wave | decay 1–4.5 m (1/m) | H change 1 → 4.5 m | crest to trough | C vs theory | largest Courant | lost |
+//! |---|---|---|---|---|---|---|---|
+//! | without foot | gentle, 0.01 m | 0.030 ± 0.005 | −8.5 ± 3.5 % | −9.1 ± 4.3 % | +3.1 ± 0.3 % | 0.09–0.44 | 0, 1, 0, 0 |
+//! | foot | gentle, 0.01 m | 0.036 ± 0.006 | −15.1 ± 3.2 % | −15.3 ± 2.4 % | +2.9 ± 0.2 % | 0.08–0.12 | 0 |
+//!
+//! Both arrive at 1 m with 23.2–23.4 mm (92 % of Biesel). The fitted decay differs by one
+//! standard deviation, the height change between the two end gauges by two: issue 15's 10 % at
+//! 0.01 m is met by 3 of 4 replicates without the foot and by none with it. The foot stays the
+//! default for what it keeps (no particle goes under the paddle in any run of the study); a
+//! closure of the corner that does not cost the wave height is still to be found.
+//!
 //! Case 8 at 0.01 m steepens further with the corrective matrix: its
 //! crest-to-trough height reaches 162 mm at 2 m, H/h = 0.81, above the 0.78 at which a solitary
 //! wave breaks, and falls after; `numerics.5`'s wave lost height before it steepened that far.
