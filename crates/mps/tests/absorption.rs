@@ -13,6 +13,7 @@
 //! | reflecting paddle (replicate 0) | 1.00 … 1.65 (the standing wave builds up) | 0.93 (`minimum`: 1.07) |
 //! | absorbing, replicates 0–3 | 0.86 … 1.10 | 0.454, 0.191, 0.212, 0.231: 0.27 ± 0.12 |
 //! | absorbing, `minimum` gradient, replicates 0–3 | 0.80 … 1.22 | 0.204, 0.091, 0.295, 0.197: 0.20 ± 0.08 |
+//! | absorbing, with the paddle's foot (`numerics.8`), replicates 0–3 | (the test's 15 % holds) | 0.247, 0.296, 0.107, 0.157: 0.20 ± 0.09 |
 //!
 //! The calibration of the paddle's own wave (α, β) moves with the replicate too (α 0.82–0.90,
 //! β −0.16 … −0.06; `minimum`: 0.89–1.05, 0.13–0.31), and fitting it only after the start-up
@@ -153,11 +154,12 @@ fn the_paddle_absorbs_what_the_end_wall_reflects() {
     assert!(spread.mean < 0.35, "{k_with:?}");
 }
 
-/// The issue's target: the paddle sends back at most a tenth of what arrives. Measured 0.27 ±
-/// 0.12 over replicates 0–3 (`numerics.6`'s gradient: 0.20 ± 0.08); the gauge a few l0 from the
-/// face, the linear target and the smoothing's phase leave more than the target; not met.
+/// The issue's target: the paddle sends back at most a tenth of what arrives. Measured 0.20 ±
+/// 0.09 over replicates 0–3 with the paddle's foot (`numerics.8`; without it, `numerics.7`,
+/// 0.27 ± 0.12; `numerics.6`'s gradient: 0.20 ± 0.08); the gauge a few l0 from the face, the
+/// linear target and the smoothing's phase leave more than the target; not met.
 #[test]
-#[ignore = "not met: the paddle's reflection is 0.27 ± 0.12 over four replicates (issue 16, item 1)"]
+#[ignore = "not met: the paddle's reflection is 0.20 ± 0.09 over four replicates (numerics.8; issue 16, item 1)"]
 fn the_paddle_sends_back_at_most_a_tenth() {
     let (_, with) = runs();
     let k: Vec<f64> = with.iter().map(|(w, _)| paddle_reflection(w)).collect();
