@@ -135,14 +135,16 @@ fn gentle_wave_keeps_its_height_at_l0_0_01() {
     assert!(r.celerity_vs_theory.unwrap().abs() <= 0.05);
 }
 
-/// Issue 15's target at l0 = 0.01 m for case 8: not met by `numerics.7`. Its crest-to-trough
-/// height grows from 127 mm at 1 m to 162 mm at 2 m — H/h = 0.81, above the 0.78 at which a
-/// solitary wave breaks — and falls to 83 mm by 4.5 m (−34.5 %); the celerity is −5.0 % against
-/// cnoidal theory (1.462 against 1.539 m/s). The wave that `numerics.6`'s scheme made lost height
-/// before it could steepen that far (−3.9 %, −2.1 %; `numerics.5`). Two particles leave behind the
-/// paddle (the first at t = 0.83 s). About 10 minutes on two threads.
+/// Issue 15's target at l0 = 0.01 m for case 8: not met by `numerics.8`. Its crest-to-trough
+/// height grows from 121 mm at 1 m to 154 mm at 2 m (H/h = 0.77, near the 0.78 at which a
+/// solitary wave breaks) and falls to 99.6 mm by 4.5 m (−17.6 %); the celerity is −5.9 % against
+/// cnoidal theory (1.450 against 1.541 m/s); nothing is lost, the largest Courant number 0.37
+/// (one run, 388 s on two threads). Without the paddle's foot (`numerics.7`) the same wave
+/// steepened to 162 mm (H/h 0.81) and fell 34.5 % to 83 mm, at −5.0 %, and two particles left
+/// behind the paddle (the first at t = 0.83 s). The wave that `numerics.6`'s scheme made lost
+/// height before it could steepen that far (−3.9 %, −2.1 %; `numerics.5`).
 #[test]
-#[ignore = "not met by numerics.7: case 8 steepens to H/h 0.81 at 2 m and its crest-to-trough height falls 34.5 % by 4.5 m at l0 = 0.01 m; C -5.0 %; about 10 minutes"]
+#[ignore = "not met by numerics.8: case 8 steepens to H/h 0.77 at 2 m and its crest-to-trough height falls 17.6 % by 4.5 m at l0 = 0.01 m (numerics.7: 34.5 %); C -5.9 %; about 7 minutes"]
 fn case_8_keeps_its_crest_to_trough_height_at_l0_0_01() {
     let r = run(&case_8(), 0.01);
     assert!(height_change(&r) >= -0.1, "{}", height_change(&r));

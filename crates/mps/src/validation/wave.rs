@@ -106,6 +106,7 @@
 //! | corrective matrix | case 8, 0.02 m (2 runs) | 0.186 ± 0.002 | crest to trough −13.5 ± 3.6 % | 0.87 | −4.4 ± 0.1 % (cnoidal) | 0.49 | 37 s |
 //! | default (`numerics.5`) | case 8, 0.01 m | 0.18 | crest to trough −3.9 % | 0.80 | −2.1 % (cnoidal) | 0.42 | 568 s |
 //! | corrective matrix | case 8, 0.01 m (replicate 0) | 0.19 | crest to trough −34.5 % (127 → 162 mm at 2 m → 83 mm) | 0.88 | −5.0 % (cnoidal) | 0.48 | 681 s* |
+//! | corrective matrix + paddle foot (`numerics.8`) | case 8, 0.01 m (replicate 0) | 0.19 | crest to trough −17.6 % (121 → 154 mm at 2 m → 100 mm) | 0.87 | −5.9 % (cnoidal) | 0.37 | 388 s |
 //!
 //! (* on a busy machine.)
 //!
