@@ -48,9 +48,10 @@ fn case_8() -> WaveCase {
 
 /// The gentle wave at the study's spacing: every gauge to 4.5 m has a window, nothing is lost, and
 /// the measured celerity is a gravity wave's (between 0.9 of linear theory and the solitary
-/// wave's). Today's figures (`numerics.7`): H 17.7 mm at 1 m (70 % of Biesel's 25.4 mm), 15.4 mm
-/// at 4.5 m (−13.3 %), decay 0.057 1/m; C = 1.385 m/s, +5.2 % against linear theory (1.317).
-/// (`numerics.6`'s scheme: 14.8 mm, 1.4 mm, −91 %, 0.60 1/m, +8.5 %.)
+/// wave's). Today's figures (`numerics.8`): H 21.6 mm at 1 m (85 % of Biesel's 25.4 mm), 17.8 mm
+/// at 4.5 m (−17.7 %), decay 0.064 1/m; C = 1.397 m/s, +6.1 % against linear theory (1.317).
+/// (`numerics.7`: 17.7 mm, 15.4 mm, −13.3 %, 0.057 1/m, +5.2 %; `numerics.6`'s scheme: 14.8 mm,
+/// 1.4 mm, −91 %, 0.60 1/m, +8.5 %.)
 #[test]
 fn gentle_wave_is_measured_along_the_flume() {
     let case = WaveCase::default();
@@ -68,16 +69,16 @@ fn gentle_wave_is_measured_along_the_flume() {
 
 /// The study's case 8 at its spacing: a cnoidal wave (Ursell 165 as measured), whose celerity
 /// is first-order cnoidal theory's to within 5 % — the celerity target of issue 15, met
-/// (`numerics.7`: 1.473 m/s against 1.540, −4.3 %; linear theory's 1.380 is 6.8 % off;
-/// `numerics.6`'s scheme: 1.518 against 1.513). Its first harmonic loses far more than its
-/// crest-to-trough height (−48 % against −11 % from 1 to 4.5 m; the crest-to-trough height
-/// steepens from 123 to 148 mm at 2 m and arrives with 110 mm): much of what the harmonic fit
-/// calls decay is the wave's energy moving into its harmonics, as a steep shallow wave made by
-/// a sinusoidal piston does.
+/// (`numerics.8`: 1.460 m/s against 1.534, −4.8 %; linear theory's 1.380 is 5.8 % off;
+/// `numerics.7`: −4.3 %; `numerics.6`'s scheme: 1.518 against 1.513). Its first harmonic loses
+/// far more than its crest-to-trough height (−49 % against −17 % from 1 to 4.5 m; the
+/// crest-to-trough height steepens from 123 to 150 mm at 2 m and arrives with 102 mm): much of
+/// what the harmonic fit calls decay is the wave's energy moving into its harmonics, as a steep
+/// shallow wave made by a sinusoidal piston does.
 ///
 /// And issue 15's height target at l0 = 0.02 m for case 8, met: its crest-to-trough height
-/// falls by 10.9 % from 1 to 4.5 m (123 → 110 mm; replicate 1: −16.0 %; `numerics.6`'s scheme
-/// −24 %), at most 20 %.
+/// falls by 16.5 % from 1 to 4.5 m (`numerics.7`: 10.9 %, replicate 1 16.0 %; `numerics.6`'s
+/// scheme −24 %), at most 20 %.
 #[test]
 fn case_8_travels_at_the_cnoidal_celerity_and_keeps_its_height() {
     let r = run(&case_8(), 0.02);
