@@ -78,7 +78,11 @@ impl schemars::JsonSchema for RunSpec {
     /// The case's schema (which admits no other field) with `outputs` beside its sections.
     fn json_schema(generator: &mut schemars::SchemaGenerator) -> schemars::Schema {
         let mut schema = FlumeCase::json_schema(generator);
-        let outputs = generator.subschema_for::<OutputSpec>();
+        let outputs = serde_json::json!({
+            "allOf": [generator.subschema_for::<OutputSpec>()],
+            "default": OutputSpec::default(),
+            "description": "Frames and snapshots.",
+        });
         let object = schema.ensure_object();
         object.insert(
             "description".into(),
@@ -91,7 +95,7 @@ impl schemars::JsonSchema for RunSpec {
             .or_insert_with(|| serde_json::Value::Object(Default::default()))
             .as_object_mut()
             .expect("a struct's schema has an object of properties")
-            .insert(OUTPUTS.into(), outputs.to_value());
+            .insert(OUTPUTS.into(), outputs);
         schema
     }
 }

@@ -308,15 +308,17 @@ impl MeasurementSpec {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct FlumeCase {
-    /// The wave.
+    /// The wave: `{"case": 1–8}` or `{"amplitude": m, "period": s}`, plus `ramp_periods`.
     pub wave: WaveSpec,
-    /// The breakwater.
+    /// The breakwater: kind, slope_length, toe_depth, crest_height (m), …
     pub breakwater: BreakwaterSpec,
-    /// The flume.
+    /// The flume: length, depth, breakwater_x, wall_height (m), paddle_foot.
     pub flume: FlumeSpec,
-    /// Solver settings and simulated time.
+    /// end_time (s) and the solver settings (particle_spacing, …).
     pub solver: SolverSpec,
-    /// Waves measured one by one (off by default, and then left out of the spec and its hash).
+    /// Waves measured one by one: `waves`, `skip_waves`. Off by default (and then left out of the
+    /// canonical JSON, so older specs keep their hash); when on and `solver.end_time` is not
+    /// given, the end time follows from them ([`FlumeCase::measurement_end_time`]).
     #[serde(skip_serializing_if = "MeasurementSpec::is_default")]
     pub measurement: MeasurementSpec,
 }

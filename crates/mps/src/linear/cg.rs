@@ -31,7 +31,7 @@ pub enum Preconditioner {
     /// equal to IC(0) on a five-point stencil). Blocks are independent, so it runs in parallel, and they
     /// never depend on the thread count, so neither does the result.
     BlockIncompleteCholesky,
-    /// One W-cycle of aggregation multigrid (see [`super::multigrid`]). The default: about 14 iterations
+    /// One W-cycle of aggregation multigrid (the `multigrid` module). The default: about 14 iterations
     /// per dam-break step, and 2.7 times faster per solve than Jacobi there.
     #[default]
     Multigrid,
