@@ -97,8 +97,9 @@ pub use simulation::{Departure, RunStats, Simulation, StageTimes};
 /// 0.25–0.27 against 0.37–0.49 at 0.02 m. It costs the gentle wave some height at 0.01 m: −15.1 ±
 /// 3.2 % from 1 to 4.5 m against −8.5 ± 3.5 % without it (fitted decay 0.036 ± 0.006 against
 /// 0.030 ± 0.005 1/m; four replicates each, measured after the switch), so that wave no longer
-/// meets issue 15's 10 % at that spacing. Flume results change (B within the replicates' spread
-/// over the study's 36 runs, −7 … +11 particles); the dam break and still water do not.
+/// meets issue 15's 10 % at that spacing. Flume results change (B by −7 … +11 particles over the
+/// study's 36 runs, where three replicates of a point span up to 10); the dam break and still
+/// water do not.
 /// `flume.paddle_foot: false` gives `numerics.7`'s results bit for bit.
 ///
 /// `numerics.7`: the pressure gradient takes the corrective matrix of Khayyer & Gotoh (2011)
