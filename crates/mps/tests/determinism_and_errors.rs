@@ -111,6 +111,69 @@ fn cholesky_and_conjugate_gradient_give_the_same_flow() {
     assert!(worst < 1e-6, "{worst:e}");
 }
 
+/// The conjugate gradient's unknowns come column by column (`columns`, the default) or in the
+/// particles' order (`particles`); both are bit-identical on one and two threads, and both give
+/// the same flow to within the solver's tolerance.
+#[test]
+fn the_unknowns_are_numbered_column_by_column_or_in_particle_order() {
+    use overtop_mps::PressureOrdering;
+    // A tank four times as wide as deep, filled row by row: its particles' order runs along x.
+    let case = StillWaterCase {
+        width: 0.4,
+        depth: 0.1,
+        end_time: 1.5,
+        ..Default::default()
+    };
+    let run = |threads: usize, ordering: PressureOrdering| {
+        let params = SolverParams {
+            particle_spacing: 0.01,
+            pressure_solver: PressureSolver::ConjugateGradient,
+            pressure_ordering: ordering,
+            ..Default::default()
+        };
+        on_threads(threads, || {
+            let mut sim = Simulation::new(case.scenario(&params).unwrap(), params).unwrap();
+            sim.run_until(0.05, |_| true).unwrap();
+            let p = sim.particles();
+            let unknowns: Vec<(f64, u32)> = sim
+                .pressure_unknowns()
+                .iter()
+                .map(|&i| (p.x[i as usize], i))
+                .collect();
+            (p.clone(), unknowns)
+        })
+    };
+    let (columns, by_column) = run(1, PressureOrdering::Columns);
+    let (particles, by_particle) = run(1, PressureOrdering::Particles);
+    assert!(by_column.len() > 200, "{} unknowns", by_column.len());
+    // Columns one spacing wide from the leftmost unknown come in order, and the order is not
+    // the particles' own.
+    let left = by_column.iter().map(|u| u.0).fold(f64::MAX, f64::min);
+    let column = |x: f64| ((x - left) / 0.01).floor();
+    assert!(
+        by_column
+            .windows(2)
+            .all(|w| column(w[1].0) >= column(w[0].0)),
+        "columns out of order"
+    );
+    assert!(by_particle.windows(2).all(|w| w[1].1 > w[0].1));
+    assert!(by_column.windows(2).any(|w| w[1].1 < w[0].1));
+    for ordering in [PressureOrdering::Columns, PressureOrdering::Particles] {
+        let (one, _) = run(1, ordering);
+        let (two, _) = run(2, ordering);
+        assert_eq!(bits(&one.x), bits(&two.x), "{ordering:?}");
+        assert_eq!(bits(&one.pressure), bits(&two.pressure), "{ordering:?}");
+    }
+    let worst = columns
+        .y
+        .iter()
+        .zip(&particles.y)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    println!("largest position difference between the orderings after 0.05 s: {worst:e} m");
+    assert!(worst < 1e-6, "{worst:e}");
+}
+
 #[test]
 fn bad_parameters_are_typed_errors_that_name_the_field() {
     let case = DamBreakCase::default();
