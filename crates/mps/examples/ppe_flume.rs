@@ -31,7 +31,7 @@ fn measure(spacing: f64, time: f64) {
         ..SolverParams::default()
     };
     let case = overtop_mps::bench::flume_case_8(time, &params);
-    let mut run = overtop_mps::flume::FlumeRun::new(&case).expect("flume");
+    let mut run = overtop_mps::flume::FlumeRun::new(&case.check().expect("case")).expect("flume");
     // The pressure of every particle after the step before the last one: the last solve's warm start.
     let (mut before, mut last) = (Vec::new(), Vec::new());
     run.run(|r| {

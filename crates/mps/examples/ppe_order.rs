@@ -49,6 +49,7 @@ fn main() {
     let sim: &Simulation = if dam_break {
         let bench = overtop_mps::bench::BenchCase::default();
         let (case, params) = bench.dam_break(&SolverParams::default());
+        let params = params.check().expect("settings");
         let sim = tank.insert(
             Simulation::new(case.scenario(&params).expect("scenario"), params).expect("sim"),
         );
@@ -60,7 +61,9 @@ fn main() {
             ..SolverParams::default()
         };
         let case = overtop_mps::bench::flume_case_8(time, &params);
-        let run = flume.insert(overtop_mps::flume::FlumeRun::new(&case).expect("flume"));
+        let run = flume.insert(
+            overtop_mps::flume::FlumeRun::new(&case.check().expect("case")).expect("flume"),
+        );
         run.run(|_| true).expect("run");
         run.simulation()
     };

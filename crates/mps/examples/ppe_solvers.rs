@@ -27,7 +27,7 @@ fn main() {
 /// The envelope solver on the flume's matrix (case 8, reflective breakwater) after `time` seconds.
 fn measure_flume(time: f64) {
     let case = overtop_mps::bench::flume_case_8(time, &SolverParams::default());
-    let mut run = overtop_mps::flume::FlumeRun::new(&case).expect("flume");
+    let mut run = overtop_mps::flume::FlumeRun::new(&case.check().expect("case")).expect("flume");
     run.run(|_| true).expect("run");
     time_envelope(&format!("flume at t = {time} s"), run.simulation());
 }
@@ -79,6 +79,7 @@ fn time_envelope(label: &str, sim: &Simulation) {
 fn measure(time: f64) {
     let bench = BenchCase::default();
     let (case, params) = bench.dam_break(&SolverParams::default());
+    let params = params.check().expect("scenario");
     let mut sim = Simulation::new(case.scenario(&params).expect("scenario"), params).expect("sim");
     sim.run_until(time, |_| true).expect("run");
     let p = sim.particles();

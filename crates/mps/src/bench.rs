@@ -86,6 +86,7 @@ pub struct BenchReport {
 pub fn run(case: &BenchCase, params: &SolverParams, threads: usize) -> Result<BenchReport> {
     let pool = pool(threads)?;
     let (dam, params) = case.dam_break(params);
+    let params = params.check()?;
     let scenario = dam.scenario(&params)?;
     let particles = scenario.particles.len();
     let fluid = scenario.particles.count(ParticleKind::Fluid);
@@ -190,7 +191,7 @@ pub fn flume_case_8(end_time: f64, params: &SolverParams) -> crate::flume::Flume
 /// pool of `threads` threads.
 pub fn run_flume(end_time: f64, params: &SolverParams, threads: usize) -> Result<BenchReport> {
     let pool = pool(threads)?;
-    let case = flume_case_8(end_time, params);
+    let case = flume_case_8(end_time, params).check()?;
     pool.install(|| {
         let mut run = crate::flume::FlumeRun::new(&case)?;
         run.run(|_| true)?;

@@ -81,8 +81,8 @@ pub mod validation;
 
 pub use error::{MpsError, Result};
 pub use params::{
-    Numerics, PressureGradient, PressureOrdering, PressureSolver, Shifting, SolverParams,
-    SourceTerm,
+    CheckedParams, Numerics, PressureGradient, PressureOrdering, PressureSolver, Shifting,
+    SolverParams, SourceTerm,
 };
 pub use particles::{ParticleCounts, ParticleKind, Particles};
 pub use scenario::{BoundaryMotion, Domain, Scenario};

@@ -328,6 +328,33 @@ pub(crate) fn check_range(name: &str, value: f64, lo: f64, hi: f64, open_low: bo
     Ok(())
 }
 
+/// [`SolverParams`] that passed [`SolverParams::validate`] (issue 19, item 1): made only by
+/// [`SolverParams::check`] (or by a checked [`crate::flume::CheckedCase`], whose check covers its
+/// solver section), so that [`crate::Simulation::new`] trusts them without checking again.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckedParams(SolverParams);
+
+impl CheckedParams {
+    /// Settings that a checked whole has validated already.
+    pub(crate) fn trusted(params: SolverParams) -> Self {
+        debug_assert!(params.validate().is_ok(), "{:?}", params.validate());
+        Self(params)
+    }
+
+    /// The settings, to change them (and check them again).
+    pub fn into_params(self) -> SolverParams {
+        self.0
+    }
+}
+
+impl std::ops::Deref for CheckedParams {
+    type Target = SolverParams;
+
+    fn deref(&self) -> &SolverParams {
+        &self.0
+    }
+}
+
 impl SolverParams {
     /// γ in effect.
     pub fn gamma(&self) -> f64 {
@@ -342,6 +369,12 @@ impl SolverParams {
                 .radius_number_density
                 .max(self.radius_gradient)
                 .max(self.radius_laplacian)
+    }
+
+    /// These settings, checked ([`SolverParams::validate`]): what [`crate::Simulation::new`] takes.
+    pub fn check(self) -> Result<CheckedParams> {
+        self.validate()?;
+        Ok(CheckedParams(self))
     }
 
     /// Validates every field; the error names the first offending field and its bound.

@@ -41,7 +41,7 @@ fn separated(absorption: bool, replicate: u32) -> (Windows, Option<AbsorptionRep
             "solver": {{"particle_spacing": 0.02, "end_time": 42.0, "replicate": {replicate}}}}}"#
     ))
     .unwrap();
-    let mut run = FlumeRun::new(&c).unwrap();
+    let mut run = FlumeRun::new(&c.clone().check().unwrap()).unwrap();
     run.run(|_| true).unwrap();
     let s = run.series();
     let (x1, x2) = (run.gauges()[0].x, run.gauges()[1].x);

@@ -27,6 +27,7 @@ fn dam_break_state_with(
         ..Default::default()
     };
     on_threads(threads, || {
+        let params = params.check().unwrap();
         let mut sim = Simulation::new(case.scenario(&params).unwrap(), params).unwrap();
         sim.run_until(case.end_time, |_| true).unwrap();
         println!("{threads} thread(s): {} steps", sim.stats().steps);
@@ -132,6 +133,7 @@ fn the_unknowns_are_numbered_column_by_column_or_in_particle_order() {
             ..Default::default()
         };
         on_threads(threads, || {
+            let params = params.check().unwrap();
             let mut sim = Simulation::new(case.scenario(&params).unwrap(), params).unwrap();
             sim.run_until(0.05, |_| true).unwrap();
             let p = sim.particles();
@@ -214,10 +216,11 @@ fn bad_parameters_are_typed_errors_that_name_the_field() {
             "particle_spacing",
         ),
     ] {
-        match case
-            .scenario(&params)
-            .and_then(|s| Simulation::new(s, params.clone()))
-        {
+        let checked = params.check().and_then(|params| {
+            let scenario = case.scenario(&params)?;
+            Simulation::new(scenario, params)
+        });
+        match checked {
             Err(MpsError::InvalidParameter { name, message }) => {
                 println!("{name}: {message}");
                 assert_eq!(name, field);
@@ -230,7 +233,7 @@ fn bad_parameters_are_typed_errors_that_name_the_field() {
         particle_spacing: 1.01e-4,
         ..Default::default()
     };
-    match case.scenario(&tiny) {
+    match case.scenario(&tiny.check().unwrap()) {
         Err(MpsError::InvalidParameter { name, message }) => {
             assert_eq!(name, "particle_spacing");
             assert!(message.contains("cap"), "{message}");
@@ -251,7 +254,7 @@ fn bad_parameters_are_typed_errors_that_name_the_field() {
         motions: Vec::new(),
     };
     assert!(matches!(
-        Simulation::new(empty, SolverParams::default()),
+        Simulation::new(empty, SolverParams::default().check().unwrap()),
         Err(MpsError::InvalidScenario(_))
     ));
 }
@@ -272,7 +275,7 @@ fn the_validation_cases_refuse_what_they_cannot_measure_naming_the_field() {
             other.map(|s| s.particles.len())
         ),
     };
-    let params = SolverParams::default();
+    let params = SolverParams::default().check().unwrap();
     let narrow = StillWaterCase {
         width: 0.05,
         ..Default::default()
@@ -291,7 +294,9 @@ fn the_validation_cases_refuse_what_they_cannot_measure_naming_the_field() {
     let coarse = SolverParams {
         particle_spacing: 0.3,
         ..Default::default()
-    };
+    }
+    .check()
+    .unwrap();
     expect(
         StillWaterCase::default().scenario(&coarse),
         "particle_spacing",
@@ -316,7 +321,9 @@ fn the_validation_cases_refuse_what_they_cannot_measure_naming_the_field() {
     let spacing = SolverParams {
         particle_spacing: flat.column_width / 45.0,
         ..Default::default()
-    };
+    }
+    .check()
+    .unwrap();
     expect(
         flat.scenario(&spacing),
         "particle_spacing",
@@ -368,7 +375,7 @@ fn a_box_without_free_surface_does_not_make_the_pressure_singular() {
             domain,
             motions: Vec::new(),
         },
-        params,
+        params.check().unwrap(),
     )
     .unwrap();
     for _ in 0..20 {
@@ -395,6 +402,7 @@ fn the_largest_courant_number_is_that_of_the_fastest_fluid_particle_after_any_st
         dt_fixed: Some(dt),
         ..Default::default()
     };
+    let params = params.check().unwrap();
     let mut sim = Simulation::new(case.scenario(&params).unwrap(), params).unwrap();
     let (mut expected, mut expected_time) = (0.0f64, 0.0);
     for _ in 0..60 {
@@ -438,6 +446,7 @@ fn no_step_ends_above_the_courant_limit() {
             ..Default::default()
         };
         on_threads(threads, || {
+            let params = params.check().unwrap();
             let mut sim = Simulation::new(case.scenario(&params).unwrap(), params).unwrap();
             sim.run_until(case.end_time, |_| true).unwrap();
             (sim.stats(), sim.particles().clone())
@@ -473,7 +482,7 @@ fn an_absorbing_flume_is_bit_identical_on_one_and_two_threads() {
     .unwrap();
     let run = |threads| {
         on_threads(threads, || {
-            let mut run = FlumeRun::new(&case).unwrap();
+            let mut run = FlumeRun::new(&case.clone().check().unwrap()).unwrap();
             run.run(|_| true).unwrap();
             let mut result = serde_json::to_value(run.result()).unwrap();
             for volatile in [
@@ -507,7 +516,7 @@ fn an_absorbing_flume_is_bit_identical_on_one_and_two_threads() {
 /// dotted path, as the same guard in `Simulation::new` names the bare setting.
 #[test]
 fn the_particle_cap_names_the_spacing_as_the_spec_does() {
-    use overtop_mps::flume::{FlumeCase, FlumeRun};
+    use overtop_mps::flume::FlumeCase;
     let mut case: FlumeCase =
         serde_json::from_str(r#"{"wave": {"case": 8}, "solver": {"particle_spacing": 0.02}}"#)
             .unwrap();
@@ -516,14 +525,13 @@ fn the_particle_cap_names_the_spacing_as_the_spec_does() {
         MpsError::InvalidParameter { name, message } => (name, message),
         other => panic!("expected the particle cap, got {other:?}"),
     };
-    let (name, message) = match FlumeRun::new(&case) {
-        Ok(_) => panic!("a flume over the particle cap was built"),
+    // The case's check refuses it, before any particle is sampled: no flume can be built.
+    let (name, message) = match case.check() {
+        Ok(_) => panic!("a flume over the particle cap passed its check"),
         Err(e) => refused(e),
     };
     assert_eq!(name, "solver.particle_spacing");
     assert!(message.contains("cap of 2000000"), "{message}");
-    // The spec's own check refuses it, before any particle is sampled.
-    assert_eq!(case.validate().map_err(refused).unwrap_err().0, name);
     let (name, message) =
         refused(overtop_mps::params::check_particle_count(2.5e6, 0.0007).unwrap_err());
     assert_eq!(name, "particle_spacing");

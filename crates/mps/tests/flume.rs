@@ -90,7 +90,7 @@ fn geometry_is_complete_and_free_of_overlaps() {
         }),
     ] {
         c.validate().unwrap();
-        let g = geometry::build(&c).unwrap();
+        let g = geometry::build(&c.clone().check().unwrap()).unwrap();
         let p = &g.particles;
         let counts = p.counts();
         let l0 = g.spacing;
@@ -142,7 +142,7 @@ fn structure_slope_is_derived_from_its_dimensions() {
     assert!((c.breakwater.tan_theta() - (0.04 + 0.05) / 0.6).abs() < 1e-15);
     // The sampled slope: the highest solid particle of each column over the slope follows
     // y = h − h' + (x − x_t) tanθ to within one spacing.
-    let g = geometry::build(&c).unwrap();
+    let g = geometry::build(&c.clone().check().unwrap()).unwrap();
     let p = &g.particles;
     let (l0, tan) = (g.spacing, c.breakwater.tan_theta());
     for k in 1..30 {
@@ -165,7 +165,7 @@ fn structure_slope_is_derived_from_its_dimensions() {
 fn the_paddle_follows_its_motion() {
     let mut c = reflective();
     c.solver.end_time = 0.6;
-    let mut run = FlumeRun::new(&c).unwrap();
+    let mut run = FlumeRun::new(&c.clone().check().unwrap()).unwrap();
     let face: Vec<usize> = {
         let p = run.simulation().particles();
         (0..p.len())
@@ -204,7 +204,7 @@ fn gentle_wave_matches_piston_and_linear_theory() {
             "flume": {"length": 6.0, "breakwater_x": 5.0},
             "solver": {"particle_spacing": 0.01, "end_time": 6.0}}"#,
     );
-    let mut run = FlumeRun::new(&c).unwrap();
+    let mut run = FlumeRun::new(&c.clone().check().unwrap()).unwrap();
     run.run(|_| true).unwrap();
     let r = run.result();
     let w = &r.waves;
@@ -234,7 +234,7 @@ fn gentle_wave_matches_piston_and_linear_theory() {
 #[test]
 fn study_case_8_reflective_overtops() {
     let c = reflective();
-    let mut run = FlumeRun::new(&c).unwrap();
+    let mut run = FlumeRun::new(&c.clone().check().unwrap()).unwrap();
     run.run(|_| true).unwrap();
     let r = run.result();
     let o = &r.overtopping;
@@ -508,7 +508,7 @@ fn a_pressure_spike_does_not_throw_water_out_of_the_flume() {
     c.solver.params.numerics.pressure_gradient = overtop_mps::PressureGradient::Minimum;
     c.flume.paddle_foot = false;
     let limit = c.solver.params.courant_limit.expect("on by default");
-    let mut run = FlumeRun::new(&c).unwrap();
+    let mut run = FlumeRun::new(&c.clone().check().unwrap()).unwrap();
     run.run(|_| true).unwrap();
     let r = run.result();
     println!(
@@ -540,7 +540,7 @@ fn spray_above_the_walls_falls_back_into_the_flume() {
     c.breakwater.toe_depth = 0.0;
     c.solver.end_time = 2.7;
     let wall_height = c.flume.wall_height;
-    let mut run = FlumeRun::new(&c).unwrap();
+    let mut run = FlumeRun::new(&c.clone().check().unwrap()).unwrap();
     let mut above = std::collections::BTreeSet::new();
     run.run(|run| {
         let p = run.simulation().particles();
@@ -590,7 +590,7 @@ fn overtopping_is_measured_wave_by_wave() {
             "measurement": {"waves": 6}}"#,
     );
     c.solver.end_time = c.measurement_end_time().unwrap();
-    let mut run = FlumeRun::new(&c).unwrap();
+    let mut run = FlumeRun::new(&c.clone().check().unwrap()).unwrap();
     run.run(|_| true).unwrap();
     let r = run.result();
     let o = &r.overtopping;
@@ -648,7 +648,7 @@ fn water_behind_the_paddle(paddle_foot: bool) -> Vec<(f64, u32, f64, f64)> {
     c.solver.params.particle_spacing = 0.01;
     c.solver.end_time = 3.0;
     c.flume.paddle_foot = paddle_foot;
-    let mut run = FlumeRun::new(&c).unwrap();
+    let mut run = FlumeRun::new(&c.clone().check().unwrap()).unwrap();
     let face: Vec<usize> = {
         let p = run.simulation().particles();
         (0..p.len())

@@ -36,8 +36,9 @@ fn transmissive_plate_foot_has_its_dummies() {
             ],
         ),
     ] {
-        let c = case("transmissive", toe_depth, 0.04, 0.6, 0.02);
-        c.validate().unwrap();
+        let c = case("transmissive", toe_depth, 0.04, 0.6, 0.02)
+            .check()
+            .unwrap();
         let g = geometry::build(&c).unwrap();
         println!("h' = {toe_depth}: {}", g.audit.summary());
         assert!(g.audit.passed());
@@ -72,7 +73,7 @@ fn transmissive_plate_foot_has_its_dummies() {
 /// slope, and it names both points and what needs them.
 #[test]
 fn the_audit_finds_a_removed_particle() {
-    let c = case("reflective", 0.05, 0.04, 0.6, 0.02);
+    let c = case("reflective", 0.05, 0.04, 0.6, 0.02).check().unwrap();
     let g = geometry::sample(&c).unwrap();
     assert!(g.audit.passed(), "{}", g.audit.summary());
     let at = |p: &Particles, x: f64, y: f64| {
@@ -152,8 +153,7 @@ fn no_case_of_the_sweep_ranges_has_a_hole() {
                         if (k + m + n) % subset != 0 && !(subset == 9 && diagonal) {
                             continue;
                         }
-                        let c = case(kind, toe_depth, crest, slope, l0);
-                        c.validate().unwrap();
+                        let c = case(kind, toe_depth, crest, slope, l0).check().unwrap();
                         let g = geometry::sample(&c).unwrap();
                         assert!(
                             g.audit.passed(),
@@ -178,11 +178,10 @@ fn empty_flume_and_wide_radii_pass() {
             "solver": {"particle_spacing": 0.01}}"#,
     )
     .unwrap();
-    let g = geometry::build(&c).unwrap();
+    let g = geometry::build(&c.clone().check().unwrap()).unwrap();
     assert!(g.audit.passed() && g.audit.sources > 10_000);
     c.breakwater = case("transmissive", 0.17, 0.04, 0.6, 0.01).breakwater;
     c.solver.params.radius_laplacian = 3.1;
-    c.validate().unwrap();
-    let g = geometry::build(&c).unwrap();
+    let g = geometry::build(&c.check().unwrap()).unwrap();
     assert!(g.audit.passed(), "{}", g.audit.summary());
 }

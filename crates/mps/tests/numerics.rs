@@ -53,7 +53,9 @@ fn a_replicate_moves_the_fluid_by_round_off_only() {
         let params = SolverParams {
             replicate,
             ..Default::default()
-        };
+        }
+        .check()
+        .unwrap();
         let scenario = case.scenario(&params).unwrap();
         Simulation::new(scenario, params)
             .unwrap()

@@ -7,7 +7,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::artifacts;
-use crate::spec::{CheckedSpec, RunSpec};
+use crate::spec::CheckedSpec;
 use overtop_mps::MpsError;
 use overtop_mps::flume::{FlumeResult, FlumeRun};
 
@@ -102,11 +102,11 @@ pub fn execute(
 }
 
 fn execute_in_pool(
-    spec: &RunSpec,
+    spec: &CheckedSpec,
     output_dir: Option<&Path>,
     progress: &mut (dyn FnMut(&Progress) -> bool + Send),
 ) -> Result<RunOutcome, RunError> {
-    let case = &spec.case;
+    let case = spec.case();
     let mut run = FlumeRun::new(case)?;
     let end = case.solver.end_time;
     let l0 = case.solver.params.particle_spacing;
@@ -115,7 +115,7 @@ fn execute_in_pool(
     let mut frames: Vec<(f64, String)> = Vec::new();
     let mut files: Vec<PathBuf> = Vec::new();
     let mut next_frame = 0.0;
-    let mut snapshots: Vec<f64> = spec.outputs.snapshot_times.clone();
+    let mut snapshots: Vec<f64> = spec.outputs().snapshot_times.clone();
     snapshots.sort_by(f64::total_cmp);
     snapshots.reverse();
     let mut io_error: Option<std::io::Error> = None;
@@ -130,7 +130,7 @@ fn execute_in_pool(
         };
         let sim = run.simulation();
         let t = sim.time();
-        let interval = spec.outputs.frame_interval;
+        let interval = spec.outputs().frame_interval;
         if interval > 0.0 && (t >= next_frame - 1e-9 || force_frame) {
             std::fs::create_dir_all(dir.join("frames"))?;
             let name = format!("frames/frame_{:05}.vtu", frames.len());

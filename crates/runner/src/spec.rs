@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use overtop_mps::MpsError;
-use overtop_mps::flume::FlumeCase;
+use overtop_mps::flume::{CheckedCase, FlumeCase};
 
 /// Most frames or snapshots one run may write.
 pub const MAX_FRAMES: usize = 2000;
@@ -44,16 +44,17 @@ pub struct RunSpec {
 /// The key of the runner's own section in a spec's JSON object; every other key is the case's.
 const OUTPUTS: &str = "outputs";
 
+/// The case's sections, then `outputs`, in one object (flattening is fine this way round: only
+/// deserialising it cannot deny unknown fields). How a spec serialises, checked or not.
+#[derive(Serialize)]
+struct Sections<'a> {
+    #[serde(flatten)]
+    case: &'a FlumeCase,
+    outputs: &'a OutputSpec,
+}
+
 impl Serialize for RunSpec {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        /// The case's sections, then `outputs`, in one object (flattening is fine this way
-        /// round: only deserialising it cannot deny unknown fields).
-        #[derive(Serialize)]
-        struct Sections<'a> {
-            #[serde(flatten)]
-            case: &'a FlumeCase,
-            outputs: &'a OutputSpec,
-        }
         Sections {
             case: &self.case,
             outputs: &self.outputs,
@@ -113,11 +114,14 @@ pub struct SpecError {
 /// A [`RunSpec`] that passed [`RunSpec::validate`] (issue 19, item 1): the only kind the queue
 /// stores ([`crate::store::NewJob`]) and [`crate::execute`] runs. The edges make one — the CLI's
 /// file and flags, the HTTP body, each point of a sweep's grid, the spec a worker's lease
-/// carries — and everything below them trusts it without checking again.
+/// carries — and everything below them trusts it without checking again: its case is the
+/// solver's [`CheckedCase`], which [`overtop_mps::flume::FlumeRun::new`] takes as it is.
 /// It serialises as the spec it holds; it is never deserialised, only checked into being.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-#[serde(transparent)]
-pub struct CheckedSpec(RunSpec);
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckedSpec {
+    case: CheckedCase,
+    outputs: OutputSpec,
+}
 
 impl CheckedSpec {
     /// Parses and checks a spec's JSON.
@@ -125,22 +129,64 @@ impl CheckedSpec {
         RunSpec::from_value(value)?.check()
     }
 
-    /// The spec.
-    pub fn spec(&self) -> &RunSpec {
-        &self.0
+    /// The experiment, checked.
+    pub fn case(&self) -> &CheckedCase {
+        &self.case
+    }
+
+    /// Frames and snapshots.
+    pub fn outputs(&self) -> &OutputSpec {
+        &self.outputs
     }
 
     /// The spec, to change it (and check it again).
     pub fn into_spec(self) -> RunSpec {
-        self.0
+        RunSpec {
+            case: self.case.into_case(),
+            outputs: self.outputs,
+        }
+    }
+
+    /// A rough estimate of the run's work, as (particles, steps): the water of the flume at rest
+    /// (depth × length / l0²) and its walls (bottom and end walls, ⌈re_max / l0⌉ + 1 layers), and
+    /// `end_time` over the fixed Δt, or over the Courant rule's Δt for the shallow-water celerity
+    /// √(g h) (at most `dt_max`). It is for refusing the absurd (a fixed Δt of 1e-7 s over 120 s),
+    /// not for scheduling: a breaking wave takes smaller steps.
+    pub fn estimated_work(&self) -> (f64, f64) {
+        let p = &self.case.solver.params;
+        let (l0, f) = (p.particle_spacing, &self.case.flume);
+        let layers = (p.re_max() / l0).ceil() + 1.0;
+        let particles =
+            f.depth * f.length / (l0 * l0) + (f.length + 2.0 * f.wall_height) * layers / l0;
+        let dt = p
+            .dt_fixed
+            .unwrap_or_else(|| (p.courant * l0 / (p.gravity * f.depth).sqrt()).min(p.dt_max));
+        (particles, (self.case.solver.end_time / dt).ceil())
+    }
+
+    /// The spec with every default filled in, as canonical JSON (keys sorted, shortest floats).
+    pub fn canonical_json(&self) -> String {
+        serde_json::to_string(&serde_json::to_value(self).expect("a spec always serialises"))
+            .expect("a value always serialises")
+    }
+
+    /// SHA-256 (hex) of the canonical spec and the solver's version: equal hashes give equal results.
+    pub fn hash(&self) -> String {
+        let mut h = Sha256::new();
+        h.update(self.canonical_json().as_bytes());
+        h.update(b"\n");
+        h.update(overtop_mps::SOLVER_VERSION.as_bytes());
+        h.finalize().iter().map(|b| format!("{b:02x}")).collect()
     }
 }
 
-impl std::ops::Deref for CheckedSpec {
-    type Target = RunSpec;
-
-    fn deref(&self) -> &RunSpec {
-        &self.0
+impl Serialize for CheckedSpec {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        Sections {
+            case: &self.case,
+            outputs: &self.outputs,
+        }
+        .serialize(serializer)
     }
 }
 
@@ -204,87 +250,60 @@ impl RunSpec {
 
     /// This spec, checked ([`RunSpec::validate`]).
     pub fn check(self) -> Result<CheckedSpec, SpecError> {
-        self.validate()?;
-        Ok(CheckedSpec(self))
+        let Self { case, outputs } = self;
+        let case = case.check()?;
+        validate_outputs(&outputs, case.solver.end_time)?;
+        Ok(CheckedSpec { case, outputs })
     }
 
     /// Checks every field; the error names the field and its bound.
     pub fn validate(&self) -> Result<(), SpecError> {
         self.case.validate()?;
-        let end = self.case.solver.end_time;
-        let o = &self.outputs;
-        let bad = |field: &str, message: String| SpecError {
-            field: Some(field.to_string()),
-            message: format!("invalid parameter `{field}`: {message}"),
-        };
-        if !o.frame_interval.is_finite() || o.frame_interval < 0.0 || o.frame_interval > end {
-            return Err(bad(
-                "outputs.frame_interval",
-                format!(
-                    "must be 0 (none) or in (0, end_time = {end}], got {}",
-                    o.frame_interval
-                ),
-            ));
-        }
-        if o.frame_interval > 0.0 && end / o.frame_interval > MAX_FRAMES as f64 {
-            return Err(bad(
-                "outputs.frame_interval",
-                format!(
-                    "would write more than {MAX_FRAMES} frames; use at least {} s",
-                    end / MAX_FRAMES as f64
-                ),
-            ));
-        }
-        if o.snapshot_times.len() > MAX_FRAMES {
-            return Err(bad(
-                "outputs.snapshot_times",
-                format!("at most {MAX_FRAMES} snapshots"),
-            ));
-        }
-        if let Some(t) = o
-            .snapshot_times
-            .iter()
-            .find(|t| !t.is_finite() || **t < 0.0 || **t > end)
-        {
-            return Err(bad(
-                "outputs.snapshot_times",
-                format!("every time must be in [0, end_time = {end}] s, got {t}"),
-            ));
-        }
-        Ok(())
+        validate_outputs(&self.outputs, self.case.solver.end_time)
     }
+}
 
-    /// A rough estimate of the run's work, as (particles, steps): the water of the flume at rest
-    /// (depth × length / l0²) and its walls (bottom and end walls, ⌈re_max / l0⌉ + 1 layers), and
-    /// `end_time` over the fixed Δt, or over the Courant rule's Δt for the shallow-water celerity
-    /// √(g h) (at most `dt_max`). It is for refusing the absurd (a fixed Δt of 1e-7 s over 120 s),
-    /// not for scheduling: a breaking wave takes smaller steps.
-    pub fn estimated_work(&self) -> (f64, f64) {
-        let p = &self.case.solver.params;
-        let (l0, f) = (p.particle_spacing, &self.case.flume);
-        let layers = (p.re_max() / l0).ceil() + 1.0;
-        let particles =
-            f.depth * f.length / (l0 * l0) + (f.length + 2.0 * f.wall_height) * layers / l0;
-        let dt = p
-            .dt_fixed
-            .unwrap_or_else(|| (p.courant * l0 / (p.gravity * f.depth).sqrt()).min(p.dt_max));
-        (particles, (self.case.solver.end_time / dt).ceil())
+/// Checks the outputs against the case's end time `end` (s).
+fn validate_outputs(o: &OutputSpec, end: f64) -> Result<(), SpecError> {
+    let bad = |field: &str, message: String| SpecError {
+        field: Some(field.to_string()),
+        message: format!("invalid parameter `{field}`: {message}"),
+    };
+    if !o.frame_interval.is_finite() || o.frame_interval < 0.0 || o.frame_interval > end {
+        return Err(bad(
+            "outputs.frame_interval",
+            format!(
+                "must be 0 (none) or in (0, end_time = {end}], got {}",
+                o.frame_interval
+            ),
+        ));
     }
-
-    /// The spec with every default filled in, as canonical JSON (keys sorted, shortest floats).
-    pub fn canonical_json(&self) -> String {
-        serde_json::to_string(&serde_json::to_value(self).expect("a spec always serialises"))
-            .expect("a value always serialises")
+    if o.frame_interval > 0.0 && end / o.frame_interval > MAX_FRAMES as f64 {
+        return Err(bad(
+            "outputs.frame_interval",
+            format!(
+                "would write more than {MAX_FRAMES} frames; use at least {} s",
+                end / MAX_FRAMES as f64
+            ),
+        ));
     }
-
-    /// SHA-256 (hex) of the canonical spec and the solver's version: equal hashes give equal results.
-    pub fn hash(&self) -> String {
-        let mut h = Sha256::new();
-        h.update(self.canonical_json().as_bytes());
-        h.update(b"\n");
-        h.update(overtop_mps::SOLVER_VERSION.as_bytes());
-        h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    if o.snapshot_times.len() > MAX_FRAMES {
+        return Err(bad(
+            "outputs.snapshot_times",
+            format!("at most {MAX_FRAMES} snapshots"),
+        ));
     }
+    if let Some(t) = o
+        .snapshot_times
+        .iter()
+        .find(|t| !t.is_finite() || **t < 0.0 || **t > end)
+    {
+        return Err(bad(
+            "outputs.snapshot_times",
+            format!("every time must be in [0, end_time = {end}] s, got {t}"),
+        ));
+    }
+    Ok(())
 }
 
 /// The dotted path of the field a spec failed to parse at, and serde's message.
@@ -386,19 +405,20 @@ mod tests {
 
     #[test]
     fn minimal_spec_validates_and_hashes_stably() {
-        let spec = RunSpec::from_json(MINIMAL).unwrap();
-        spec.validate().unwrap();
+        let spec = RunSpec::from_json(MINIMAL).unwrap().check().unwrap();
         // The same experiment written differently (defaults spelled out, keys reordered) has the same hash.
         let explicit = RunSpec::from_json(
             r#"{"solver": {"end_time": 8, "particle_spacing": 0.02, "courant": 0.2},
                 "breakwater": {"crest_height": 0.04, "toe_depth": 0.05, "slope_length": 0.6},
                 "wave": {"case": 8, "ramp_periods": 1}, "outputs": {}}"#,
         )
+        .unwrap()
+        .check()
         .unwrap();
         assert_eq!(spec.hash(), explicit.hash());
-        let mut other = spec.clone();
+        let mut other = spec.clone().into_spec();
         other.case.breakwater.toe_depth = 0.1;
-        assert_ne!(spec.hash(), other.hash());
+        assert_ne!(spec.hash(), other.check().unwrap().hash());
         assert_eq!(spec.hash().len(), 64);
     }
 
@@ -443,13 +463,14 @@ mod tests {
 
     #[test]
     fn measured_waves_set_the_end_time_unless_it_is_given() {
-        let plain = RunSpec::from_json(MINIMAL).unwrap();
+        let plain = RunSpec::from_json(MINIMAL).unwrap().check().unwrap();
         assert!(!plain.canonical_json().contains("measurement"));
         let measured = RunSpec::from_value(json!({
             "wave": {"case": 8}, "measurement": {"waves": 10}
         }))
+        .unwrap()
+        .check()
         .unwrap();
-        measured.validate().unwrap();
         // Case 8 (T = 3 s): its first crest at the toe by linear theory at 1 T + 4.9 m / 1.38 m/s
         // = 6.55 s, then the skipped wave, the ten measured periods and half a period.
         let expected = measured.case.first_crest_estimate().unwrap() + 11.5 * 3.0;
@@ -477,7 +498,7 @@ mod tests {
         assert!(!reflecting.case.wave.absorption);
         // The canonical spec parses back to itself: the end time is then given.
         let again = RunSpec::from_json(&measured.canonical_json()).unwrap();
-        assert_eq!(again.hash(), measured.hash());
+        assert_eq!(again.check().unwrap().hash(), measured.hash());
         // A given end time stays, and one too short for the waves is refused naming it.
         let short = RunSpec::from_value(json!({
             "wave": {"case": 8}, "measurement": {"waves": 10}, "solver": {"end_time": 20}

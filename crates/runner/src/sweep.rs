@@ -195,7 +195,7 @@ mod tests {
             points[0].parameters,
             json!({"breakwater.kind": "reflective", "breakwater.toe_depth": 0.0})
         );
-        assert_eq!(points[1].spec.case.breakwater.toe_depth, 0.05);
+        assert_eq!(points[1].spec.case().breakwater.toe_depth, 0.05);
         let hashes: std::collections::HashSet<String> =
             points.iter().map(|p| p.spec.hash()).collect();
         assert_eq!(hashes.len(), 6);
@@ -225,7 +225,7 @@ mod tests {
             points[1].parameters,
             json!({"breakwater.toe_depth": 0.0, "solver.replicate": 1})
         );
-        assert_eq!(points[2].spec.case.solver.params.replicate, 2);
+        assert_eq!(points[2].spec.case().solver.params.replicate, 2);
         let hashes: std::collections::HashSet<String> =
             points.iter().map(|p| p.spec.hash()).collect();
         assert_eq!(hashes.len(), 6, "every replicate is its own job");

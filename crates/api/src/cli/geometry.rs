@@ -27,7 +27,7 @@ pub struct GeometryArgs {
 /// Fails (after printing and drawing) when the audit finds a hole.
 pub fn geometry(args: GeometryArgs) -> Result<()> {
     let spec = args.spec.spec()?;
-    let case = &spec.case;
+    let case = spec.case();
     let g = geometry::sample(case)?;
     let counts = g.particles.counts();
     let l0 = g.spacing;

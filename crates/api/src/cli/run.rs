@@ -189,7 +189,7 @@ pub fn run(args: RunArgs) -> Result<()> {
             .map(|n| n.get())
             .unwrap_or(1)
     });
-    let mut bar = super::Progress::new(spec.case.solver.end_time, args.json);
+    let mut bar = super::Progress::new(spec.case().solver.end_time, args.json);
     let outcome = execute(&spec, threads, Some(&out), &mut |p| {
         bar.update(p.time);
         true
@@ -212,8 +212,8 @@ pub fn run(args: RunArgs) -> Result<()> {
         r.structure.tan_theta,
         w.amplitude,
         w.t,
-        spec.case.solver.params.particle_spacing,
-        spec.case.solver.end_time
+        spec.case().solver.params.particle_spacing,
+        spec.case().solver.end_time
     );
     println!(
         "  particles: {} fluid, {} wall, {} dummy ({} in all), {} left the domain",

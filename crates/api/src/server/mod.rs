@@ -34,7 +34,7 @@ use crate::config::{Config, Role, hash_secret};
 use overtop_runner::protocol::{
     ClaimRequest, CompleteRequest, FailRequest, HeartbeatRequest, MAX_WAIT_SECONDS, base64_decode,
 };
-use overtop_runner::spec::{CheckedSpec, RunSpec};
+use overtop_runner::spec::CheckedSpec;
 use overtop_runner::store::{Job, JobState, NewJob, Store, StoreError, Submitted};
 
 mod admin;
@@ -553,7 +553,7 @@ fn one() -> u32 {
 
 /// Refuses a job whose estimated work ([`RunSpec::estimated_work`]) exceeds `limit`
 /// particle-steps (`limits.job_particle_steps`), saying the estimate.
-fn check_work(spec: &RunSpec, limit: f64) -> Result<(), ApiError> {
+fn check_work(spec: &CheckedSpec, limit: f64) -> Result<(), ApiError> {
     let (particles, steps) = spec.estimated_work();
     let work = particles * steps;
     if work <= limit {

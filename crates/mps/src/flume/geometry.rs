@@ -16,7 +16,7 @@
 //! the flume's one point off the lattice, closes the gap between them.
 
 use super::audit::GeometryAudit;
-use super::spec::{BreakwaterKind, FlumeCase};
+use super::spec::{BreakwaterKind, CheckedCase, FlumeCase};
 use crate::error::{MpsError, Result};
 use crate::params::check_lattice_points;
 use crate::particles::{MotionGroup, ParticleKind, Particles, STATIC};
@@ -258,9 +258,9 @@ impl Layout {
     }
 }
 
-/// Samples `case` (which must have passed [`FlumeCase::validate`]) and audits the particles
+/// Samples the checked `case` and audits the particles
 /// ([`super::audit`]): a failed audit is an [`MpsError::Geometry`] error naming the first holes.
-pub fn build(case: &FlumeCase) -> Result<FlumeGeometry> {
+pub fn build(case: &CheckedCase) -> Result<FlumeGeometry> {
     let geometry = sample(case)?;
     if !geometry.audit.passed() {
         return Err(MpsError::Geometry(geometry.audit.summary()));
@@ -280,9 +280,9 @@ pub fn audit(case: &FlumeCase, particles: &Particles) -> Result<GeometryAudit> {
     ))
 }
 
-/// Samples `case` (which must have passed [`FlumeCase::validate`]) and audits it, but returns the
+/// Samples the checked `case` and audits it, but returns the
 /// geometry whatever the audit found (for `overtop geometry`, which draws the holes).
-pub fn sample(case: &FlumeCase) -> Result<FlumeGeometry> {
+pub fn sample(case: &CheckedCase) -> Result<FlumeGeometry> {
     let layout = Layout::new(case)?;
     let params = &case.solver.params;
     let l0 = layout.l0;

@@ -72,8 +72,8 @@ use std::time::Instant;
 pub use geometry::{FlumeGeometry, Region};
 pub use result::FlumeResult;
 pub use spec::{
-    BreakwaterKind, BreakwaterSpec, FlumeCase, FlumeSpec, MeasurementSpec, SolverSpec, WaveSpec,
-    paper_wave_cases,
+    BreakwaterKind, BreakwaterSpec, CheckedCase, FlumeCase, FlumeSpec, MeasurementSpec, SolverSpec,
+    WaveSpec, paper_wave_cases,
 };
 pub use wavemaker::PistonWaveMaker;
 
@@ -173,9 +173,8 @@ struct GeometryInfo {
 }
 
 impl FlumeRun {
-    /// Validates `case`, samples the flume and prepares the simulation.
-    pub fn new(case: &FlumeCase) -> Result<Self> {
-        case.validate()?;
+    /// Samples the checked `case`'s flume and prepares the simulation.
+    pub fn new(case: &CheckedCase) -> Result<Self> {
         let (amplitude, period) = case.amplitude_period()?;
         let geometry = geometry::build(case)?;
         let counts = geometry.particles.counts();
@@ -230,10 +229,10 @@ impl FlumeRun {
             motions: vec![motion],
         };
         // The particle cap on the count built (the spec passed it on its estimate).
-        let simulation = Simulation::new(scenario, case.solver.params.clone())
-            .map_err(spec::in_solver_section)?;
+        let simulation =
+            Simulation::new(scenario, case.params()).map_err(spec::in_solver_section)?;
         let mut run = Self {
-            case: case.clone(),
+            case: FlumeCase::clone(case),
             amplitude,
             period,
             geometry_info,

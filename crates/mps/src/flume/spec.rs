@@ -338,7 +338,40 @@ pub(crate) fn in_solver_section(e: MpsError) -> MpsError {
     }
 }
 
+/// A [`FlumeCase`] that passed [`FlumeCase::validate`] (issue 19, item 1): made only by
+/// [`FlumeCase::check`], and what [`super::FlumeRun::new`] takes, so that nothing below the edge
+/// that parsed the case checks it again.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(transparent)]
+pub struct CheckedCase(FlumeCase);
+
+impl CheckedCase {
+    /// The case, to change it (and check it again).
+    pub fn into_case(self) -> FlumeCase {
+        self.0
+    }
+
+    /// The solver settings, checked with the case.
+    pub fn params(&self) -> crate::params::CheckedParams {
+        crate::params::CheckedParams::trusted(self.0.solver.params.clone())
+    }
+}
+
+impl std::ops::Deref for CheckedCase {
+    type Target = FlumeCase;
+
+    fn deref(&self) -> &FlumeCase {
+        &self.0
+    }
+}
+
 impl FlumeCase {
+    /// This case, checked ([`FlumeCase::validate`]).
+    pub fn check(self) -> Result<CheckedCase> {
+        self.validate()?;
+        Ok(CheckedCase(self))
+    }
+
     /// Checks every field and their combinations; the error names the field (dotted path) and the
     /// bound. Does not allocate particles: the particle cap is checked on an estimate of the
     /// count ([`crate::params::check_particle_count`]).

@@ -15,8 +15,8 @@ use crate::operators::{
 };
 use crate::parallel;
 use crate::params::{
-    AUTO_RECHECK_STEPS, PressureGradient, PressureOrdering, PressureSolver, REPLICATE_PERTURBATION,
-    Shifting, SolverParams, SourceTerm,
+    AUTO_RECHECK_STEPS, CheckedParams, PressureGradient, PressureOrdering, PressureSolver,
+    REPLICATE_PERTURBATION, Shifting, SolverParams, SourceTerm,
 };
 use crate::particles::{ParticleKind, Particles, STATIC};
 use crate::scenario::{BoundaryMotion, Domain, Scenario};
@@ -158,9 +158,9 @@ impl RowBlock {
 }
 
 impl Simulation {
-    /// Validates the settings and the scenario and prepares the first step.
-    pub fn new(scenario: Scenario, params: SolverParams) -> Result<Self> {
-        params.validate()?;
+    /// Validates the scenario against the checked settings and prepares the first step.
+    pub fn new(scenario: Scenario, params: CheckedParams) -> Result<Self> {
+        let params = params.into_params();
         let Scenario {
             particles,
             domain,

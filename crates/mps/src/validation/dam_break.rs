@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{interpolate, largest_fluid_body};
 use crate::error::{MpsError, Result};
-use crate::params::{SolverParams, check_range};
+use crate::params::{CheckedParams, SolverParams, check_range};
 use crate::particles::{ParticleKind, Particles};
 use crate::scenario::Scenario;
 use crate::simulation::{RunStats, Simulation};
@@ -154,9 +154,8 @@ impl DamBreakCase {
 
     /// Tank walls at x = 0, x = width, bottom at y = 0; water on the lattice points of
     /// (0, a] × (0, column height].
-    pub fn scenario(&self, params: &SolverParams) -> Result<Scenario> {
+    pub fn scenario(&self, params: &CheckedParams) -> Result<Scenario> {
         self.validate()?;
-        params.validate()?;
         let l0 = params.particle_spacing;
         let eps = 1e-9 * l0;
         let columns = (self.width / l0).round() as i64;
@@ -186,6 +185,7 @@ impl DamBreakCase {
         params: &SolverParams,
         mut progress: impl FnMut(f64),
     ) -> Result<DamBreakReport> {
+        let params = &params.clone().check()?;
         let scenario = self.scenario(params)?;
         let a = self.column_width;
         let time_scale = (2.0 * params.gravity / a).sqrt();

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use super::mean_std;
 use crate::error::{MpsError, Result};
 use crate::flume::gauges::strip_elevations;
-use crate::params::{SolverParams, check_range};
+use crate::params::{CheckedParams, SolverParams, check_range};
 use crate::particles::{ParticleKind, Particles};
 use crate::scenario::Scenario;
 use crate::simulation::{RunStats, Simulation};
@@ -111,9 +111,8 @@ impl StillWaterCase {
 
     /// Tank of the case: walls at x = 0 and x = width, bottom at y = 0, walls 2 h high; water on the
     /// lattice points of (0, width) × (0, h].
-    pub fn scenario(&self, params: &SolverParams) -> Result<Scenario> {
+    pub fn scenario(&self, params: &CheckedParams) -> Result<Scenario> {
         self.validate()?;
-        params.validate()?;
         let l0 = params.particle_spacing;
         let columns = (self.width / l0).round() as i64;
         let rows = (self.depth / l0).round() as i64;
@@ -145,6 +144,7 @@ impl StillWaterCase {
         params: &SolverParams,
         mut progress: impl FnMut(f64),
     ) -> Result<StillWaterReport> {
+        let params = &params.clone().check()?;
         let scenario = self.scenario(params)?;
         let l0 = params.particle_spacing;
         let rows = (self.depth / l0).round() as i64;

@@ -379,8 +379,7 @@ impl WaveCase {
     /// Runs the case; `progress` is called with the simulated time after each step.
     pub fn run(&self, params: &SolverParams, mut progress: impl FnMut(f64)) -> Result<WaveReport> {
         self.validate()?;
-        let case = self.flume_case(params)?;
-        case.validate()?;
+        let case = self.flume_case(params)?.check()?;
         let g = params.gravity;
         let (t, h, a) = (self.period, self.depth, self.amplitude);
         let geometry = geometry::build(&case)?;
@@ -397,7 +396,7 @@ impl WaveCase {
             motions: vec![Box::new(paddle)],
         };
         let started = std::time::Instant::now();
-        let mut sim = Simulation::new(scenario, params.clone())?;
+        let mut sim = Simulation::new(scenario, case.params())?;
         let xs = self.gauge_positions();
         let (mut times, mut series) = (Vec::new(), vec![Vec::new(); xs.len()]);
         let mut next_sample = 0.0;
