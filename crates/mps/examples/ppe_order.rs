@@ -2,7 +2,9 @@
 //! of case 8 (reflective, l = 0.6, h' = 0.05, hc = 0.04) at a chosen spacing and time, or the dam
 //! break's (`--dam-break`), permuted symmetrically into several orders and solved from zero to
 //! 1e-6 and 1e-8. The pairwise aggregation visits rows in index order, so the aggregates, and with
-//! them the iterations, follow the numbering ([`overtop_mps::PressureOrdering`]).
+//! them the iterations, follow the numbering; the simulation numbers the unknowns in the
+//! particles' order (rows of the lattice along the flume). What this showed, and why numbering
+//! by columns was not taken, is in `docs/performance.md` ("Numbering the unknowns by columns").
 //! `cargo run --release -p overtop-mps --example ppe_order -- [spacing (m), default 0.005] [time (s), default 0.3] [--dam-break]`
 //! Every time printed is the fastest of five solves.
 

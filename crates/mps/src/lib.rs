@@ -34,8 +34,7 @@
 //! envelope (skyline) Cholesky over the unknowns ordered by x and the conjugate gradient, by
 //! estimated cost ([`linear::envelope_cost`], [`linear::conjugate_gradient_cost`]). The conjugate
 //! gradient is preconditioned by aggregation multigrid ([`linear::multigrid`]: double pairwise
-//! aggregation, W-cycle, Jacobi smoothing, the coarsest level of ≤ 300 unknowns factored; the
-//! unknowns numbered column by column, [`PressureOrdering`]) — on the
+//! aggregation, W-cycle, Jacobi smoothing, the coarsest level of ≤ 300 unknowns factored) — on the
 //! dam-break benchmark (6219 particles, ≈ 4030 unknowns, Δt = 2e-4 s) 14 iterations per step
 //! against 180 with Jacobi, and about 3.3 ms per solve on one thread against 9.6 ms; the block
 //! incomplete Cholesky halves Jacobi's iterations but costs 13 ms, faer's sparse Cholesky (symbolic
@@ -81,8 +80,7 @@ pub mod validation;
 
 pub use error::{MpsError, Result};
 pub use params::{
-    CheckedParams, Numerics, PressureGradient, PressureOrdering, PressureSolver, Shifting,
-    SolverParams, SourceTerm,
+    CheckedParams, Numerics, PressureGradient, PressureSolver, Shifting, SolverParams, SourceTerm,
 };
 pub use particles::{ParticleCounts, ParticleKind, Particles};
 pub use scenario::{BoundaryMotion, Domain, Scenario};
@@ -90,14 +88,6 @@ pub use simulation::{Departure, RunStats, Simulation, StageTimes};
 
 /// Version of the solver's numerics. Part of every result and of the spec hash: bump it whenever a
 /// change can alter results.
-///
-/// `numerics.9`: the conjugate gradient's unknowns are ordered in columns one spacing wide
-/// ([`PressureOrdering::Columns`]) instead of in the particles' order, so
-/// that the multigrid's pairwise aggregation forms compact aggregates: case 8 at l0 = 0.005 m
-/// takes 25 % fewer iterations per step (10.9 against 14.5 in its first 0.2 s). Results that the
-/// conjugate gradient computes change at the level of its tolerance (the dam break, still water,
-/// the flume from l0 = 0.005 m); those of the envelope solver (the flume at 0.02 and 0.01 m) do
-/// not. `solver.pressure_ordering: "particles"` gives `numerics.8`'s results bit for bit.
 ///
 /// `numerics.8`: the flume's paddle has its foot ([`flume::geometry::PADDLE_FOOT`],
 /// `flume.paddle_foot` now defaults to true): one wall particle half a spacing over the bottom
@@ -139,4 +129,4 @@ pub use simulation::{Departure, RunStats, Simulation, StageTimes};
 /// step that ends above `courant_limit` (0.5) is taken again with half the Δt; spray above the
 /// side walls stays in the domain (its top is at four times their height). Flume results change;
 /// the dam break and still water do not.
-pub const SOLVER_VERSION: &str = concat!("overtop-mps ", env!("CARGO_PKG_VERSION"), "+numerics.9");
+pub const SOLVER_VERSION: &str = concat!("overtop-mps ", env!("CARGO_PKG_VERSION"), "+numerics.8");

@@ -88,26 +88,6 @@ pub enum PressureSolver {
     Cholesky,
 }
 
-/// Order of the PPE's unknowns when the conjugate gradient solves it. The multigrid's pairwise
-/// aggregation visits the rows in this order, and the aggregates it forms depend on it; the
-/// envelope solver orders the unknowns itself, so its results do not depend on this setting.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
-)]
-#[serde(rename_all = "snake_case")]
-pub enum PressureOrdering {
-    /// In columns one spacing wide, column after column in x, and in each column in the
-    /// particles' order (in the flume: from the paddle to the end wall, each column bottom to
-    /// top). Case 8 at l0 = 0.005 m solves in 11 instead of 17 conjugate-gradient iterations from
-    /// zero at t = 0.3 s, the dam break at 0.1 s in 10 instead of 11: pairing up a column and then
-    /// across columns forms compact aggregates where pairing along the flume's rows forms long,
-    /// thin ones (`examples/ppe_order.rs`). The default from `numerics.9`.
-    #[default]
-    Columns,
-    /// The particles' own order (`numerics.8` and before, whose results it gives bit for bit).
-    Particles,
-}
-
 /// Pressure gradient of the correction step.
 #[derive(
     Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
@@ -235,8 +215,6 @@ pub struct SolverParams {
     pub pressure_solver: PressureSolver,
     /// Preconditioner of the conjugate gradient. Default `multigrid` (aggregation multigrid W-cycle).
     pub pressure_preconditioner: crate::linear::Preconditioner,
-    /// Order of the unknowns for the conjugate gradient. Default `columns`.
-    pub pressure_ordering: PressureOrdering,
     /// Relative residual ‖b − Ax‖ / ‖b‖ at which the conjugate gradient stops. Default
     /// [`PRESSURE_TOLERANCE`] (1.0e-6; 1.0e-8 until `numerics.5`, whose results it reproduces bit for bit).
     pub pressure_tolerance: f64,
@@ -306,7 +284,6 @@ impl Default for SolverParams {
             dt_fixed: None,
             pressure_solver: PressureSolver::default(),
             pressure_preconditioner: crate::linear::Preconditioner::default(),
-            pressure_ordering: PressureOrdering::default(),
             pressure_tolerance: PRESSURE_TOLERANCE,
             pressure_max_iterations: 5000,
             numerics: Numerics::default(),

@@ -23,10 +23,9 @@
 //! operator, as the conjugate gradient needs, and every entry is computed alike on any number of
 //! threads.
 //!
-//! Aggregation is serial and visits rows in index order, so the aggregates depend on how the
-//! unknowns are numbered: the simulation numbers them column by column
-//! ([`crate::PressureOrdering::Columns`]), where the particles' order (rows along the flume) paired
-//! along the rows and took 40 % more iterations; on the conjugate gradient's
+//! Aggregation is serial and visits rows in index order, so on a regular lattice, where couplings
+//! tie, the aggregates follow the numbering (numbering the flume's unknowns by columns instead of
+//! the particles' rows was measured and dropped: `docs/performance.md`); on the conjugate gradient's
 //! [`team`](super::team) the members share the rows of each Galerkin product (every row comes out
 //! the same whoever computes it). The cycle runs on the team too: the members share each level's
 //! rows and meet at a barrier between loops; levels below `PARALLEL_UNKNOWNS` (512; with all

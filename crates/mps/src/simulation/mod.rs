@@ -15,8 +15,8 @@ use crate::operators::{
 };
 use crate::parallel;
 use crate::params::{
-    AUTO_RECHECK_STEPS, CheckedParams, PressureGradient, PressureOrdering, PressureSolver,
-    REPLICATE_PERTURBATION, Shifting, SolverParams, SourceTerm,
+    AUTO_RECHECK_STEPS, CheckedParams, PressureGradient, PressureSolver, REPLICATE_PERTURBATION,
+    Shifting, SolverParams, SourceTerm,
 };
 use crate::particles::{ParticleKind, Particles, STATIC};
 use crate::scenario::{BoundaryMotion, Domain, Scenario};
@@ -98,10 +98,6 @@ struct Workspace {
     unknown: Vec<u32>,
     /// Particle of each unknown.
     particle_of: Vec<u32>,
-    /// Each particle's column of [`PressureOrdering::Columns`] (`u32::MAX` where p is not an
-    /// unknown), and the columns' starts in `particle_of`.
-    column_of: Vec<u32>,
-    column_start: Vec<u32>,
     system: SparseSystem,
     solution: Vec<f64>,
     cg: CgWorkspace,

@@ -62,31 +62,18 @@ impl Simulation {
     /// Builds −(1/ρ)⟨∇²p⟩ + (α/Δt²) p = S over the fluid and wall particles that are not on the free
     /// surface (p = 0 there, Dirichlet).
     pub(super) fn assemble_pressure_system(&mut self, dt: f64) {
-        let in_columns = self.params.pressure_ordering == PressureOrdering::Columns
-            && self.conjugate_gradient_in_force();
-        let l0 = self.params.particle_spacing;
         let p = &self.particles;
         let work = &mut self.work;
         let n = p.len();
         parallel::serial(|| {
-            let is_unknown = |i: usize| p.kind[i].has_pressure() && !work.surface[i];
-            work.particle_of.clear();
-            if in_columns {
-                let columns = order_in_columns(p, &is_unknown, l0, &mut work.column_of);
-                crate::neighbours::counting_sort(
-                    &work.column_of,
-                    columns,
-                    &mut work.column_start,
-                    &mut work.particle_of,
-                );
-            } else {
-                work.particle_of
-                    .extend((0..n as u32).filter(|&i| is_unknown(i as usize)));
-            }
             work.unknown.clear();
             work.unknown.resize(n, u32::MAX);
-            for (k, &i) in work.particle_of.iter().enumerate() {
-                work.unknown[i as usize] = k as u32;
+            work.particle_of.clear();
+            for i in 0..n {
+                if p.kind[i].has_pressure() && !work.surface[i] {
+                    work.unknown[i] = work.particle_of.len() as u32;
+                    work.particle_of.push(i as u32);
+                }
             }
         });
         let lap = self.radii.laplacian;
@@ -179,19 +166,6 @@ impl Simulation {
         );
     }
 
-    /// Whether this step's system goes to the conjugate gradient as far as is known before it is
-    /// assembled: always with `conjugate_gradient`; with `auto`, when its last choice was (a
-    /// step at which `auto` weighs the solvers again keeps the order of its last choice).
-    fn conjugate_gradient_in_force(&self) -> bool {
-        match (self.params.pressure_solver, self.work.auto_choice) {
-            (PressureSolver::ConjugateGradient, _) => true,
-            (PressureSolver::Auto, Some((choice, _))) => {
-                choice == PressureSolver::ConjugateGradient
-            }
-            _ => false,
-        }
-    }
-
     /// Gathers the warm start and picks this step's solver.
     pub(super) fn prepare_pressure_solve(&mut self) -> PressureSolver {
         let work = &mut self.work;
@@ -279,36 +253,6 @@ impl Simulation {
         });
         Ok(())
     }
-}
-
-/// Columns of [`PressureOrdering::Columns`]: `column_of[i]` receives the column of each particle
-/// for which `is_unknown(i)` (else `u32::MAX`), columns one spacing wide (wider where that would
-/// make more columns than unknowns) numbered in x from the leftmost unknown. Returns the number of
-/// columns.
-fn order_in_columns(
-    p: &Particles,
-    is_unknown: &dyn Fn(usize) -> bool,
-    l0: f64,
-    column_of: &mut Vec<u32>,
-) -> usize {
-    let n = p.len();
-    let (mut lo, mut hi, mut count) = (f64::MAX, f64::MIN, 0usize);
-    for i in (0..n).filter(|&i| is_unknown(i)) {
-        lo = lo.min(p.x[i]);
-        hi = hi.max(p.x[i]);
-        count += 1;
-    }
-    column_of.clear();
-    column_of.resize(n, u32::MAX);
-    if count == 0 {
-        return 0;
-    }
-    let width = l0.max((hi - lo) / count as f64);
-    let columns = ((hi - lo) / width) as usize + 1;
-    for i in (0..n).filter(|&i| is_unknown(i)) {
-        column_of[i] = (((p.x[i] - lo) / width) as usize).min(columns - 1) as u32;
-    }
-    columns
 }
 
 /// Joins the assembly tasks' rows into `system` (in parallel: each task's rows and entries go to
