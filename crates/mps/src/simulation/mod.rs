@@ -25,6 +25,7 @@ mod correction;
 mod explicit;
 mod outcome;
 mod pressure;
+mod source;
 
 pub use outcome::{Departure, RunStats, StageTimes};
 

@@ -1,6 +1,7 @@
 //! The pressure stage: the number density and the free surface, the pressure Poisson equation
 //! (its assembly, the solver's choice, the solve).
 
+use super::source::{MixedSource, NumberDensitySource, Source};
 use super::*;
 
 impl Simulation {
@@ -76,13 +77,33 @@ impl Simulation {
                 }
             }
         });
+        let gamma = self.params.gamma();
+        match self.params.source {
+            SourceTerm::Pnd => self.assemble_rows(dt, &NumberDensitySource { gamma, dt }),
+            SourceTerm::Mixed => {
+                let gradient_n0 = self.radii.gradient.n0;
+                self.assemble_rows(
+                    dt,
+                    &MixedSource {
+                        gamma,
+                        dt,
+                        gradient_n0,
+                    },
+                )
+            }
+        }
+    }
+
+    /// The rows of [`Self::assemble_pressure_system`] over the numbered unknowns, with the
+    /// source term `source`.
+    fn assemble_rows<S: Source>(&mut self, dt: f64, source: &S) {
+        let p = &self.particles;
+        let work = &mut self.work;
         let lap = self.radii.laplacian;
         let grad = self.radii.gradient;
         let nd = self.radii.number_density;
         let coefficient = 2.0 * DIM / (lap.lambda * lap.n0 * self.params.density);
         let shift = self.params.compressibility / (dt * dt);
-        let gamma = self.params.gamma();
-        let source = self.params.source;
         let list = &self.neighbours;
         let unknown = &work.unknown;
         let cached = &work.pair_weight;
@@ -134,7 +155,7 @@ impl Simulation {
                                 }
                             }
                         }
-                        if source == SourceTerm::Mixed {
+                        if S::DIVERGENCE {
                             let w = grad_weights.at(k, r2);
                             divergence +=
                                 ((p.vx[j] - p.vx[i]) * dx + (p.vy[j] - p.vy[i]) * dy) / r2 * w;
@@ -144,13 +165,7 @@ impl Simulation {
                     grounded.push(touches_surface);
                     diagonal.push(diag);
                     let compression = (p.number_density[i] - nd.n0) / nd.n0;
-                    rhs.push(match source {
-                        SourceTerm::Pnd => gamma * compression / (dt * dt),
-                        SourceTerm::Mixed => {
-                            -(1.0 - gamma) * DIM / grad.n0 * divergence / dt
-                                + gamma * compression / (dt * dt)
-                        }
-                    });
+                    rhs.push(source.rhs(compression, divergence));
                 }
                 *shared = block;
             });

@@ -1,0 +1,49 @@
+//! The source terms of the pressure Poisson equation, one unit each ([`SourceTerm`] selects
+//! one): what a row's right-hand side is made of. The assembly is generic over them, so each
+//! variant's loop is compiled on its own and the choice costs nothing per row.
+
+use crate::operators::DIM;
+
+/// A source term: the right-hand side S of a row from its particle's compression
+/// (n* − n0)/n0 and, when [`Source::DIVERGENCE`], the velocity divergence sum
+/// Σ (u_j − u_i)·r_ij / r² w(r_ij) over its neighbours within the gradient's radius.
+pub(super) trait Source: Sync {
+    /// Whether the assembly must sum the velocity divergence for [`Source::rhs`].
+    const DIVERGENCE: bool;
+    /// S of one row (Pa/m² scaled by 1/ρ, as the matrix).
+    fn rhs(&self, compression: f64, divergence: f64) -> f64;
+}
+
+/// The number-density source of Koshizuka & Oka (1996): S = γ (n* − n0)/(n0 Δt²).
+pub(super) struct NumberDensitySource {
+    pub(super) gamma: f64,
+    pub(super) dt: f64,
+}
+
+impl Source for NumberDensitySource {
+    const DIVERGENCE: bool = false;
+
+    #[inline(always)]
+    fn rhs(&self, compression: f64, _divergence: f64) -> f64 {
+        self.gamma * compression / (self.dt * self.dt)
+    }
+}
+
+/// The mixed source of Tanaka & Masunaga (2010): the velocity divergence of the predicted field,
+/// −(1 − γ) (d/n0) ∇·u*/Δt, plus γ times the number-density source.
+pub(super) struct MixedSource {
+    pub(super) gamma: f64,
+    pub(super) dt: f64,
+    /// n0 of the gradient's radius.
+    pub(super) gradient_n0: f64,
+}
+
+impl Source for MixedSource {
+    const DIVERGENCE: bool = true;
+
+    #[inline(always)]
+    fn rhs(&self, compression: f64, divergence: f64) -> f64 {
+        let (gamma, dt) = (self.gamma, self.dt);
+        -(1.0 - gamma) * DIM / self.gradient_n0 * divergence / dt + gamma * compression / (dt * dt)
+    }
+}
