@@ -30,24 +30,18 @@
 //! doubled the flume's cost for no measured gain (case 8: B = 8, 10, 12 at 1, 2, 4 ms, within the
 //! ± 2-particle scatter of the solver choice); 4 ms let fluid escape the dam-break tank.
 //!
-//! **Pressure solver.** [`PressureSolver::Auto`] (default) picks, every 50 steps, the cheaper of an
-//! envelope (skyline) Cholesky over the unknowns ordered by x and the conjugate gradient, by
-//! estimated cost ([`linear::envelope_cost`], [`linear::conjugate_gradient_cost`]). The conjugate
-//! gradient is preconditioned by aggregation multigrid ([`linear::multigrid`]: double pairwise
-//! aggregation, W-cycle, Jacobi smoothing, the coarsest level of ≤ 300 unknowns factored) — on the
-//! dam-break benchmark (6219 particles, ≈ 4030 unknowns, Δt = 2e-4 s) 14 iterations per step
-//! against 180 with Jacobi, and about 3.3 ms per solve on one thread against 9.6 ms; the block
-//! incomplete Cholesky halves Jacobi's iterations but costs 13 ms, faer's sparse Cholesky (symbolic
-//! and numeric factorisation every step, as the pattern changes) about 9 ms, and the envelope, wide
-//! in a square tank, 9.5 ms. The conjugate gradient runs on a [`linear::team`] of threads (one fork
-//! per solve, spin barriers between its loops): 2.0–2.6 ms per solve on two threads. In the long,
-//! shallow flume the envelope is narrow and wins: case 8 (3926 particles) 0.67 ms per solve against
-//! 2.4 ms for the multigrid conjugate gradient. Its factor is cut into two slabs and a border
-//! ([`linear::split_envelope`]) that two threads factor at once: on two threads the solve takes
-//! 0.41–0.42 ms per step instead of 0.67–0.69 (three interleaved pairs of `bench --case flume`), a
-//! step 1.20–1.25 ms instead of 1.59–1.73, and the second thread gives 1.6× instead of 1.25×. The
-//! whole 8 s experiment runs in 8–9.5 s on one thread and 5–6.5 s on two (this machine's speed
-//! varies that much from hour to hour). The
+//! **Pressure solver.** [`PressureSolver::Auto`] (default) picks, every 50 steps, the cheaper by
+//! estimated cost ([`linear::envelope_cost`], [`linear::conjugate_gradient_cost`]) of two
+//! solvers: the envelope (skyline) Cholesky over the unknowns ordered by x, narrow
+//! and the faster in the long, shallow flume, its factor cut into two slabs and a border
+//! ([`linear::split_envelope`]) that two threads factor at once; and the conjugate gradient
+//! preconditioned by aggregation multigrid ([`linear::multigrid`]: double pairwise aggregation,
+//! W-cycle, Jacobi smoothing, the coarsest level of ≤ 300 unknowns factored), the faster in square
+//! tanks and in the flume from l0 = 0.005 m, run on a [`linear::team`] of threads (one fork per
+//! solve, spin barriers between its loops). The Jacobi and block incomplete Cholesky
+//! preconditioners and faer's sparse Cholesky stay selectable. What each costs on the dam-break
+//! and flume matrices, and on one and two threads, is in `docs/performance.md` ("The pressure
+//! solvers compared"). The
 //! step's short serial parts between its parallel loops run under [`parallel::serial`], which keeps
 //! rayon's other threads spinning so that the next loop does not wait 20–30 µs for one to wake;
 //! the joins of per-task pieces (neighbour lists, PPE rows) and the floating-cluster flood run in
