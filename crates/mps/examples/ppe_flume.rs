@@ -59,6 +59,10 @@ fn measure(spacing: f64, time: f64) {
     let setup = fastest(10, || mg.setup(&system).expect("setup"));
     let cycle = fastest(50, || mg.apply(&system, &x, &mut y));
     println!(
+        "aggregates of each coarse level holding 1, 2, 3, 4, more unknowns: {:?}",
+        mg.aggregate_sizes()
+    );
+    println!(
         "matvec {:.1} µs; multigrid setup {:.1} µs ({:.1} matvecs), levels {:?}, entries {:?}; \
          W-cycle {:.1} µs ({:.1} matvecs)",
         1e6 * matvec,

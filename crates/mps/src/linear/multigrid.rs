@@ -207,6 +207,22 @@ impl MultigridWorkspace {
             .collect()
     }
 
+    /// How many aggregates of each coarse level, coarsest last, hold 1, 2, 3, 4 and more finer
+    /// unknowns (two pairing passes make at most four; fewer are unknowns left without a strong
+    /// free neighbour, which slow the coarsening).
+    pub fn aggregate_sizes(&self) -> Vec<[usize; 5]> {
+        self.levels[..self.depth]
+            .iter()
+            .map(|l| {
+                let mut sizes = [0; 5];
+                for w in l.member_start.windows(2) {
+                    sizes[((w[1] - w[0]) as usize).clamp(1, 5) - 1] += 1;
+                }
+                sizes
+            })
+            .collect()
+    }
+
     /// Builds the hierarchy for `system`. Errors when the coarsest matrix is not positive definite.
     pub fn setup(&mut self, system: &SparseSystem) -> Result<(), LinearError> {
         self.begin(1);
