@@ -82,7 +82,7 @@ pub struct LimitsConfig {
     pub sweep_jobs: usize,
     /// Request timeout (s).
     pub request_timeout_seconds: f64,
-    /// Most particle-steps one job may take, by `RunSpec::estimated_work`
+    /// Most particle-steps one job may take, by `CheckedSpec::estimated_work`
     /// (`overtop_runner::spec::RunSpec`): 1e11 is about a day of a slot at 1 M particle-steps/s,
     /// twice the study's case 8 at l0 = 0.0025 m (200 k particles) for 120 s.
     pub job_particle_steps: f64,

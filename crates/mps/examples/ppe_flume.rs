@@ -59,7 +59,7 @@ fn measure(spacing: f64, time: f64) {
     let setup = fastest(10, || mg.setup(&system).expect("setup"));
     let cycle = fastest(50, || mg.apply(&system, &x, &mut y));
     println!(
-        "aggregates of each coarse level holding 1, 2, 3, 4, more unknowns: {:?}",
+        "aggregates of each coarse level holding 1, 2, 3, 4 unknowns: {:?}",
         mg.aggregate_sizes()
     );
     println!(

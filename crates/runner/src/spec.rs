@@ -112,7 +112,7 @@ pub struct SpecError {
 }
 
 /// A [`RunSpec`] that passed [`RunSpec::validate`] (issue 19, item 1): the only kind the queue
-/// stores ([`crate::store::NewJob`]) and [`crate::execute`] runs. The edges make one — the CLI's
+/// stores ([`crate::store::NewJob`]) and [`crate::execute()`] runs. The edges make one — the CLI's
 /// file and flags, the HTTP body, each point of a sweep's grid, the spec a worker's lease
 /// carries — and everything below them trusts it without checking again: its case is the
 /// solver's [`CheckedCase`], which [`overtop_mps::flume::FlumeRun::new`] takes as it is.

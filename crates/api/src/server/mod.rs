@@ -551,7 +551,7 @@ fn one() -> u32 {
     1
 }
 
-/// Refuses a job whose estimated work ([`RunSpec::estimated_work`]) exceeds `limit`
+/// Refuses a job whose estimated work ([`CheckedSpec::estimated_work`]) exceeds `limit`
 /// particle-steps (`limits.job_particle_steps`), saying the estimate.
 fn check_work(spec: &CheckedSpec, limit: f64) -> Result<(), ApiError> {
     let (particles, steps) = spec.estimated_work();

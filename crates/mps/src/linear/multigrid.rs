@@ -207,16 +207,16 @@ impl MultigridWorkspace {
             .collect()
     }
 
-    /// How many aggregates of each coarse level, coarsest last, hold 1, 2, 3, 4 and more finer
-    /// unknowns (two pairing passes make at most four; fewer are unknowns left without a strong
-    /// free neighbour, which slow the coarsening).
-    pub fn aggregate_sizes(&self) -> Vec<[usize; 5]> {
+    /// How many aggregates of each coarse level, coarsest last, hold 1, 2, 3 and 4 finer unknowns
+    /// (two pairing passes make at most four; fewer are unknowns left without a strong free
+    /// neighbour, which slow the coarsening).
+    pub fn aggregate_sizes(&self) -> Vec<[usize; 4]> {
         self.levels[..self.depth]
             .iter()
             .map(|l| {
-                let mut sizes = [0; 5];
+                let mut sizes = [0; 4];
                 for w in l.member_start.windows(2) {
-                    sizes[((w[1] - w[0]) as usize).clamp(1, 5) - 1] += 1;
+                    sizes[(w[1] - w[0]) as usize - 1] += 1;
                 }
                 sizes
             })
@@ -585,6 +585,19 @@ mod tests {
             sizes.windows(2).all(|w| w[1] * 3 < w[0]),
             "coarsening {sizes:?}"
         );
+        // Each coarse level's aggregates hold every finer unknown once, mostly four at a time.
+        let aggregates = mg.aggregate_sizes();
+        assert_eq!(aggregates.len(), sizes.len() - 1);
+        for (k, counts) in aggregates.iter().enumerate() {
+            let held: usize = counts.iter().enumerate().map(|(m, c)| (m + 1) * c).sum();
+            assert_eq!(held, sizes[k], "level {k}: {counts:?}");
+            assert_eq!(
+                counts.iter().sum::<usize>(),
+                sizes[k + 1],
+                "level {k}: {counts:?}"
+            );
+            assert!(counts[3] * 2 > sizes[k + 1], "level {k}: {counts:?}");
+        }
         // (B u, v) = (u, B v): the conjugate gradient needs a symmetric preconditioner.
         let n = s.len();
         let u: Vec<f64> = (0..n).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();

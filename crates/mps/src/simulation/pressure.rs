@@ -77,16 +77,18 @@ impl Simulation {
                 }
             }
         });
-        let gamma = self.params.gamma();
+        let density = NumberDensitySource {
+            gamma: self.params.gamma(),
+            dt,
+        };
         match self.params.source {
-            SourceTerm::Pnd => self.assemble_rows(dt, &NumberDensitySource { gamma, dt }),
+            SourceTerm::Pnd => self.assemble_rows(dt, &density),
             SourceTerm::Mixed => {
                 let gradient_n0 = self.radii.gradient.n0;
                 self.assemble_rows(
                     dt,
                     &MixedSource {
-                        gamma,
-                        dt,
+                        density,
                         gradient_n0,
                     },
                 )

@@ -30,10 +30,9 @@ impl Source for NumberDensitySource {
 }
 
 /// The mixed source of Tanaka & Masunaga (2010): the velocity divergence of the predicted field,
-/// −(1 − γ) (d/n0) ∇·u*/Δt, plus γ times the number-density source.
+/// −(1 − γ) (d/n0) ∇·u*/Δt, plus the number-density source with the same γ.
 pub(super) struct MixedSource {
-    pub(super) gamma: f64,
-    pub(super) dt: f64,
+    pub(super) density: NumberDensitySource,
     /// n0 of the gradient's radius.
     pub(super) gradient_n0: f64,
 }
@@ -43,7 +42,8 @@ impl Source for MixedSource {
 
     #[inline(always)]
     fn rhs(&self, compression: f64, divergence: f64) -> f64 {
-        let (gamma, dt) = (self.gamma, self.dt);
-        -(1.0 - gamma) * DIM / self.gradient_n0 * divergence / dt + gamma * compression / (dt * dt)
+        let NumberDensitySource { gamma, dt } = self.density;
+        -(1.0 - gamma) * DIM / self.gradient_n0 * divergence / dt
+            + self.density.rhs(compression, divergence)
     }
 }
