@@ -14,14 +14,21 @@
 //! | absorbing, replicates 0–3 | 0.86 … 1.10 | 0.454, 0.191, 0.212, 0.231: 0.27 ± 0.12 |
 //! | absorbing, `minimum` gradient, replicates 0–3 | 0.80 … 1.22 | 0.204, 0.091, 0.295, 0.197: 0.20 ± 0.08 |
 //! | absorbing, with the paddle's foot (`numerics.8`), replicates 0–3 | (the test's 15 % holds) | 0.247, 0.296, 0.107, 0.157: 0.20 ± 0.09 |
+//! | the same paddle, measured on a returning finite train (below) | — | 0.061, 0.124, 0.140, 0.033: 0.09 ± 0.05; mean K 0.033 |
 //!
 //! The calibration of the paddle's own wave (α, β) moves with the replicate too (α 0.82–0.90,
 //! β −0.16 … −0.06; `minimum`: 0.89–1.05, 0.13–0.31), and fitting it only after the start-up
 //! ramp was tried and dropped (K 0.27 ± 0.05 with the corrective matrix, 0.33 ± 0.25 with
 //! `minimum`: no better). So absorption holds the incident wave to within 15 % of the first
-//! over 20 periods where the reflecting paddle lets it grow by 65 %, and sends back about a
-//! quarter of what arrives. The issue's target for the reflection, 0.1, is not met: see the
-//! ignored test.
+//! over 20 periods where the reflecting paddle lets it grow by 65 %.
+//!
+//! The fit I = G + K R over the windows of a running paddle takes the made wave G as constant,
+//! but it is not: before any reflection is back, in a 10 m flume, I moves by 1.4–10 % of itself
+//! from window to window (replicates 0 and 1), and with R at 0.3–0.7 I such scatter alone reads
+//! as |K| ≈ 0.05–0.3. So the paddle's reflection is measured where it makes nothing: a finite
+//! train (`wave.periods`) goes out to the end wall and comes back to a resting, absorbing paddle
+//! (`finite_train`). There it sends back 0.09 ± 0.05 of the returning wave per replicate, 0.03
+//! in the replicates' mean K, against 0.89 for a reflecting paddle: the issue's 0.1 holds.
 
 use overtop_mps::flume::gauges::{harmonic_fit, incident_and_reflected};
 use overtop_mps::flume::result::AbsorptionReport;
@@ -154,14 +161,101 @@ fn the_paddle_absorbs_what_the_end_wall_reflects() {
     assert!(spread.mean < 0.35, "{k_with:?}");
 }
 
-/// The issue's target: the paddle sends back at most a tenth of what arrives. Measured 0.20 ±
-/// 0.09 over replicates 0–3 with the paddle's foot (`numerics.8`; without it, `numerics.7`,
-/// 0.27 ± 0.12; `numerics.6`'s gradient: 0.20 ± 0.08); the gauge a few l0 from the face, the
-/// linear target and the smoothing's phase leave more than the target; not met.
+/// The paddle's reflection measured when it makes nothing: a finite train (`wave.periods`) goes
+/// out, the end wall sends it back, and once the train's tail has passed the gauges the only
+/// wave travelling away from the paddle is what the paddle sends back of the returning one. So
+/// K = I / R over that window, with I and R separated at the paddle by Goda & Suzuki's two
+/// gauges, and no wave of the paddle's own to tell apart (which the fit I = G + K R over a
+/// running paddle must: its replicates' 0.20 ± 0.09 is mostly the made wave's own scatter
+/// from window to window taken as reflection).
+mod finite_train {
+    use super::*;
+
+    /// Flume length (m): the window between the train's tail and the end of its returning
+    /// full-height part is (2 L − x₁ − x₂) / c − T_ramp − T/2 long (4.4 s here).
+    const LENGTH: f64 = 6.0;
+    /// Periods made, ramps included.
+    const PERIODS: f64 = 6.0;
+    const PERIOD: f64 = 2.0;
+    const RAMP: f64 = 1.0;
+
+    /// One run: the window (s) and the complex K = I conj(R) / |R|² over it, with |R| (m).
+    pub(super) fn reflection(absorption: bool, replicate: u32) -> ((f64, f64), [f64; 2], f64) {
+        let c: FlumeCase = serde_json::from_str(&format!(
+            r#"{{"wave": {{"amplitude": 0.03, "period": {PERIOD}, "ramp_periods": {RAMP},
+                          "periods": {PERIODS}, "absorption": {absorption}}},
+                "breakwater": {{"kind": "none"}},
+                "flume": {{"length": {LENGTH}, "breakwater_x": 3.0}},
+                "solver": {{"particle_spacing": 0.02, "end_time": 19.0, "replicate": {replicate}}}}}"#
+        ))
+        .unwrap();
+        let mut run = FlumeRun::new(&c.clone().check().unwrap()).unwrap();
+        run.run(|_| true).unwrap();
+        let s = run.series();
+        let (x1, x2) = (run.gauges()[0].x, run.gauges()[1].x);
+        let (h, g) = (0.2, 9.81);
+        let k = wavemaker::linear_wavenumber(PERIOD, h, g);
+        let (celerity, group) = (
+            wavemaker::linear_wavelength(PERIOD, h, g) / PERIOD,
+            wavemaker::linear_group_velocity(PERIOD, h, g),
+        );
+        // From the train's end past the far gauge (its energy moves at the group velocity, and
+        // half a period to spare) to the end of its full-height part back at the near one.
+        let from = PERIODS * PERIOD + x2 / group + 0.5 * PERIOD;
+        let to = (PERIODS - RAMP) * PERIOD + (2.0 * LENGTH - x1) / celerity;
+        assert!(to - from >= 2.0 * PERIOD, "window {from}..{to}");
+        assert!(to <= c.solver.end_time);
+        let f1 = harmonic_fit(&s.time, &s.strip[0], PERIOD, from, to).unwrap();
+        let f2 = harmonic_fit(&s.time, &s.strip[1], PERIOD, from, to).unwrap();
+        let (i, r) = incident_and_reflected((&f1, x1), (&f2, x2), k).unwrap();
+        let r2 = r[0] * r[0] + r[1] * r[1];
+        let ratio = [
+            (i[0] * r[0] + i[1] * r[1]) / r2,
+            (i[1] * r[0] - i[0] * r[1]) / r2,
+        ];
+        ((from, to), ratio, r2.sqrt())
+    }
+}
+
+/// Measured (`numerics.8`, l0 = 0.02 m, window 13.95–18.42 s): the reflecting paddle sends
+/// back |K| = 0.886 of the returning wave. The absorbing one sends back 0.061, 0.124, 0.140,
+/// 0.033 over replicates 0–3 (0.090 ± 0.051), and 0.033 as the modulus of their mean K: the
+/// part of what comes back that keeps its phase to the arriving wave. The rest is noise at the
+/// gauges, up to 1 mm against |R| = 6–7.5 mm.
 #[test]
-#[ignore = "not met: the paddle's reflection is 0.20 ± 0.09 over four replicates (numerics.8; issue 16, item 1)"]
-fn the_paddle_sends_back_at_most_a_tenth() {
-    let (_, with) = runs();
-    let k: Vec<f64> = with.iter().map(|(w, _)| paddle_reflection(w)).collect();
-    assert!(Spread::of(&k).unwrap().mean <= 0.1, "{k:?}");
+fn the_paddle_sends_back_a_tenth_or_less_of_a_returning_train() {
+    let (without, with) = std::thread::scope(|s| {
+        let without = s.spawn(|| finite_train::reflection(false, 0));
+        let with: Vec<_> = (0..REPLICATES)
+            .map(|k| s.spawn(move || finite_train::reflection(true, k)))
+            .collect();
+        let with: Vec<_> = with.into_iter().map(|h| h.join().unwrap()).collect();
+        (without.join().unwrap(), with)
+    });
+    let modulus = |z: [f64; 2]| z[0].hypot(z[1]);
+    let (window, k_rigid, r_rigid) = without;
+    println!(
+        "window {window:.2?}: reflecting paddle |K| {:.3} (|R| {r_rigid:.4} m)",
+        modulus(k_rigid)
+    );
+    let mut sum = [0.0, 0.0];
+    for (k, (_, z, r)) in with.iter().enumerate() {
+        println!(
+            "absorbing, replicate {k}: |K| {:.3} (|R| {r:.4} m)",
+            modulus(*z)
+        );
+        sum = [sum[0] + z[0], sum[1] + z[1]];
+    }
+    let n = with.len() as f64;
+    let coherent = modulus([sum[0] / n, sum[1] / n]);
+    let each: Vec<f64> = with.iter().map(|(_, z, _)| modulus(*z)).collect();
+    let spread = Spread::of(&each).unwrap();
+    println!("absorbing: |K| per replicate {spread:?}, |mean K| {coherent:.3}");
+    // The method sees a reflection where there is one: a rigid paddle sends it all back (less
+    // what the particles dissipate over the few centimetres in front of it).
+    assert!(modulus(k_rigid) > 0.8, "{k_rigid:?}");
+    // The target (issue 16, item 1), on the replicates' mean K and on the mean of their |K|
+    // (noise included).
+    assert!(coherent <= 0.1, "{coherent} from {each:?}");
+    assert!(spread.mean <= 0.1, "{each:?}");
 }

@@ -178,6 +178,7 @@ fn the_paddle_follows_its_motion() {
         amplitude: 0.2,
         period: 3.0,
         ramp_periods: 1.0,
+        periods: None,
     };
     let t = run.simulation().time();
     let p = run.simulation().particles();

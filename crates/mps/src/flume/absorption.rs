@@ -21,9 +21,12 @@
 //!   reflector and c_max the fastest wave of the flume's windows) the absorber only fits what the
 //!   gauge reads as c + α y + β y_q ([`Calibration`]), and then takes η_T = α y + β y_q as the
 //!   generated wave and G / α as the gain. In the validation case (`tests/absorption.rs`:
-//!   T = 2 s, A = 0.03 m, l0 = 0.02 m) the fit gives α = 0.98 and β = 0.31, and the paddle sends
-//!   back 20 % of the arriving wave; with Biesel's target alone (α = 1, β = 0), 29 %; a
-//!   reflecting paddle, 107 %.
+//!   T = 2 s, A = 0.03 m, l0 = 0.02 m) the fit gives α = 0.98 and β = 0.31 (`numerics.6`), and
+//!   a fit over the running paddle's windows read its reflection as 20 % of the arriving wave;
+//!   with Biesel's target alone (α = 1, β = 0), 29 %; a reflecting paddle, 107 %. Measured on a
+//!   returning finite train instead, where the paddle makes nothing to tell apart
+//!   (`tests/absorption.rs`, `numerics.8`), it sends back 9 ± 5 % per replicate and 3 % in
+//!   their mean, against 89 % for a reflecting paddle.
 //! * **Gauge.** The hat gauge of the flume ([`super::gauges::hat_elevations`]) of half-width
 //!   d = [`GAUGE_OFFSET`] l0, centred d in front of the moving paddle face (its weight vanishes at
 //!   the face), read after every step. η_T there is U_T(t − x_g / c) / G, the generated wave's
@@ -269,6 +272,7 @@ mod tests {
             amplitude: 0.03,
             period: 2.0,
             ramp_periods: 1.0,
+            periods: None,
         }
     }
 

@@ -182,6 +182,7 @@ impl FlumeRun {
             amplitude,
             period,
             ramp_periods: case.wave.ramp_periods,
+            periods: case.wave.periods,
         };
         let geometry_info = GeometryInfo {
             reservoir: geometry.reservoir,

@@ -61,6 +61,13 @@ pub struct WaveSpec {
     /// Length of the start-up ramp in periods, in [0, 10]. Default 1.
     #[schemars(range(min = 0.0, max = 10.0))]
     pub ramp_periods: f64,
+    /// A finite wave train: the paddle moves for this many periods in all, ramping down over
+    /// the last `ramp_periods` of them, and then rests (absorbing, with `absorption`), in
+    /// [2 ramp_periods, 10000]. Default none: it runs until the end (and then left out of the
+    /// spec).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 0.0, max = 10000.0))]
+    pub periods: Option<f64>,
     /// Active absorption at the paddle ([`crate::flume::absorption`]): the paddle also takes in
     /// the waves that come back from the flume. Default off (and then left out of the spec).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
@@ -74,6 +81,7 @@ impl Default for WaveSpec {
             amplitude: None,
             period: None,
             ramp_periods: 1.0,
+            periods: None,
             absorption: false,
         }
     }
@@ -123,9 +131,22 @@ impl WaveSpec {
         let (a, t) = self.amplitude_period()?;
         check_range("wave.amplitude", a, 0.0, 1.0, true)?;
         check_range("wave.period", t, 0.3, 20.0, false)?;
-        check_range("wave.ramp_periods", self.ramp_periods, 0.0, 10.0, false)
+        check_range("wave.ramp_periods", self.ramp_periods, 0.0, 10.0, false)?;
+        match self.periods {
+            Some(n) => check_range(
+                "wave.periods",
+                n,
+                2.0 * self.ramp_periods,
+                MAX_PERIODS,
+                false,
+            ),
+            None => Ok(()),
+        }
     }
 }
+
+/// The longest finite wave train, in periods ([`WaveSpec::periods`]).
+pub const MAX_PERIODS: f64 = 10_000.0;
 
 /// Which breakwater stands in the flume.
 #[derive(
@@ -467,6 +488,19 @@ impl FlumeCase {
         if !m.is_on() {
             return Ok(());
         }
+        if let Some(n) = self.wave.periods
+            && f64::from(m.skip_waves + m.waves) > n
+        {
+            return Err(MpsError::parameter(
+                "measurement.waves",
+                format!(
+                    "{} waves after {} skipped need at least {} made, but wave.periods is {n}",
+                    m.waves,
+                    m.skip_waves,
+                    m.skip_waves + m.waves
+                ),
+            ));
+        }
         let (_, period) = self.amplitude_period()?;
         let need = self.measurement_end_time()?;
         if need > MAX_END_TIME {
@@ -644,5 +678,49 @@ mod tests {
             err.contains("solver.particle_spacing") && err.contains("cap"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn a_finite_train_holds_its_ramps_and_the_measured_waves() {
+        let mut c = case8();
+        c.wave.periods = Some(12.0);
+        c.validate().unwrap();
+        // The spec without a train serialises as before (its hash is unchanged), with one it
+        // says so.
+        assert!(
+            !serde_json::to_string(&case8())
+                .unwrap()
+                .contains(r#""periods""#)
+        );
+        assert!(
+            serde_json::to_string(&c.wave)
+                .unwrap()
+                .contains(r#""periods":12.0"#)
+        );
+        // Both ramps must fit in it.
+        c.wave.periods = Some(1.5);
+        let err = c.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("wave.periods") && err.contains("[2, 10000]"),
+            "{err}"
+        );
+        c.wave.ramp_periods = 0.0;
+        c.wave.periods = Some(0.5);
+        c.validate().unwrap();
+        // Measured waves must be made.
+        let mut c = case8();
+        c.wave.periods = Some(5.0);
+        c.measurement = MeasurementSpec {
+            waves: 5,
+            skip_waves: 1,
+        };
+        c.solver.end_time = c.measurement_end_time().unwrap();
+        let err = c.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("measurement.waves") && err.contains("wave.periods is 5"),
+            "{err}"
+        );
+        c.wave.periods = Some(6.0);
+        c.validate().unwrap();
     }
 }

@@ -7,6 +7,8 @@ use crate::scenario::BoundaryMotion;
 /// A piston paddle: x_p(t) = A r(t) sin(2πt/T) with the ramp r(t) = ½(1 − cos(π t / t_r)) for
 /// t < t_r = `ramp_periods` · T and 1 afterwards. The cosine ramp is smooth, so the paddle starts from
 /// rest without a jump in velocity; the velocity is the exact derivative of the displacement.
+/// With `periods` = N the train is finite: r ramps down the same way over the last t_r before
+/// t = N T, and the paddle rests at x = 0 from then on.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PistonWaveMaker {
     /// Paddle amplitude A (m): half the stroke.
@@ -15,12 +17,26 @@ pub struct PistonWaveMaker {
     pub period: f64,
     /// Ramp length in periods (0 for none).
     pub ramp_periods: f64,
+    /// Periods the paddle moves for in all, its ramps included (at least twice `ramp_periods`);
+    /// `None`: it runs on.
+    pub periods: Option<f64>,
 }
 
 impl PistonWaveMaker {
     /// Ramp factor r(t) and its time derivative.
     pub fn ramp(&self, t: f64) -> (f64, f64) {
         let t_ramp = self.ramp_periods * self.period;
+        if let Some(n) = self.periods {
+            let stop = n * self.period;
+            if t >= stop {
+                return (0.0, 0.0);
+            }
+            let down = stop - t_ramp;
+            if t > down {
+                let phase = PI * (t - down) / t_ramp;
+                return (0.5 * (1.0 + phase.cos()), -0.5 * PI / t_ramp * phase.sin());
+            }
+        }
         if t >= t_ramp.max(0.0) {
             return (1.0, 0.0);
         }
@@ -194,6 +210,7 @@ mod tests {
             amplitude: 0.2,
             period: 3.0,
             ramp_periods: 1.0,
+            periods: None,
         };
         for i in 0..200 {
             let t = i as f64 * 0.037;
@@ -213,6 +230,7 @@ mod tests {
             amplitude: 0.1,
             period: 2.0,
             ramp_periods: 1.0,
+            periods: None,
         };
         assert_eq!(paddle.position(0.0), 0.0);
         assert_eq!(paddle.speed(0.0), 0.0);
@@ -227,6 +245,41 @@ mod tests {
         };
         assert!((unramped.position(0.5) - 0.1).abs() < 1e-12);
         assert!((unramped.speed(0.0) - 0.1 * PI).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_finite_train_ramps_down_and_rests_at_the_rest_position() {
+        let train = PistonWaveMaker {
+            amplitude: 0.1,
+            period: 2.0,
+            ramp_periods: 1.0,
+            periods: Some(4.0),
+        };
+        let running = PistonWaveMaker {
+            periods: None,
+            ..train
+        };
+        // The same motion until the ramp down starts at (4 − 1) T = 6 s.
+        for t in [0.3, 1.7, 2.5, 4.0, 5.9, 6.0] {
+            assert_eq!(train.position(t), running.position(t), "t = {t}");
+            assert_eq!(train.speed(t), running.speed(t), "t = {t}");
+        }
+        // Then smoothly down: the velocity is the displacement's derivative throughout, and
+        // from t = N T = 8 s the paddle rests at its rest position.
+        let h = 1e-6;
+        for t in [6.0 + 1e-3, 6.5, 7.0, 7.5, 8.0 - 1e-3] {
+            let slope = (train.position(t + h) - train.position(t - h)) / (2.0 * h);
+            assert!(
+                (slope - train.speed(t)).abs() < 1e-7,
+                "t = {t}: {slope} {}",
+                train.speed(t)
+            );
+        }
+        assert!(train.position(7.999_999).abs() < 1e-9 && train.speed(7.999_999).abs() < 1e-6);
+        for t in [8.0, 9.3, 100.0] {
+            assert_eq!((train.position(t), train.speed(t)), (0.0, 0.0), "t = {t}");
+        }
+        assert!(train.ramp(7.0).0 > 0.49 && train.ramp(7.0).0 < 0.51);
     }
 
     #[test]

@@ -389,6 +389,7 @@ impl WaveCase {
             amplitude: a,
             period: t,
             ramp_periods: self.ramp_periods,
+            periods: None,
         };
         let scenario = Scenario {
             particles: geometry.particles,
