@@ -15,7 +15,7 @@ fn run(case: &WaveCase, l0: f64) -> WaveReport {
     let r = case.run(&params, |_| {}).unwrap();
     println!(
         "A = {} m, T = {} s, l0 = {l0} m: Biesel H {:.4} m, Ursell {:.0} as made, {:.0} as measured \
-         ({}); H {:?} → {:?} ({:+.1} %), decay {:.3} 1/m; C {:.3} m/s ({:+.1} % against linear {:.3}, \
+         ({}); H {:?} → {:?} ({:+.1} %), decay {:.3} ± {:.3} 1/m ({:+.1} % by the fit; a lossless linear wave {:+.1} %); C {:.3} m/s ({:+.1} % against linear {:.3}, \
          {:+.1} % against the theory's {:.3}, solitary {:.3})",
         case.amplitude,
         case.period,
@@ -27,6 +27,9 @@ fn run(case: &WaveCase, l0: f64) -> WaveReport {
         r.h_last,
         100.0 * r.h_change.unwrap_or(f64::NAN),
         r.decay_per_metre.unwrap_or(f64::NAN),
+        r.decay_standard_error.unwrap_or(f64::NAN),
+        100.0 * r.h_change_fitted.unwrap_or(f64::NAN),
+        100.0 * r.h_change_linear.unwrap_or(f64::NAN),
         r.celerity.unwrap_or(f64::NAN),
         100.0 * r.celerity_vs_linear.unwrap_or(f64::NAN),
         r.c_linear,
@@ -95,13 +98,15 @@ fn case_8_travels_at_the_cnoidal_celerity_and_keeps_its_height() {
     assert!(whole > harmonic + 0.15, "{whole} against {harmonic}");
 }
 
-/// The height the targets judge: the first harmonic's for a linear wave, the crest-to-trough
-/// height for a cnoidal one (whose first harmonic trades energy with the others).
+/// The height the targets judge: the first harmonic's for a linear wave, by the exponential
+/// fit over every gauge from 1 to 4.5 m (its two end gauges alone scatter by about ±4 % each;
+/// `validation::wave`), and the crest-to-trough height for a cnoidal one (whose first harmonic
+/// trades energy with the others).
 fn height_change(r: &WaveReport) -> f64 {
     if r.theory == "cnoidal" {
         r.crest_to_trough_change.unwrap()
     } else {
-        r.h_change.unwrap()
+        r.h_change_fitted.unwrap()
     }
 }
 
@@ -110,10 +115,11 @@ fn height_change(r: &WaveReport) -> f64 {
 /// and chaotic. With `numerics.7` (replicates 0–4) the change is −13.3, −45.2, +1.6, −22.6 and
 /// −12.2 % (3 of 5 meet it; decay 0.074 ± 0.045 1/m against `numerics.6`'s 0.38 ± 0.14), the
 /// celerity +5.2, +3.1, +3.8, +3.7, +3.3 % (replicate 0, the one run here, misses by 0.2 points).
-/// With the paddle's foot (`numerics.8`, replicates 0–4) the change is −21 ± 4 % and the
-/// celerity +4.5 ± 1.4 % (`validation::wave`'s table).
+/// With the paddle's foot (`numerics.8`, replicates 0–4) the change is −21 ± 4 % between the end
+/// gauges, −20.0, −18.8, −16.0, −19.3 and −32.5 % by the fit (−21.3 ± 6.5 %), and the celerity
+/// +6.1, +3.6, +3.0, +3.9, +5.8 % (`validation::wave`'s tables).
 #[test]
-#[ignore = "not met at l0 = 0.02 m: the gentle wave's height change is -21 +- 4 % over replicates 0-4 with the paddle's foot (numerics.8), -13, -45, +2, -23, -12 % without it (numerics.7)"]
+#[ignore = "not met at l0 = 0.02 m: the gentle wave falls -20.0, -18.8, -16.0, -19.3, -32.5 % by the fit over replicates 0-4 (numerics.8; the end gauges alone -21 +- 4 %)"]
 fn gentle_wave_keeps_its_height_at_l0_0_02() {
     let r = run(&WaveCase::default(), 0.02);
     assert!(height_change(&r) >= -0.2, "{}", height_change(&r));
@@ -121,15 +127,16 @@ fn gentle_wave_keeps_its_height_at_l0_0_02() {
 }
 
 /// Issue 15's target at l0 = 0.01 m for the gentle wave: H falls by at most 10 % from 1 to
-/// 4.5 m, C within 5 % of theory. Not met by `numerics.8`: with the paddle's foot the change is
-/// −13.6, −11.9, −15.4 and −19.3 % over replicates 0–3 (−15.1 ± 3.2 %; it arrives at 1 m with
-/// 23.4 mm, 92 % of Biesel), where the paddle without it (`numerics.7`, `flume.paddle_foot =
-/// false`) gives −9.3, −7.4, −12.8 and −4.5 % (−8.5 ± 3.5 %; 23.2 mm at 1 m), 3 of 4 within the
-/// target, one of them losing a particle under the paddle. The celerity is +2.7 … +3.1 % with the
+/// 4.5 m, C within 5 % of theory. Not met by `numerics.8`: with the paddle's foot the change by
+/// the fit is −9.7, −11.5, −12.5 and −13.9 % over replicates 0–3 (−11.9 ± 1.8 %; it arrives at
+/// 1 m with 23.4 mm, 92 % of Biesel), where the paddle without it (`numerics.7`,
+/// `flume.paddle_foot = false`) gives −10.2, −10.5, −11.8 and −8.0 % (−10.1 ± 1.6 %), one of
+/// them losing a particle under the paddle. By the two end gauges alone, −15.1 ± 3.2 % and
+/// −8.5 ± 3.5 %. The celerity is +2.7 … +3.1 % with the
 /// foot and +2.9 … +3.5 % without. `numerics.6`'s scheme: 77 % of Biesel, −60 %. About 80 s on
 /// two threads.
 #[test]
-#[ignore = "not met by numerics.8: the gentle wave at l0 = 0.01 m falls 13.6, 11.9, 15.4, 19.3 % from 1 to 4.5 m with the paddle's foot (replicates 0-3), 9.3, 7.4, 12.8, 4.5 % without it"]
+#[ignore = "not met by numerics.8: the gentle wave at l0 = 0.01 m falls 9.7, 11.5, 12.5, 13.9 % by the fit from 1 to 4.5 m with the paddle's foot (replicates 0-3), 10.2, 10.5, 11.8, 8.0 % without it"]
 fn gentle_wave_keeps_its_height_at_l0_0_01() {
     let r = run(&WaveCase::default(), 0.01);
     assert!(height_change(&r) >= -0.1, "{}", height_change(&r));

@@ -173,10 +173,19 @@ pub(super) fn wave(args: WaveArgs) -> Result<()> {
     }
     if let (Some((h0, x0)), Some((h1, x1)), Some(change)) = (r.h_first, r.h_last, r.h_change) {
         println!(
-            "  H from {x0} m to {x1} m: {h0:.4} → {h1:.4} m ({:+.1} %), decay rate {:.3} 1/m",
+            "  H from {x0} m to {x1} m: {h0:.4} → {h1:.4} m ({:+.1} %), decay rate {:.3} ± {:.3} 1/m \
+             over every gauge between ({:+.1} % from {x0} m to {x1} m)",
             100.0 * change,
-            r.decay_per_metre.unwrap_or(f64::NAN)
+            r.decay_per_metre.unwrap_or(f64::NAN),
+            r.decay_standard_error.unwrap_or(f64::NAN),
+            100.0 * r.h_change_fitted.unwrap_or(f64::NAN)
         );
+        if let Some(c) = r.h_change_linear {
+            println!(
+                "  a lossless linear wave through the same windows: {:+.1} % (the measurement's own bias)",
+                100.0 * c
+            );
+        }
         if let Some(c) = r.crest_to_trough_change {
             println!(
                 "  crest-to-trough height from {x0} m to {x1} m: {:+.1} %",

@@ -64,10 +64,11 @@ pub const PADDLE: MotionGroup = 1;
 ///   celerities within 1 %, and case 8's largest Courant number 0.25–0.27 against 0.37–0.49 (the
 ///   paddle's open corner was where it peaked).
 ///
-/// Measured after the switch, it costs the gentle wave height at l0 = 0.01 m: −15.1 ± 3.2 % from
-/// 1 to 4.5 m against −8.5 ± 3.5 % without it (four replicates each; `validation::wave`). The
-/// foot's neighbours are half a spacing away, so its number density, and the pressure the PPE
-/// gives it, stay high; a closure of the corner that does not cost the wave is still to be found.
+/// Measured after the switch, the gentle wave at l0 = 0.01 m falls −15.1 ± 3.2 % from 1 to
+/// 4.5 m between the end gauges with it against −8.5 ± 3.5 % without it (four replicates each;
+/// `validation::wave`), but by the exponential fit over all eight gauges −11.9 ± 1.8 % against
+/// −10.1 ± 1.6 %: the foot costs that wave 1.8 ± 1.2 points. The foot's neighbours are half a
+/// spacing away, so its number density, and the pressure the PPE gives it, stay high.
 pub const PADDLE_FOOT: f64 = 0.5;
 
 /// A closed polygon (vertices in order, m).

@@ -135,10 +135,30 @@
 //! | foot | gentle, 0.01 m | 0.036 ± 0.006 | −15.1 ± 3.2 % | −15.3 ± 2.4 % | +2.9 ± 0.2 % | 0.08–0.12 | 0 |
 //!
 //! Both arrive at 1 m with 23.2–23.4 mm (92 % of Biesel). The fitted decay differs by one
-//! standard deviation, the height change between the two end gauges by two: issue 15's 10 % at
-//! 0.01 m is met by 3 of 4 replicates without the foot and by none with it. The foot stays the
-//! default for what it keeps (no particle goes under the paddle in any run of the study); a
-//! closure of the corner that does not cost the wave height is still to be found.
+//! standard deviation, the height change between the two end gauges by two.
+//!
+//! **The change by the fit, and the measurement's own bias** (session 18). The two end gauges
+//! carry their own noise: one gauge's H scatters by about ±1 mm (±4 %) about the exponential
+//! through its neighbours at l0 = 0.01 m. So the report also gives `h_change_fitted`,
+//! e^(−δ · 3.5 m) − 1 from the exponential fit over all eight gauges of the stretch, with δ's
+//! standard error from the fit's residuals (`decay_standard_error`). And it gives
+//! `h_change_linear`: the change that a lossless linear wave from the same paddle motion reads
+//! through the same windows ([`WaveCase::linear_heights`]). That is +1.3 % for the gentle wave,
+//! because the 4.5 m gauge's two periods sit close behind the train's front. The same runs as
+//! the table above (replicates 0–3, `numerics.8`, one binary):
+//!
+//! | paddle | two end gauges | by the fit (per replicate) | by the fit, mean ± sd | δ ± its standard error (replicate 0) |
+//! |---|---|---|---|---|
+//! | without foot | −8.5 ± 3.5 % | −10.2, −10.5, −11.8, −8.0 % | −10.1 ± 1.6 % | 0.031 ± 0.006 1/m |
+//! | foot | −15.1 ± 3.2 % | −9.7, −11.5, −12.5, −13.9 % | −11.9 ± 1.8 % | 0.029 ± 0.011 1/m |
+//!
+//! By the fit the foot costs 1.8 ± 1.2 points, not 6.6. Neither paddle meets issue 15's 10 % at
+//! 0.01 m on average: without the foot 2 of 4 replicates meet it, and with the foot 1 of 4. The
+//! targets' tests judge a linear wave by the fit from session 18 on. At l0 = 0.02 m the
+//! gentle wave (replicates 0–4, foot) falls −20.0, −18.8, −16.0, −19.3 and −32.5 % by the fit
+//! (−21.3 ± 6.5 %), and by the end gauges −17.7, −19.3, −16.7, −22.8 and −26.8 %. The foot
+//! stays the default for what it keeps: no particle goes under the paddle in any run of the
+//! study.
 //!
 //! Case 8 at 0.01 m steepens further with the corrective matrix: its
 //! crest-to-trough height reaches 162 mm at 2 m, H/h = 0.81, above the 0.78 at which a solitary
@@ -235,6 +255,11 @@ pub struct WaveGauge {
     /// harmonic alone does not hold; `None` without a whole period.
     #[serde(default)]
     pub crest_to_trough: Option<f64>,
+    /// The height (m) that a lossless linear wave from the same paddle motion reads through the
+    /// same window ([`WaveCase::linear_heights`]): what the gauge would show if the flume lost
+    /// nothing, start-up front included.
+    #[serde(default)]
+    pub linear_height: Option<f64>,
 }
 
 /// Mean over the whole periods of length `period` from `from` to `to` of max η − min η.
@@ -291,6 +316,21 @@ pub struct WaveReport {
     pub h_change: Option<f64>,
     /// Decay rate δ (1/m) of the exponential fit of H(x) over the stretch.
     pub decay_per_metre: Option<f64>,
+    /// The standard error of δ (1/m) from the fit's residuals: the gauges' scatter about the
+    /// exponential (with three gauges or more).
+    #[serde(default)]
+    pub decay_standard_error: Option<f64>,
+    /// The change of H over the stretch by that fit, e^(−δ (x_last − x_first)) − 1: the same
+    /// quantity as `h_change`, from every gauge of the stretch instead of its two ends (whose
+    /// own noise, about ±1 mm a gauge for the gentle wave at l0 = 0.01 m, moves `h_change` by
+    /// several per cent).
+    #[serde(default)]
+    pub h_change_fitted: Option<f64>,
+    /// The change from the same first to last gauge of the lossless linear wave through the
+    /// same windows: the measurement's own bias (positive: the far gauge's short window, close
+    /// behind the wave train's front, reads its overshoot).
+    #[serde(default)]
+    pub h_change_linear: Option<f64>,
     /// The change of the crest-to-trough height over the stretch, first to last gauge.
     #[serde(default)]
     pub crest_to_trough_change: Option<f64>,
@@ -348,6 +388,81 @@ impl WaveCase {
             self.ramp_periods * t + x / c_group,
             (2.0 * self.flume_length - x) / c_fast,
         )
+    }
+
+    /// The first-harmonic height (m) each gauge would read, through its window up to `end` (s),
+    /// of the lossless linear wave the paddle's motion makes: its displacement (ramp included)
+    /// by Fourier components, each turned into a progressive wave by Biesel's piston transfer
+    /// and its own wave number (Dean & Dalrymple 1991, §6; the evanescent modes, gone within a
+    /// depth or two of the paddle, left out), summed at the gauge and fitted as the flume's
+    /// readings are. `None` where the window is shorter than a period.
+    pub fn linear_heights(&self, gravity: f64, end: f64) -> Vec<Option<f64>> {
+        use std::f64::consts::PI;
+        let (t, h) = (self.period, self.depth);
+        let paddle = PistonWaveMaker {
+            amplitude: self.amplitude,
+            period: t,
+            ramp_periods: self.ramp_periods,
+            periods: None,
+        };
+        // One record of 6 × end, the motion tapered to rest over (2, 3) × end: what the
+        // record's periodicity wraps round reaches no gauge before `end`.
+        let span = 6.0 * end.max(t);
+        let taper = |s: f64| {
+            let u = ((s - 2.0 * end) / end).clamp(0.0, 1.0);
+            0.5 * (1.0 + (PI * u).cos())
+        };
+        let step = t / 64.0;
+        let samples = (span / step).ceil() as usize;
+        let omega0 = 2.0 * PI / t;
+        let components: Vec<(f64, f64, [f64; 2])> = (1..)
+            .map(|m| 2.0 * PI * m as f64 / span)
+            .take_while(|&w| w <= 4.0 * omega0)
+            .map(|w| {
+                let (mut re, mut im) = (0.0, 0.0);
+                for n in 0..samples {
+                    let s = n as f64 * step;
+                    let x = paddle.position(s) * taper(s);
+                    let (sin, cos) = (w * s).sin_cos();
+                    re += x * cos;
+                    im -= x * sin;
+                }
+                let period = 2.0 * PI / w;
+                let k = wavemaker::linear_wavenumber(period, h, gravity);
+                // Biesel's H / S: the wave's amplitude per displacement amplitude, a quarter
+                // period ahead of the displacement (in phase with the paddle's velocity).
+                let transfer = wavemaker::piston_wave_height(0.5, period, h, gravity);
+                let scale = 2.0 * step / span * transfer;
+                (w, k, [-im * scale, re * scale])
+            })
+            .collect();
+        self.gauge_positions()
+            .into_iter()
+            .map(|x| {
+                let (from, to) = self.window(x, gravity);
+                let to = to.min(end);
+                if to - from < t {
+                    return None;
+                }
+                let times: Vec<f64> = (0..)
+                    .map(|j| from + j as f64 * SAMPLE_INTERVAL)
+                    .take_while(|&s| s <= to + 1e-9)
+                    .collect();
+                let eta: Vec<f64> = times
+                    .iter()
+                    .map(|&s| {
+                        components
+                            .iter()
+                            .map(|&(w, k, [a, b])| {
+                                let (sin, cos) = (w * s - k * x).sin_cos();
+                                a * cos - b * sin
+                            })
+                            .sum()
+                    })
+                    .collect();
+                harmonic_fit(&times, &eta, t, from, to).map(|f| f.height)
+            })
+            .collect()
     }
 
     /// The simulated time (s): given, or until the [`DECAY_TO`] gauge has two periods in its
@@ -418,16 +533,19 @@ impl WaveCase {
             progress(sim.time());
             true
         })?;
+        let linear = self.linear_heights(g, sim.time());
         let gauges: Vec<WaveGauge> = xs
             .iter()
             .zip(&series)
-            .map(|(&x, eta)| {
+            .zip(linear)
+            .map(|((&x, eta), linear_height)| {
                 let (from, to) = self.window(x, g);
                 let to = to.min(sim.time());
                 WaveGauge {
                     x,
                     fit: harmonic_fit(&times, eta, t, from, to),
                     crest_to_trough: crest_to_trough(&times, eta, t, from, to),
+                    linear_height,
                 }
             })
             .collect();
@@ -455,8 +573,28 @@ impl WaveCase {
             (Some(h0), Some(h1)) if crest_to_trough.len() >= 2 => Some((h1 - h0) / h0),
             _ => None,
         };
-        let decay_per_metre = (stretch.len() >= 2)
-            .then(|| -slope(stretch.iter().map(|(x, f)| (*x, f.height.max(1e-12).ln()))));
+        let (decay_per_metre, decay_standard_error) = if stretch.len() >= 2 {
+            let (s, e) = line_fit(stretch.iter().map(|(x, f)| (*x, f.height.max(1e-12).ln())));
+            (Some(-s), e)
+        } else {
+            (None, None)
+        };
+        let h_change_fitted = match (decay_per_metre, h_first, h_last) {
+            (Some(d), Some((_, x0)), Some((_, x1))) => Some((-d * (x1 - x0)).exp_m1()),
+            _ => None,
+        };
+        let linear_at = |x: f64| {
+            gauges
+                .iter()
+                .find(|w| (w.x - x).abs() < 1e-9)
+                .and_then(|w| w.linear_height)
+        };
+        let h_change_linear = match (h_first, h_last) {
+            (Some((_, x0)), Some((_, x1))) if x1 > x0 => linear_at(x0)
+                .zip(linear_at(x1))
+                .map(|(h0, h1)| (h1 - h0) / h0),
+            _ => None,
+        };
         // Unwrap the phase along x: a wave moves it on by k Δx < π between gauges 0.5 m apart
         // for wavelengths above 1 m.
         let mut unwrapped: Vec<(f64, f64)> = Vec::new();
@@ -512,6 +650,9 @@ impl WaveCase {
             h_last,
             h_change,
             decay_per_metre,
+            decay_standard_error,
+            h_change_fitted,
+            h_change_linear,
             crest_to_trough_change,
             celerity,
             celerity_vs_linear: celerity.map(|c| (c - c_linear) / c_linear),
@@ -526,20 +667,68 @@ impl WaveCase {
 
 /// Least-squares slope of y against x.
 fn slope(points: impl Iterator<Item = (f64, f64)> + Clone) -> f64 {
+    line_fit(points).0
+}
+
+/// The least-squares line through `points`: its slope and the slope's standard error from the
+/// residuals (`None` with fewer than three points).
+fn line_fit(points: impl Iterator<Item = (f64, f64)> + Clone) -> (f64, Option<f64>) {
     let n = points.clone().count() as f64;
     let (sx, sy) = points
         .clone()
         .fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
     let (mx, my) = (sx / n, sy / n);
-    let (sxy, sxx) = points.fold((0.0, 0.0), |(a, b), (x, y)| {
+    let (sxy, sxx) = points.clone().fold((0.0, 0.0), |(a, b), (x, y)| {
         (a + (x - mx) * (y - my), b + (x - mx) * (x - mx))
     });
-    sxy / sxx
+    let slope = sxy / sxx;
+    let residual: f64 = points
+        .map(|(x, y)| (y - my - slope * (x - mx)).powi(2))
+        .sum();
+    let error = (n > 2.0).then(|| (residual / (n - 2.0) / sxx).sqrt());
+    (slope, error)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_lossless_linear_wave_reads_biesel_far_behind_its_front_and_overshoots_close_to_it() {
+        let case = WaveCase::default();
+        let g = 9.81;
+        let biesel = wavemaker::piston_wave_height(case.amplitude, case.period, case.depth, g);
+        let xs = case.gauge_positions();
+        let at = |heights: &[Option<f64>], x: f64| {
+            heights[xs.iter().position(|&p| (p - x).abs() < 1e-9).unwrap()].unwrap()
+        };
+        // A long window at 1 m (2.4 to 15.7 s): the steady wave, Biesel's height.
+        let long = case.linear_heights(g, 30.0);
+        assert!(
+            (at(&long, 1.0) / biesel - 1.0).abs() < 0.01,
+            "{long:?} {biesel}"
+        );
+        // The default run's windows: the 4.5 m gauge's two periods sit close behind the
+        // front, whose dispersive overshoot it reads: +1.3 % over the 1 m gauge (an
+        // independent synthesis, 82 s record to 4.5 ω, gives 1.3 % too).
+        let end = case.end_time(g);
+        let short = case.linear_heights(g, end);
+        let change = at(&short, DECAY_TO) / at(&short, 1.0) - 1.0;
+        assert!(change > 0.008 && change < 0.02, "{change}");
+        assert!((at(&short, 1.0) / biesel - 1.0).abs() < 0.01);
+    }
+
+    #[test]
+    fn the_line_fit_gives_the_slope_and_its_standard_error() {
+        let exact = [(1.0, 3.0), (2.0, 5.0), (4.0, 9.0)];
+        let (slope, error) = line_fit(exact.iter().copied());
+        assert!((slope - 2.0).abs() < 1e-12 && error.unwrap() < 1e-12);
+        // Residuals −1/3, 2/3, −1/3 about a flat line: s² = (2/3) / 1, Σ(x − x̄)² = 2.
+        let (slope, error) = line_fit([(0.0, 0.0), (1.0, 1.0), (2.0, 0.0)].into_iter());
+        assert!(slope.abs() < 1e-12);
+        assert!((error.unwrap() - (1.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert_eq!(line_fit([(0.0, 0.0), (1.0, 1.0)].into_iter()).1, None);
+    }
 
     /// A wave with a narrow crest and a flat trough (first and second harmonics): the
     /// crest-to-trough height is the surface's whole excursion, which the first harmonic's
