@@ -52,6 +52,17 @@ impl LatticeConstants {
     }
 }
 
+impl LatticeConstants {
+    /// The scale of the higher-order Laplacian (Khayyer & Gotoh 2010) over `divisor`: its pair
+    /// coefficient for a pair at weight `w` = re/r − 1 > 0 is this times (w + 1)³, that is
+    /// re / r³ scaled by 4 / Σ_lattice (re/r) = 4 / (n0 + neighbours), so that Σ (φ_j − φ_i)
+    /// times it is exact for a quadratic φ on the lattice, as (2d / (λ n0)) w is for the
+    /// standard one ([`crate::params::Laplacian`]).
+    pub fn higher_order_scale(&self, divisor: f64) -> f64 {
+        4.0 / ((self.n0 + self.neighbours as f64) * self.re * self.re * divisor)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -62,6 +73,28 @@ mod tests {
         assert_eq!(weight(2.0, 1.0), 0.0);
         assert_eq!(weight(0.0, 1.0), 0.0);
         assert!((weight(0.5, 1.0) - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn both_laplacians_are_exact_for_a_quadratic_on_the_lattice() {
+        for (l0, re) in [(1.0, 2.1), (0.01, 0.031), (0.02, 0.042)] {
+            let c = LatticeConstants::square_lattice(l0, re);
+            let standard = 2.0 * 2.0 / (c.lambda * c.n0);
+            let (mut a, mut b) = (0.0, 0.0);
+            for i in -4i32..=4 {
+                for j in -4i32..=4 {
+                    let (x, y) = (f64::from(i) * l0, f64::from(j) * l0);
+                    let w = weight(x.hypot(y), re);
+                    if w > 0.0 {
+                        // φ = x² around the origin: φ_j − φ_i = x_j², ∇²φ = 2.
+                        a += standard * w * x * x;
+                        let q = w + 1.0;
+                        b += c.higher_order_scale(1.0) * q * q * q * x * x;
+                    }
+                }
+            }
+            assert!((a - 2.0).abs() < 1e-9 && (b - 2.0).abs() < 1e-9, "{a} {b}");
+        }
     }
 
     #[test]

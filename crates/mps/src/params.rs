@@ -129,6 +129,23 @@ pub enum Shifting {
     Fickian,
 }
 
+/// The Laplacian of the pressure Poisson equation.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Laplacian {
+    /// Koshizuka & Oka (1996): (2d / (λ n0)) Σ (p_j − p_i) w. The default.
+    #[default]
+    Standard,
+    /// The higher-order Laplacian (HL) of Khayyer & Gotoh (2010, Appl. Ocean Res. 32, 124), the
+    /// divergence of the kernel's gradient: Σ (p_j − p_i) (w'' + w'/r) = Σ (p_j − p_i) re / r³
+    /// in 2D for w = re/r − 1, scaled by 4 / Σ_lattice (re/r) so that it is exact for a quadratic
+    /// field on the lattice, as λ makes the standard one (Khayyer & Gotoh's 1/n0 gives 0.71 of
+    /// ∇²(x²) there at re = 2.1 l0).
+    HigherOrder,
+}
+
 /// The discretisation scheme: which pressure gradient, which shifting. Default: `numerics.7`'s
 /// (the corrective-matrix gradient, no shifting); `{"pressure_gradient": "minimum"}` is the scheme
 /// of `numerics.6` and before.
@@ -141,6 +158,16 @@ pub struct Numerics {
     pub shifting: Shifting,
     /// Coefficient A of the shifting's D = A l0 |u| Δt. Default 2 (Skillen et al. 2013).
     pub shifting_coefficient: f64,
+    /// The PPE's Laplacian. Default `standard` (and then left out of the serialised scheme, so
+    /// that the schemes stored before it keep their canonical JSON).
+    #[serde(skip_serializing_if = "Laplacian::is_standard")]
+    pub laplacian: Laplacian,
+}
+
+impl Laplacian {
+    fn is_standard(&self) -> bool {
+        *self == Self::Standard
+    }
 }
 
 impl Numerics {
@@ -156,6 +183,7 @@ impl Default for Numerics {
             pressure_gradient: PressureGradient::default(),
             shifting: Shifting::default(),
             shifting_coefficient: 2.0,
+            laplacian: Laplacian::Standard,
         }
     }
 }

@@ -5,7 +5,9 @@
 use overtop_mps::params::REPLICATE_PERTURBATION;
 use overtop_mps::validation::dam_break::DamBreakCase;
 use overtop_mps::validation::still_water::StillWaterCase;
-use overtop_mps::{Numerics, ParticleKind, PressureGradient, Shifting, Simulation, SolverParams};
+use overtop_mps::{
+    Laplacian, Numerics, ParticleKind, PressureGradient, Shifting, Simulation, SolverParams,
+};
 
 /// Fickian shifting (A = 0.2) on `numerics.6`'s gradient, as it was measured.
 fn shifting() -> Numerics {
@@ -13,6 +15,7 @@ fn shifting() -> Numerics {
         pressure_gradient: PressureGradient::Minimum,
         shifting: Shifting::Fickian,
         shifting_coefficient: 0.2,
+        ..Default::default()
     }
 }
 
@@ -31,6 +34,19 @@ fn default_numerics_and_replicate_leave_the_settings_as_they_were() {
     let text = serde_json::to_string(&chosen).unwrap();
     assert!(text.contains("\"shifting\":\"fickian\"") && text.contains("\"replicate\":3"));
     assert_eq!(serde_json::from_str::<SolverParams>(&text).unwrap(), chosen);
+    // The Laplacian, added later, is left out while standard, so the schemes stored before it
+    // keep their canonical JSON; the higher-order one is written.
+    assert!(!text.contains(r#""laplacian""#), "{text}");
+    let higher = SolverParams {
+        numerics: Numerics {
+            laplacian: Laplacian::HigherOrder,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let text = serde_json::to_string(&higher).unwrap();
+    assert!(text.contains(r#""laplacian":"higher_order""#), "{text}");
+    assert_eq!(serde_json::from_str::<SolverParams>(&text).unwrap(), higher);
     let bad = SolverParams {
         numerics: Numerics {
             shifting_coefficient: -1.0,

@@ -15,8 +15,8 @@ use crate::operators::{
 };
 use crate::parallel;
 use crate::params::{
-    AUTO_RECHECK_STEPS, CheckedParams, PressureGradient, PressureSolver, REPLICATE_PERTURBATION,
-    Shifting, SolverParams, SourceTerm,
+    AUTO_RECHECK_STEPS, CheckedParams, Laplacian, PressureGradient, PressureSolver,
+    REPLICATE_PERTURBATION, Shifting, SolverParams, SourceTerm,
 };
 use crate::particles::{ParticleKind, Particles, STATIC};
 use crate::scenario::{BoundaryMotion, Domain, Scenario};

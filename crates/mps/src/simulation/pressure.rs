@@ -105,6 +105,8 @@ impl Simulation {
         let grad = self.radii.gradient;
         let nd = self.radii.number_density;
         let coefficient = 2.0 * DIM / (lap.lambda * lap.n0 * self.params.density);
+        let higher_order = self.params.numerics.laplacian == Laplacian::HigherOrder;
+        let hl_coefficient = lap.higher_order_scale(self.params.density);
         let shift = self.params.compressibility / (dt * dt);
         let list = &self.neighbours;
         let unknown = &work.unknown;
@@ -147,7 +149,12 @@ impl Simulation {
                         if p.kind[j].has_pressure() {
                             let w = lap_weights.at(k, r2);
                             if w > 0.0 {
-                                let a = coefficient * w;
+                                let a = if higher_order {
+                                    let q = w + 1.0;
+                                    hl_coefficient * q * q * q
+                                } else {
+                                    coefficient * w
+                                };
                                 diag += a;
                                 if unknown[j] != u32::MAX {
                                     columns.push(unknown[j]);

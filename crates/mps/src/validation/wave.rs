@@ -160,6 +160,21 @@
 //! stays the default for what it keeps: no particle goes under the paddle in any run of the
 //! study.
 //!
+//! **The higher-order Laplacian** (`numerics.laplacian = "higher_order"`, Khayyer & Gotoh 2010,
+//! with the lattice scale of [`crate::kernel::LatticeConstants::higher_order_scale`]; session
+//! 18, against the default from one binary; `numerics.8` otherwise) loses on both waves, so it
+//! stays an option:
+//!
+//! | Laplacian | gentle, 0.01 m: by the fit (replicates 0–3) | δ (1/m) | C vs linear | case 8, 0.02 m, 16 m flume: crest to trough (replicates 0–1) | C vs cnoidal | largest Courant (case 8) | still water, bottom p | dam break (a/45) |
+//! |---|---|---|---|---|---|---|---|---|
+//! | standard | −9.7, −11.5, −12.5, −13.9 % (−11.9 ± 1.8 %) | 0.036 ± 0.006 | +2.7 … +3.1 % | −16.5, −12.9 % | −4.8, −4.9 % | 0.27, 0.26 | −2.9 % | 7.50 % |
+//! | higher order | −18.6, −11.5, −13.3, −18.6 % (−15.5 ± 3.6 %) | 0.048 ± 0.012 | +1.8 … +3.3 % | −22.7, −20.7 % | −5.2, −4.7 % | 0.49, 0.47 | −2.6 % | 7.64 % |
+//!
+//! Its pair weight re/r³ grows eight times faster than w = re/r − 1 as a pair closes from l0 to
+//! l0/2, so the PPE's rows lean on the closest pairs, and the largest Courant number of case 8
+//! doubles. Its cost per step is the standard one's (the same pattern, one more multiply per
+//! pair).
+//!
 //! Case 8 at 0.01 m steepens further with the corrective matrix: its
 //! crest-to-trough height reaches 162 mm at 2 m, H/h = 0.81, above the 0.78 at which a solitary
 //! wave breaks, and falls after; `numerics.5`'s wave lost height before it steepened that far.
