@@ -40,16 +40,21 @@ use overtop_mps::stats::Spread;
 type Window = (f64, [f64; 2], [f64; 2]);
 type Windows = Vec<Window>;
 
+/// The case of `json`, run to its end.
+fn ran(json: &str) -> (FlumeCase, FlumeRun) {
+    let c: FlumeCase = serde_json::from_str(json).unwrap();
+    let mut run = FlumeRun::new(&c.clone().check().unwrap()).unwrap();
+    run.run(|_| true).unwrap();
+    (c, run)
+}
+
 fn separated(absorption: bool, replicate: u32) -> (Windows, Option<AbsorptionReport>) {
-    let c: FlumeCase = serde_json::from_str(&format!(
+    let (c, run) = ran(&format!(
         r#"{{"wave": {{"amplitude": 0.03, "period": 2.0, "absorption": {absorption}}},
             "breakwater": {{"kind": "none"}},
             "flume": {{"length": 3.0, "breakwater_x": 3.0}},
             "solver": {{"particle_spacing": 0.02, "end_time": 42.0, "replicate": {replicate}}}}}"#
-    ))
-    .unwrap();
-    let mut run = FlumeRun::new(&c.clone().check().unwrap()).unwrap();
-    run.run(|_| true).unwrap();
+    ));
     let s = run.series();
     let (x1, x2) = (run.gauges()[0].x, run.gauges()[1].x);
     let k = wavemaker::linear_wavenumber(2.0, 0.2, 9.81);
@@ -181,16 +186,13 @@ mod finite_train {
 
     /// One run: the window (s) and the complex K = I conj(R) / |R|² over it, with |R| (m).
     pub(super) fn reflection(absorption: bool, replicate: u32) -> ((f64, f64), [f64; 2], f64) {
-        let c: FlumeCase = serde_json::from_str(&format!(
+        let (c, run) = ran(&format!(
             r#"{{"wave": {{"amplitude": 0.03, "period": {PERIOD}, "ramp_periods": {RAMP},
                           "periods": {PERIODS}, "absorption": {absorption}}},
                 "breakwater": {{"kind": "none"}},
                 "flume": {{"length": {LENGTH}, "breakwater_x": 3.0}},
                 "solver": {{"particle_spacing": 0.02, "end_time": 19.0, "replicate": {replicate}}}}}"#
-        ))
-        .unwrap();
-        let mut run = FlumeRun::new(&c.clone().check().unwrap()).unwrap();
-        run.run(|_| true).unwrap();
+        ));
         let s = run.series();
         let (x1, x2) = (run.gauges()[0].x, run.gauges()[1].x);
         let (h, g) = (0.2, 9.81);
