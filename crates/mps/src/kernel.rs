@@ -50,9 +50,7 @@ impl LatticeConstants {
             neighbours,
         }
     }
-}
 
-impl LatticeConstants {
     /// The scale of the higher-order Laplacian (Khayyer & Gotoh 2010) over `divisor`: its pair
     /// coefficient for a pair at weight `w` = re/r − 1 > 0 is this times (w + 1)³, that is
     /// re / r³ scaled by 4 / Σ_lattice (re/r) = 4 / (n0 + neighbours), so that Σ (φ_j − φ_i)

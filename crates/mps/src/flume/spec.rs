@@ -133,13 +133,15 @@ impl WaveSpec {
         check_range("wave.period", t, 0.3, 20.0, false)?;
         check_range("wave.ramp_periods", self.ramp_periods, 0.0, 10.0, false)?;
         match self.periods {
-            Some(n) => check_range(
+            Some(n) if n.is_finite() && n < 2.0 * self.ramp_periods => Err(MpsError::parameter(
                 "wave.periods",
-                n,
-                2.0 * self.ramp_periods,
-                MAX_PERIODS,
-                false,
-            ),
+                format!(
+                    "must be at least twice wave.ramp_periods ({}), for the ramps up and down, \
+                     got {n}",
+                    2.0 * self.ramp_periods
+                ),
+            )),
+            Some(n) => check_range("wave.periods", n, 0.0, MAX_PERIODS, false),
             None => Ok(()),
         }
     }
@@ -701,7 +703,13 @@ mod tests {
         c.wave.periods = Some(1.5);
         let err = c.validate().unwrap_err().to_string();
         assert!(
-            err.contains("wave.periods") && err.contains("[2, 10000]"),
+            err.contains("wave.periods") && err.contains("twice wave.ramp_periods (2)"),
+            "{err}"
+        );
+        c.wave.periods = Some(1e5);
+        let err = c.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("wave.periods") && err.contains("10000"),
             "{err}"
         );
         c.wave.ramp_periods = 0.0;

@@ -172,8 +172,8 @@
 //!
 //! Its pair weight re/r³ grows eight times faster than w = re/r − 1 as a pair closes from l0 to
 //! l0/2, so the PPE's rows lean on the closest pairs, and the largest Courant number of case 8
-//! doubles. Its cost per step is the standard one's (the same pattern, one more multiply per
-//! pair).
+//! doubles. It costs more per step: in the dam break (one thread, side by side) 0.82 against
+//! 0.74 ms of assembly and 4.15 against 3.81 ms of solve per step, with 3 % more steps.
 //!
 //! Case 8 at 0.01 m steepens further with the corrective matrix: its
 //! crest-to-trough height reaches 162 mm at 2 m, H/h = 0.81, above the 0.78 at which a solitary
@@ -405,6 +405,16 @@ impl WaveCase {
         )
     }
 
+    /// The paddle's motion: the flume's piston, running to the end.
+    fn paddle(&self) -> PistonWaveMaker {
+        PistonWaveMaker {
+            amplitude: self.amplitude,
+            period: self.period,
+            ramp_periods: self.ramp_periods,
+            periods: None,
+        }
+    }
+
     /// The first-harmonic height (m) each gauge would read, through its window up to `end` (s),
     /// of the lossless linear wave the paddle's motion makes: its displacement (ramp included)
     /// by Fourier components, each turned into a progressive wave by Biesel's piston transfer
@@ -414,12 +424,7 @@ impl WaveCase {
     pub fn linear_heights(&self, gravity: f64, end: f64) -> Vec<Option<f64>> {
         use std::f64::consts::PI;
         let (t, h) = (self.period, self.depth);
-        let paddle = PistonWaveMaker {
-            amplitude: self.amplitude,
-            period: t,
-            ramp_periods: self.ramp_periods,
-            periods: None,
-        };
+        let paddle = self.paddle();
         // One record of 6 × end, the motion tapered to rest over (2, 3) × end: what the
         // record's periodicity wraps round reaches no gauge before `end`.
         let span = 6.0 * end.max(t);
@@ -515,16 +520,10 @@ impl WaveCase {
         let geometry = geometry::build(&case)?;
         let area = geometry.area_per_particle();
         let l0 = params.particle_spacing;
-        let paddle = PistonWaveMaker {
-            amplitude: a,
-            period: t,
-            ramp_periods: self.ramp_periods,
-            periods: None,
-        };
         let scenario = Scenario {
             particles: geometry.particles,
             domain: geometry.domain,
-            motions: vec![Box::new(paddle)],
+            motions: vec![Box::new(self.paddle())],
         };
         let started = std::time::Instant::now();
         let mut sim = Simulation::new(scenario, case.params())?;
