@@ -23,6 +23,7 @@ use crate::scenario::{BoundaryMotion, Domain, Scenario};
 
 mod correction;
 mod explicit;
+mod laplacian;
 mod outcome;
 mod pressure;
 mod source;

@@ -1,6 +1,7 @@
 //! The pressure stage: the number density and the free surface, the pressure Poisson equation
 //! (its assembly, the solver's choice, the solve).
 
+use super::laplacian::{HigherOrderLaplacian, PairLaplacian, StandardLaplacian};
 use super::source::{MixedSource, NumberDensitySource, Source};
 use super::*;
 
@@ -77,12 +78,23 @@ impl Simulation {
                 }
             }
         });
+        let (lattice, rho) = (&self.radii.laplacian, self.params.density);
+        match self.params.numerics.laplacian {
+            Laplacian::Standard => self.assemble_with(dt, &StandardLaplacian::new(lattice, rho)),
+            Laplacian::HigherOrder => {
+                self.assemble_with(dt, &HigherOrderLaplacian::new(lattice, rho))
+            }
+        }
+    }
+
+    /// [`Self::assemble_rows`] with the Laplacian `laplacian` and the configured source term.
+    fn assemble_with<L: PairLaplacian>(&mut self, dt: f64, laplacian: &L) {
         let density = NumberDensitySource {
             gamma: self.params.gamma(),
             dt,
         };
         match self.params.source {
-            SourceTerm::Pnd => self.assemble_rows(dt, &density),
+            SourceTerm::Pnd => self.assemble_rows(dt, &density, laplacian),
             SourceTerm::Mixed => {
                 let gradient_n0 = self.radii.gradient.n0;
                 self.assemble_rows(
@@ -91,22 +103,20 @@ impl Simulation {
                         density,
                         gradient_n0,
                     },
+                    laplacian,
                 )
             }
         }
     }
 
     /// The rows of [`Self::assemble_pressure_system`] over the numbered unknowns, with the
-    /// source term `source`.
-    fn assemble_rows<S: Source>(&mut self, dt: f64, source: &S) {
+    /// source term `source` and the Laplacian `laplacian`.
+    fn assemble_rows<S: Source, L: PairLaplacian>(&mut self, dt: f64, source: &S, laplacian: &L) {
         let p = &self.particles;
         let work = &mut self.work;
         let lap = self.radii.laplacian;
         let grad = self.radii.gradient;
         let nd = self.radii.number_density;
-        let coefficient = 2.0 * DIM / (lap.lambda * lap.n0 * self.params.density);
-        let higher_order = self.params.numerics.laplacian == Laplacian::HigherOrder;
-        let hl_coefficient = lap.higher_order_scale(self.params.density);
         let shift = self.params.compressibility / (dt * dt);
         let list = &self.neighbours;
         let unknown = &work.unknown;
@@ -149,12 +159,7 @@ impl Simulation {
                         if p.kind[j].has_pressure() {
                             let w = lap_weights.at(k, r2);
                             if w > 0.0 {
-                                let a = if higher_order {
-                                    let q = w + 1.0;
-                                    hl_coefficient * q * q * q
-                                } else {
-                                    coefficient * w
-                                };
+                                let a = laplacian.coefficient(w);
                                 diag += a;
                                 if unknown[j] != u32::MAX {
                                     columns.push(unknown[j]);
