@@ -248,6 +248,14 @@ pub struct SolverParams {
     pub pressure_tolerance: f64,
     /// Iteration cap of the conjugate gradient. Default 5000.
     pub pressure_max_iterations: usize,
+    /// Steps between two pairings of the multigrid's aggregates, in [1, 1000]. At 1 (the default,
+    /// and the only choice before it) every conjugate-gradient step builds its hierarchy. Above
+    /// 1, the steps between keep the last step's aggregates (carried by particle; a new unknown
+    /// joins its strongest neighbour's) and redo only the Galerkin products and the coarsest
+    /// factor ([`crate::linear::CgWorkspace::carry_multigrid`]). Left out of the serialised
+    /// settings at 1.
+    #[serde(skip_serializing_if = "is_one")]
+    pub multigrid_pairing_steps: u32,
     /// The discretisation scheme (pressure gradient, shifting). Left out of the serialised
     /// settings while it is the default, so that a spec that leaves it out keeps its canonical
     /// JSON (its hash changes with the solver version, which it includes).
@@ -289,6 +297,10 @@ fn is_zero(k: &u32) -> bool {
     *k == 0
 }
 
+fn is_one(k: &u32) -> bool {
+    *k == 1
+}
+
 impl Default for SolverParams {
     fn default() -> Self {
         Self {
@@ -314,6 +326,7 @@ impl Default for SolverParams {
             pressure_preconditioner: crate::linear::Preconditioner::default(),
             pressure_tolerance: PRESSURE_TOLERANCE,
             pressure_max_iterations: 5000,
+            multigrid_pairing_steps: 1,
             numerics: Numerics::default(),
             replicate: 0,
         }
@@ -444,6 +457,12 @@ impl SolverParams {
                     "must be in [1, 1000000], got {}",
                     self.pressure_max_iterations
                 ),
+            ));
+        }
+        if !(1..=1000).contains(&self.multigrid_pairing_steps) {
+            return Err(MpsError::parameter(
+                "multigrid_pairing_steps",
+                format!("must be in [1, 1000], got {}", self.multigrid_pairing_steps),
             ));
         }
         Ok(())

@@ -16,21 +16,37 @@ fn dam_break_state_with(
     solver: PressureSolver,
     preconditioner: Preconditioner,
 ) -> Particles {
+    dam_break_run(
+        threads,
+        30.0,
+        SolverParams {
+            pressure_solver: solver,
+            pressure_preconditioner: preconditioner,
+            ..Default::default()
+        },
+    )
+}
+
+/// The dam break's particles at 0.04 s with `params` at l0 = a / `divisions`, on `threads`
+/// threads.
+fn dam_break_run(threads: usize, divisions: f64, params: SolverParams) -> Particles {
     let case = DamBreakCase {
         end_time: 0.04,
         ..Default::default()
     };
     let params = SolverParams {
-        particle_spacing: case.column_width / 30.0,
-        pressure_solver: solver,
-        pressure_preconditioner: preconditioner,
-        ..Default::default()
+        particle_spacing: case.column_width / divisions,
+        ..params
     };
     on_threads(threads, || {
         let params = params.check().unwrap();
         let mut sim = Simulation::new(case.scenario(&params).unwrap(), params).unwrap();
         sim.run_until(case.end_time, |_| true).unwrap();
-        println!("{threads} thread(s): {} steps", sim.stats().steps);
+        println!(
+            "{threads} thread(s): {} steps, {} unknowns",
+            sim.stats().steps,
+            sim.pressure_unknowns().len()
+        );
         sim.particles().clone()
     })
 }
@@ -86,6 +102,32 @@ fn every_preconditioner_is_bit_identical_on_one_and_two_threads() {
             "{preconditioner:?}"
         );
     }
+}
+
+#[test]
+fn a_carried_multigrid_hierarchy_is_bit_identical_on_one_and_two_threads() {
+    let params = SolverParams {
+        pressure_solver: PressureSolver::ConjugateGradient,
+        multigrid_pairing_steps: 10,
+        ..Default::default()
+    };
+    // At l0 = a/45 the conjugate gradient's team has two members, which share the products.
+    let (one, two) = (
+        dam_break_run(1, 45.0, params.clone()),
+        dam_break_run(2, 45.0, params),
+    );
+    assert_eq!(bits(&one.x), bits(&two.x));
+    assert_eq!(bits(&one.pressure), bits(&two.pressure));
+    // It is a different preconditioner, so other bits than the hierarchy built every step.
+    let built = dam_break_run(
+        1,
+        45.0,
+        SolverParams {
+            pressure_solver: PressureSolver::ConjugateGradient,
+            ..Default::default()
+        },
+    );
+    assert_ne!(bits(&one.pressure), bits(&built.pressure));
 }
 
 #[test]
@@ -150,6 +192,13 @@ fn bad_parameters_are_typed_errors_that_name_the_field() {
                 ..Default::default()
             },
             "particle_spacing",
+        ),
+        (
+            SolverParams {
+                multigrid_pairing_steps: 0,
+                ..Default::default()
+            },
+            "multigrid_pairing_steps",
         ),
     ] {
         let checked = params.check().and_then(|params| {

@@ -60,9 +60,32 @@ pub struct CgWorkspace {
     pub(super) multigrid: MultigridWorkspace,
     /// The preconditioner the last setup built (None where it failed).
     chosen: Option<Preconditioner>,
+    /// For the next solve, where `carry_next`: carry the multigrid hierarchy of the last one over
+    /// this map (the last system's unknown of each new unknown, u32::MAX for a new one) instead
+    /// of building it.
+    carry_map: Vec<u32>,
+    carry_next: bool,
+    /// Whether the last solve carried its hierarchy (else it built one, or used no multigrid).
+    carried: bool,
 }
 
 impl CgWorkspace {
+    /// Asks the next [`conjugate_gradient`] with the multigrid to carry the last solve's hierarchy
+    /// to its system instead of building one ([`MultigridWorkspace::remap_finest`]): the unknowns
+    /// keep their aggregates by `old_of_new` (the last system's unknown of each new one, u32::MAX
+    /// for a new one) and only the Galerkin products and the coarsest factor are redone. Where
+    /// the last solve built no multigrid, the next one builds it as usual.
+    pub fn carry_multigrid(&mut self, old_of_new: impl IntoIterator<Item = u32>) {
+        self.carry_map.clear();
+        self.carry_map.extend(old_of_new);
+        self.carry_next = true;
+    }
+
+    /// Whether the last solve carried the hierarchy before it ([`Self::carry_multigrid`]).
+    pub fn carried_multigrid(&self) -> bool {
+        self.carried
+    }
+
     /// Builds the preconditioner for `system` on this thread (the conjugate gradient builds the
     /// multigrid on its team instead, [`multigrid_setup_on_team`]).
     fn prepare(
@@ -207,13 +230,23 @@ pub fn conjugate_gradient(
     let members = rayon::current_num_threads()
         .min(n / UNKNOWNS_PER_MEMBER)
         .max(1);
+    // A carried hierarchy needs a built one of the last solve, and a map for every unknown.
+    let carried = std::mem::take(&mut work.carry_next)
+        && preconditioner == Preconditioner::Multigrid
+        && work.chosen == Some(Preconditioner::Multigrid)
+        && work.multigrid.is_built()
+        && work.carry_map.len() == n;
+    work.carried = carried;
+    if carried {
+        work.multigrid.remap_finest(system, &work.carry_map);
+    }
     // The team forms before the preconditioner's setup, which its first member does while the
     // others wait at the barrier (they stay awake for the iteration), all of them computing the
     // multigrid's Galerkin products.
     let shared = std::sync::RwLock::new(work);
     let outcome = team::run(members, |m| {
         let setup = (preconditioner == Preconditioner::Multigrid)
-            .then(|| multigrid_setup_on_team(m, &shared, system));
+            .then(|| multigrid_setup_on_team(m, &shared, system, carried));
         let mut chosen = Ok(preconditioner);
         if m.index() == 0 {
             let mut work = shared.write().unwrap_or_else(|e| e.into_inner());
@@ -259,11 +292,16 @@ fn multigrid_setup_on_team(
     m: Member<'_>,
     shared: &std::sync::RwLock<&mut CgWorkspace>,
     system: &SparseSystem,
+    carried: bool,
 ) -> Result<(), LinearError> {
     let mut outcome = Ok(());
     if m.index() == 0 {
         let mut work = shared.write().unwrap_or_else(|e| e.into_inner());
-        work.multigrid.begin(m.size());
+        if carried {
+            work.multigrid.begin_carried(m.size());
+        } else {
+            work.multigrid.begin(m.size());
+        }
     }
     loop {
         if m.index() == 0 {

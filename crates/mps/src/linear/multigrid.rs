@@ -174,6 +174,10 @@ enum Product {
     Half,
     /// The new coarse level, from the intermediate one and the second pairing.
     Level,
+    /// A carried hierarchy's next level to redo from its finer one (none is pending yet).
+    CarryNext(usize),
+    /// A carried hierarchy's level k, from level k − 1 over the aggregates it has.
+    Carried(usize),
 }
 
 /// Consecutive rows of a Galerkin product, as one member computes them.
@@ -247,6 +251,21 @@ impl MultigridWorkspace {
     /// (false). Errors when the coarsest matrix is not positive definite.
     pub(crate) fn advance(&mut self, system: &SparseSystem) -> Result<bool, LinearError> {
         match self.product {
+            Product::Carried(k) | Product::CarryNext(k) => {
+                let next = if let Product::Carried(k) = self.product {
+                    gather(&self.parts[..self.members], &mut self.levels[k].matrix);
+                    k + 1
+                } else {
+                    k
+                };
+                if next == self.depth {
+                    self.product = Product::None;
+                    return self.finish(system).map(|()| false);
+                }
+                self.count = self.levels[next].member_start.len() - 1;
+                self.product = Product::Carried(next);
+                return Ok(true);
+            }
             Product::Half => {
                 gather(&self.parts[..self.members], &mut self.half.matrix);
                 // The second pass pairs the pairs.
@@ -296,7 +315,8 @@ impl MultigridWorkspace {
         let (fine, level) = match self.product {
             Product::Half => (level_matrix(&self.levels, system, self.depth), &self.half),
             Product::Level => (&self.half.matrix, &self.levels[self.depth]),
-            Product::None => return,
+            Product::Carried(k) => (level_matrix(&self.levels, system, k), &self.levels[k]),
+            Product::None | Product::CarryNext(_) => return,
         };
         let mut part = self.parts[m.index()].lock();
         galerkin_rows(fine, level, self.count, m.share(self.count), &mut part);
@@ -336,6 +356,114 @@ impl MultigridWorkspace {
             part: "coarsest multigrid level",
             source: Box::new(e),
         })
+    }
+
+    /// Keeps the coarse levels of the last setup for a new finest matrix `system`:
+    /// `old_of_new[u]` is the unknown of the system the hierarchy was built for that unknown u of
+    /// `system` was (u32::MAX for a new one). The first level's aggregates are carried over by
+    /// that map, and a new unknown joins the aggregate of its strongest coupling to a carried one
+    /// (one without any stays out of the coarse levels: it restricts to nothing and gets no
+    /// correction). The coarse matrices stay as they were until [`Self::redo_products`].
+    pub fn remap_finest(&mut self, system: &SparseSystem, old_of_new: &[u32]) {
+        if self.depth == 0 {
+            return;
+        }
+        let level = &mut self.levels[0];
+        let count = level.matrix.len();
+        let old = std::mem::take(&mut level.aggregate);
+        level.aggregate.clear();
+        level.aggregate.extend(
+            old_of_new
+                .iter()
+                .map(|&o| old.get(o as usize).copied().unwrap_or(FREE)),
+        );
+        // A new unknown joins the aggregate of its strongest coupling to a carried unknown (not
+        // to another new one, so that the order of the rows does not matter).
+        for i in 0..system.len() {
+            if level.aggregate[i] != FREE {
+                continue;
+            }
+            let range = system.row_offsets[i] as usize..system.row_offsets[i + 1] as usize;
+            let (mut best, mut best_coupling) = (FREE, 0.0);
+            for (&j, &v) in system.columns[range.clone()]
+                .iter()
+                .zip(&system.values[range])
+            {
+                let a = level.aggregate[j as usize];
+                if -v > best_coupling && a != FREE && old_of_new[j as usize] != FREE {
+                    best = a;
+                    best_coupling = -v;
+                }
+            }
+            level.aggregate[i] = best;
+        }
+        // Regroup; unknowns still without an aggregate restrict to nothing and get no correction.
+        level.member_start.clear();
+        level.member_start.resize(count + 1, 0);
+        for &a in &level.aggregate {
+            if a != FREE {
+                level.member_start[a as usize + 1] += 1;
+            }
+        }
+        for c in 0..count {
+            level.member_start[c + 1] += level.member_start[c];
+        }
+        level.members.clear();
+        level.members.resize(level.member_start[count] as usize, 0);
+        let mut next = level.member_start.clone();
+        for (i, &a) in level.aggregate.iter().enumerate() {
+            if a != FREE {
+                level.members[next[a as usize] as usize] = i as u32;
+                next[a as usize] += 1;
+            }
+        }
+        let v = &mut self.vectors[0];
+        for buffer in [
+            &mut v.rhs,
+            &mut v.x,
+            &mut v.residual,
+            &mut v.second_rhs,
+            &mut v.second,
+        ] {
+            buffer.resize(system.len());
+        }
+        v.inverse_diagonal.clear();
+        v.inverse_diagonal
+            .extend(system.diagonal.iter().map(|d| 1.0 / d));
+    }
+
+    /// Whether a hierarchy is built (that [`Self::remap_finest`] can carry to a new matrix).
+    pub fn is_built(&self) -> bool {
+        self.depth > 0 && !self.vectors.is_empty()
+    }
+
+    /// Starts redoing, after [`Self::remap_finest`], every coarse level's Galerkin matrix over the
+    /// aggregates it has (one product per level through the composed map, not the two of a
+    /// setup's pairing passes), and the coarsest factor, with the products shared by `members`
+    /// members: then [`Self::advance`] and [`Self::galerkin_share`] as for [`Self::begin`].
+    pub(crate) fn begin_carried(&mut self, members: usize) {
+        self.product = Product::CarryNext(0);
+        self.members = members.max(1);
+        if self.parts.len() < self.members {
+            self.parts.resize_with(self.members, Locked::default);
+        }
+    }
+
+    /// Carries the hierarchy to `system` ([`Self::remap_finest`]) and redoes its products on this
+    /// thread. Errors when the coarsest matrix is not positive definite.
+    pub fn carry(&mut self, system: &SparseSystem, old_of_new: &[u32]) -> Result<(), LinearError> {
+        self.remap_finest(system, old_of_new);
+        self.redo_products(system)
+    }
+
+    /// Redoes every coarse level's Galerkin matrix from `system` over the aggregates the levels
+    /// have, and the coarsest factor, on this thread (the second half of [`Self::carry`]).
+    pub fn redo_products(&mut self, system: &SparseSystem) -> Result<(), LinearError> {
+        self.begin_carried(1);
+        while self.advance(system)? {
+            self.galerkin_share(Member::solo(), system);
+        }
+        Ok(())
     }
 
     /// Stored entries of the coarsest level's factor (0 where it is smoothed instead).
@@ -427,7 +555,11 @@ impl MultigridWorkspace {
         }
         let aggregate = &level.aggregate;
         for i in rows.clone() {
-            let c = aggregate[i] as usize;
+            let c = aggregate[i];
+            if c == FREE {
+                continue;
+            }
+            let c = c as usize;
             let correction = if w_cycle {
                 coarse.second.get(c) + coarse.x.get(c)
             } else {
@@ -513,7 +645,11 @@ fn galerkin_rows(
             let i = i as usize;
             diagonal += fine.diagonal[i];
             for k in fine.row_offsets[i] as usize..fine.row_offsets[i + 1] as usize {
-                let target = level.aggregate[fine.columns[k] as usize] as usize;
+                let target = level.aggregate[fine.columns[k] as usize];
+                if target == FREE {
+                    continue;
+                }
+                let target = target as usize;
                 let value = fine.values[k];
                 if target == c {
                     diagonal += value;
@@ -526,7 +662,9 @@ fn galerkin_rows(
                 }
             }
         }
-        out.diagonal.push(diagonal);
+        // An aggregate whose members have all gone (a carried hierarchy) is a decoupled identity row.
+        let empty = level.member_start[c] == level.member_start[c + 1];
+        out.diagonal.push(if empty { 1.0 } else { diagonal });
         out.lengths.push((out.columns.len() - row_start) as u32);
     }
 }
@@ -632,6 +770,108 @@ mod tests {
             "multigrid {} vs Jacobi {} iterations",
             iterations[1],
             iterations[0]
+        );
+    }
+
+    /// The next step's system of a 2D Laplacian: about one unknown in a hundred gone to the
+    /// free surface (its couplings dropped, the diagonals kept, as Dirichlet neighbours do), the
+    /// couplings changed by up to 5 %, and one in fifty marked new in the map. Returns it and
+    /// the old unknown of each of its unknowns.
+    fn next_step(old: &SparseSystem) -> (SparseSystem, Vec<u32>) {
+        let n = old.len();
+        let gone = |i: usize| (i * 13).is_multiple_of(97);
+        let mut new_of_old = vec![u32::MAX; n];
+        let mut old_of_new = Vec::new();
+        for i in (0..n).filter(|&i| !gone(i)) {
+            new_of_old[i] = old_of_new.len() as u32;
+            old_of_new.push(i as u32);
+        }
+        let mut s = SparseSystem::default();
+        s.clear();
+        for &i in &old_of_new {
+            let i = i as usize;
+            let range = old.row_offsets[i] as usize..old.row_offsets[i + 1] as usize;
+            let (mut columns, mut values) = (Vec::new(), Vec::new());
+            for (&j, &v) in old.columns[range.clone()].iter().zip(&old.values[range]) {
+                if new_of_old[j as usize] != u32::MAX {
+                    columns.push(new_of_old[j as usize]);
+                    values.push(v * (1.0 + 0.05 * ((i + j as usize) as f64).sin()));
+                }
+            }
+            s.append_rows(
+                &[columns.len() as u32],
+                &columns,
+                &values,
+                &[old.diagonal[i]],
+            );
+            s.rhs.push(old.rhs[i]);
+        }
+        for (u, o) in old_of_new.iter_mut().enumerate() {
+            if u % 50 == 7 {
+                *o = u32::MAX;
+            }
+        }
+        (s, old_of_new)
+    }
+
+    #[test]
+    fn a_carried_hierarchy_preconditions_the_next_step_as_well_as_its_own() {
+        let (old, _, _) = laplacian_2d(120, 40);
+        let (new, old_of_new) = next_step(&old);
+        // Carried by hand: still a symmetric positive definite cycle.
+        let mut mg = MultigridWorkspace::default();
+        mg.setup(&old).unwrap();
+        let levels = mg.level_sizes(&old);
+        mg.carry(&new, &old_of_new).unwrap();
+        assert_eq!(
+            mg.level_sizes(&new)[1..],
+            levels[1..],
+            "the coarse levels are kept"
+        );
+        let n = new.len();
+        let u: Vec<f64> = (0..n).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
+        let v: Vec<f64> = (0..n).map(|i| ((i * 104_729) % 37) as f64 - 18.0).collect();
+        let (mut bu, mut bv) = (vec![0.0; n], vec![0.0; n]);
+        mg.apply(&new, &u, &mut bu);
+        mg.apply(&new, &v, &mut bv);
+        let (left, right) = (dot(&bu, &v), dot(&u, &bv));
+        assert!((left - right).abs() <= 1e-12 * left.abs().max(right.abs()));
+        assert!(dot(&bu, &u) > 0.0);
+        // Through the conjugate gradient: the carried hierarchy against one built for the system.
+        let solve = |carry: bool| {
+            let mut work = CgWorkspace::default();
+            let mut x = vec![0.0; old.len()];
+            conjugate_gradient(
+                &old,
+                &mut x,
+                1e-8,
+                1000,
+                Preconditioner::Multigrid,
+                &mut work,
+            )
+            .unwrap();
+            if carry {
+                work.carry_multigrid(old_of_new.iter().copied());
+            }
+            let mut x = vec![0.0; n];
+            let stats = conjugate_gradient(
+                &new,
+                &mut x,
+                1e-8,
+                1000,
+                Preconditioner::Multigrid,
+                &mut work,
+            )
+            .unwrap();
+            assert_eq!(work.carried_multigrid(), carry);
+            assert!(residual(&new, &x) <= 1e-8 * dot(&new.rhs, &new.rhs).sqrt() * 1.01);
+            stats.iterations
+        };
+        let (built, carried) = (solve(false), solve(true));
+        println!("iterations: built {built}, carried {carried}");
+        assert!(
+            carried <= built + 2,
+            "carried {carried} against built {built}"
         );
     }
 

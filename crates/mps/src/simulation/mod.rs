@@ -106,6 +106,8 @@ struct Workspace {
     envelope: linear::SplitEnvelopeWorkspace,
     /// The choice of [`PressureSolver::Auto`] and the step it was made at.
     auto_choice: Option<(PressureSolver, u64)>,
+    /// What carrying the multigrid hierarchy needs ([`SolverParams::multigrid_pairing_steps`]).
+    hierarchy: HierarchyAge,
     key_x: Vec<f64>,
     key_y: Vec<f64>,
     /// Pressure clipped at 0, for the gradient.
@@ -127,6 +129,17 @@ struct Workspace {
     pair_weight: Vec<f64>,
     /// Each moving group's displacement and velocity over the step.
     moves: Vec<([f64; 2], [f64; 2])>,
+}
+
+/// The multigrid hierarchy of the last pressure solve, for [`SolverParams::multigrid_pairing_steps`].
+#[derive(Debug, Default)]
+struct HierarchyAge {
+    /// The last solve was a conjugate gradient whose hierarchy the next one can carry.
+    can_carry: bool,
+    /// The step whose solve last paired the aggregates.
+    paired_at: Option<u64>,
+    /// Unknown of each particle in the last solve (`u32::MAX` where none).
+    unknown: Vec<u32>,
 }
 
 /// The rows of the pressure system that one assembly task builds.

@@ -251,6 +251,26 @@ impl Simulation {
         let p = &mut self.particles;
         let m = work.particle_of.len();
         let params = &self.params;
+        let conjugate_gradient = matches!(
+            solver,
+            PressureSolver::Auto | PressureSolver::ConjugateGradient
+        );
+        let pairing_steps = u64::from(params.multigrid_pairing_steps);
+        let step = self.stats.steps;
+        if conjugate_gradient && pairing_steps > 1 {
+            let hierarchy = &work.hierarchy;
+            let carry = hierarchy.can_carry
+                && hierarchy
+                    .paired_at
+                    .is_some_and(|at| step < at + pairing_steps)
+                && hierarchy.unknown.len() == p.len();
+            if carry {
+                let (last, cg, particle_of) = (&hierarchy.unknown, &mut work.cg, &work.particle_of);
+                parallel::serial(|| {
+                    cg.carry_multigrid(particle_of.iter().map(|&i| last[i as usize]));
+                });
+            }
+        }
         let outcome = match solver {
             PressureSolver::Envelope => work.envelope.factor(&work.system).map(|()| {
                 work.envelope.solve(&work.system, &mut work.solution);
@@ -274,6 +294,14 @@ impl Simulation {
             message: e.to_string(),
         })?;
         self.stats.ppe_iterations += stats.iterations as u64;
+        let hierarchy = &mut work.hierarchy;
+        hierarchy.can_carry = conjugate_gradient && pairing_steps > 1;
+        if hierarchy.can_carry {
+            if !work.cg.carried_multigrid() {
+                hierarchy.paired_at = Some(step);
+            }
+            parallel::serial(|| hierarchy.unknown.clone_from(&work.unknown));
+        }
         parallel::serial(|| {
             p.pressure.fill(0.0);
             for k in 0..m {
