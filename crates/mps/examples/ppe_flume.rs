@@ -13,16 +13,9 @@ use common::fastest;
 
 fn main() {
     let mut args = std::env::args().skip(1);
-    let spacing: f64 = args
-        .next()
-        .map_or(0.005, |s| s.parse().expect("spacing (m)"));
-    let time: f64 = args.next().map_or(0.5, |t| t.parse().expect("time (s)"));
+    let (spacing, time) = common::spacing_and_time(&mut args, 0.5);
     let threads: usize = args.next().map_or(1, |t| t.parse().expect("threads"));
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("thread pool");
-    pool.install(|| measure(spacing, time));
+    common::on_threads(threads, || measure(spacing, time));
 }
 
 fn measure(spacing: f64, time: f64) {

@@ -42,11 +42,8 @@ fn permuted(system: &SparseSystem, order: &[usize]) -> SparseSystem {
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let dam_break = args.iter().any(|a| a == "--dam-break");
-    let mut numbers = args.iter().filter(|a| !a.starts_with("--"));
-    let spacing: f64 = numbers
-        .next()
-        .map_or(0.005, |s| s.parse().expect("spacing (m)"));
-    let time: f64 = numbers.next().map_or(0.3, |t| t.parse().expect("time (s)"));
+    let mut numbers = args.iter().filter(|a| !a.starts_with("--")).cloned();
+    let (spacing, time) = common::spacing_and_time(&mut numbers, 0.3);
     let (mut tank, mut flume) = (None, None);
     let sim: &Simulation = if dam_break {
         let bench = overtop_mps::bench::BenchCase::default();

@@ -23,18 +23,11 @@ struct Kept {
 
 fn main() {
     let mut args = std::env::args().skip(1);
-    let spacing: f64 = args
-        .next()
-        .map_or(0.005, |s| s.parse().expect("spacing (m)"));
-    let time: f64 = args.next().map_or(0.5, |t| t.parse().expect("time (s)"));
+    let (spacing, time) = common::spacing_and_time(&mut args, 0.5);
     let lags: Vec<usize> = args.next().map_or(vec![1, 2, 5, 10, 20], |l| {
         l.split(',').map(|v| v.parse().expect("lag")).collect()
     });
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .expect("thread pool");
-    pool.install(|| measure(spacing, time, &lags));
+    common::on_threads(1, || measure(spacing, time, &lags));
 }
 
 fn measure(spacing: f64, time: f64, lags: &[usize]) {

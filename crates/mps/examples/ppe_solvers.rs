@@ -15,13 +15,11 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let time: f64 = args.next().map_or(0.1, |t| t.parse().expect("time (s)"));
     let threads: usize = args.next().map_or(1, |t| t.parse().expect("threads"));
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("thread pool");
-    pool.install(region_cost);
-    pool.install(|| measure(time));
-    pool.install(|| measure_flume(2.0));
+    common::on_threads(threads, || {
+        region_cost();
+        measure(time);
+        measure_flume(2.0);
+    });
 }
 
 /// The envelope solver on the flume's matrix (case 8, reflective breakwater) after `time` seconds.

@@ -1,4 +1,5 @@
-//! What the timing examples share.
+//! What the timing examples share (each example compiles this module and uses part of it).
+#![allow(dead_code)]
 
 use std::time::Instant;
 
@@ -11,4 +12,23 @@ pub fn fastest(repeats: usize, mut f: impl FnMut()) -> f64 {
             started.elapsed().as_secs_f64()
         })
         .fold(f64::INFINITY, f64::min)
+}
+
+/// The spacing (m, default 0.005) and time (s, default `time`) of the first two arguments, as
+/// the flume examples take them.
+pub fn spacing_and_time(args: &mut impl Iterator<Item = String>, time: f64) -> (f64, f64) {
+    let spacing = args
+        .next()
+        .map_or(0.005, |s| s.parse().expect("spacing (m)"));
+    let time = args.next().map_or(time, |t| t.parse().expect("time (s)"));
+    (spacing, time)
+}
+
+/// Runs `work` on a rayon pool of `threads` threads.
+pub fn on_threads(threads: usize, work: impl FnOnce() + Send) {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool")
+        .install(work)
 }

@@ -139,6 +139,25 @@ struct Vectors {
     inverse_diagonal: Vec<f64>,
 }
 
+impl Vectors {
+    /// Sizes the vectors for `matrix`, its level's matrix, and takes its inverse diagonal.
+    fn fit(&mut self, matrix: &SparseSystem) {
+        for buffer in [
+            &mut self.rhs,
+            &mut self.x,
+            &mut self.residual,
+            &mut self.second_rhs,
+            &mut self.second,
+        ] {
+            // Every entry is written before it is read in a cycle.
+            buffer.resize(matrix.len());
+        }
+        self.inverse_diagonal.clear();
+        self.inverse_diagonal
+            .extend(matrix.diagonal.iter().map(|d| 1.0 / d));
+    }
+}
+
 /// Reusable hierarchy and buffers; rebuilt by [`MultigridWorkspace::setup`] for each matrix.
 #[derive(Debug, Clone, Default)]
 pub struct MultigridWorkspace {
@@ -326,21 +345,7 @@ impl MultigridWorkspace {
     fn finish(&mut self, system: &SparseSystem) -> Result<(), LinearError> {
         self.vectors.resize_with(self.depth + 1, Vectors::default);
         for k in 0..=self.depth {
-            let matrix = level_matrix(&self.levels, system, k);
-            let v = &mut self.vectors[k];
-            for buffer in [
-                &mut v.rhs,
-                &mut v.x,
-                &mut v.residual,
-                &mut v.second_rhs,
-                &mut v.second,
-            ] {
-                // Every entry is written before it is read in a cycle.
-                buffer.resize(matrix.len());
-            }
-            v.inverse_diagonal.clear();
-            v.inverse_diagonal
-                .extend(matrix.diagonal.iter().map(|d| 1.0 / d));
+            self.vectors[k].fit(level_matrix(&self.levels, system, k));
         }
         // The coarsest level in its own order, which follows the finest level's (aggregates are
         // numbered by their first member), so its envelope stays narrow.
@@ -417,19 +422,7 @@ impl MultigridWorkspace {
                 next[a as usize] += 1;
             }
         }
-        let v = &mut self.vectors[0];
-        for buffer in [
-            &mut v.rhs,
-            &mut v.x,
-            &mut v.residual,
-            &mut v.second_rhs,
-            &mut v.second,
-        ] {
-            buffer.resize(system.len());
-        }
-        v.inverse_diagonal.clear();
-        v.inverse_diagonal
-            .extend(system.diagonal.iter().map(|d| 1.0 / d));
+        self.vectors[0].fit(system);
     }
 
     /// Whether a hierarchy is built (that [`Self::remap_finest`] can carry to a new matrix).
@@ -710,6 +703,23 @@ mod tests {
     use super::super::*;
     use super::*;
 
+    /// (B u, v) = (u, B v) and (B u, u) > 0 for the cycle B of `mg` on `s`: the conjugate
+    /// gradient needs a symmetric positive definite preconditioner.
+    fn assert_symmetric_positive(mg: &MultigridWorkspace, s: &SparseSystem) {
+        let n = s.len();
+        let u: Vec<f64> = (0..n).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
+        let v: Vec<f64> = (0..n).map(|i| ((i * 104_729) % 37) as f64 - 18.0).collect();
+        let (mut bu, mut bv) = (vec![0.0; n], vec![0.0; n]);
+        mg.apply(s, &u, &mut bu);
+        mg.apply(s, &v, &mut bv);
+        let (left, right) = (dot(&bu, &v), dot(&u, &bv));
+        assert!(
+            (left - right).abs() <= 1e-12 * left.abs().max(right.abs()),
+            "{left} vs {right}"
+        );
+        assert!(dot(&bu, &u) > 0.0);
+    }
+
     #[test]
     fn multigrid_cycle_is_symmetric_and_preconditions_a_2d_laplacian() {
         let (s, _, _) = laplacian_2d(90, 45);
@@ -736,19 +746,8 @@ mod tests {
             );
             assert!(counts[3] * 2 > sizes[k + 1], "level {k}: {counts:?}");
         }
-        // (B u, v) = (u, B v): the conjugate gradient needs a symmetric preconditioner.
+        assert_symmetric_positive(&mg, &s);
         let n = s.len();
-        let u: Vec<f64> = (0..n).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
-        let v: Vec<f64> = (0..n).map(|i| ((i * 104_729) % 37) as f64 - 18.0).collect();
-        let (mut bu, mut bv) = (vec![0.0; n], vec![0.0; n]);
-        mg.apply(&s, &u, &mut bu);
-        mg.apply(&s, &v, &mut bv);
-        let (left, right) = (dot(&bu, &v), dot(&u, &bv));
-        assert!(
-            (left - right).abs() <= 1e-12 * left.abs().max(right.abs()),
-            "{left} vs {right}"
-        );
-        assert!(dot(&bu, &u) > 0.0);
         let mut iterations = Vec::new();
         for preconditioner in [Preconditioner::Jacobi, Preconditioner::Multigrid] {
             let mut x = vec![0.0; n];
@@ -828,44 +827,25 @@ mod tests {
             levels[1..],
             "the coarse levels are kept"
         );
-        let n = new.len();
-        let u: Vec<f64> = (0..n).map(|i| ((i * 7919) % 101) as f64 - 50.0).collect();
-        let v: Vec<f64> = (0..n).map(|i| ((i * 104_729) % 37) as f64 - 18.0).collect();
-        let (mut bu, mut bv) = (vec![0.0; n], vec![0.0; n]);
-        mg.apply(&new, &u, &mut bu);
-        mg.apply(&new, &v, &mut bv);
-        let (left, right) = (dot(&bu, &v), dot(&u, &bv));
-        assert!((left - right).abs() <= 1e-12 * left.abs().max(right.abs()));
-        assert!(dot(&bu, &u) > 0.0);
+        assert_symmetric_positive(&mg, &new);
         // Through the conjugate gradient: the carried hierarchy against one built for the system.
         let solve = |carry: bool| {
             let mut work = CgWorkspace::default();
-            let mut x = vec![0.0; old.len()];
-            conjugate_gradient(
-                &old,
-                &mut x,
-                1e-8,
-                1000,
-                Preconditioner::Multigrid,
-                &mut work,
-            )
-            .unwrap();
+            let solve_to_1e8 = |s: &SparseSystem, work: &mut CgWorkspace| {
+                let mut x = vec![0.0; s.len()];
+                let stats =
+                    conjugate_gradient(s, &mut x, 1e-8, 1000, Preconditioner::Multigrid, work)
+                        .unwrap();
+                assert!(residual(s, &x) <= 1e-8 * dot(&s.rhs, &s.rhs).sqrt() * 1.01);
+                stats.iterations
+            };
+            solve_to_1e8(&old, &mut work);
             if carry {
                 work.carry_multigrid(old_of_new.iter().copied());
             }
-            let mut x = vec![0.0; n];
-            let stats = conjugate_gradient(
-                &new,
-                &mut x,
-                1e-8,
-                1000,
-                Preconditioner::Multigrid,
-                &mut work,
-            )
-            .unwrap();
+            let iterations = solve_to_1e8(&new, &mut work);
             assert_eq!(work.carried_multigrid(), carry);
-            assert!(residual(&new, &x) <= 1e-8 * dot(&new.rhs, &new.rhs).sqrt() * 1.01);
-            stats.iterations
+            iterations
         };
         let (built, carried) = (solve(false), solve(true));
         println!("iterations: built {built}, carried {carried}");
