@@ -175,6 +175,25 @@
 //! doubles. It costs more per step: in the dam break (one thread, side by side) 0.82 against
 //! 0.74 ms of assembly and 4.15 against 3.81 ms of solve per step, with 3 % more steps.
 //!
+//! **Session 19: shifting, viscosity, the solver, and the wave at l0 = 0.005 m** (one
+//! `numerics.8` binary; by the fit; mean ± standard deviation over the replicates named):
+//!
+//! | run | gentle, 0.01 m | gentle, 0.02 m | case 8, 0.02 m: crest to trough, first harmonic, largest Courant |
+//! |---|---|---|---|
+//! | default | −11.9 ± 1.8 % (0–3) | −21.3 ± 6.5 % (0–4) | −17.0 ± 4.3 %, −49.1 ± 1.1 %, 0.25–0.27 (0–2) |
+//! | Fickian shifting, A = 0.2 | −11.2 ± 2.1 % (0–7) | −17.5 ± 5.8 % (0–4) | −18.4 ± 3.9 %, −48.3 ± 1.0 %, 0.32–0.48 (0–2) |
+//! | ν = 0 | −15.6, −11.6 % (0–1) | | |
+//! | conjugate gradient to 1e-6 instead of the envelope | −11.2, −11.7 % (0–1; default −9.7, −11.5) | | |
+//!
+//! Shifting moves nothing beyond the replicates' spread (the dam break 7.12 % against 7.50 %,
+//! still water −3.03 % against −2.93 %, replicate 0 each) and costs about 17 % more per step in
+//! the dam break with a higher Courant number in case 8, so it stays an option. Viscosity is
+//! not what the wave loses (bottom friction of a laminar boundary layer would take 1 % over the
+//! stretch), and neither is the solver's residual at 0.01 m. GENTLE_005_PLACEHOLDER
+//!
+//! Case 8 at 0.01 m, replicate 1: crest to trough −27.0 % (replicate 0: −17.6 %), first
+//! harmonic −49.4 %, celerity −5.1 % against cnoidal, largest Courant 0.40, nothing lost.
+//!
 //! Case 8 at 0.01 m steepens further with the corrective matrix: its
 //! crest-to-trough height reaches 162 mm at 2 m, H/h = 0.81, above the 0.78 at which a solitary
 //! wave breaks, and falls after; `numerics.5`'s wave lost height before it steepened that far.
