@@ -136,7 +136,7 @@ fn gentle_wave_keeps_its_height_at_l0_0_02() {
 /// foot and +2.9 … +3.5 % without. `numerics.6`'s scheme: 77 % of Biesel, −60 %. About 80 s on
 /// two threads.
 #[test]
-#[ignore = "not met by numerics.8: the gentle wave at l0 = 0.01 m falls 9.7, 11.5, 12.5, 13.9 % by the fit from 1 to 4.5 m with the paddle's foot (replicates 0-3), 10.2, 10.5, 11.8, 8.0 % without it"]
+#[ignore = "not met by numerics.8: the gentle wave at l0 = 0.01 m falls 9.7, 11.5, 12.5, 13.9 % by the fit from 1 to 4.5 m with the paddle's foot (replicates 0-3), 10.2, 10.5, 11.8, 8.0 % without it; at 0.005 m 11.5 and 5.9 % (replicates 0-1)"]
 fn gentle_wave_keeps_its_height_at_l0_0_01() {
     let r = run(&WaveCase::default(), 0.01);
     assert!(height_change(&r) >= -0.1, "{}", height_change(&r));
@@ -152,7 +152,7 @@ fn gentle_wave_keeps_its_height_at_l0_0_01() {
 /// behind the paddle (the first at t = 0.83 s). The wave that `numerics.6`'s scheme made lost
 /// height before it could steepen that far (−3.9 %, −2.1 %; `numerics.5`).
 #[test]
-#[ignore = "not met by numerics.8: case 8 steepens to H/h 0.77 at 2 m and its crest-to-trough height falls 17.6 % by 4.5 m at l0 = 0.01 m (numerics.7: 34.5 %); C -5.9 %; about 7 minutes"]
+#[ignore = "not met by numerics.8: case 8 steepens to H/h 0.77 at 2 m and its crest-to-trough height falls 17.6 and 27.0 % by 4.5 m at l0 = 0.01 m (replicates 0-1; numerics.7: 34.5 %); C -5.9, -5.1 %; about 7 minutes"]
 fn case_8_keeps_its_crest_to_trough_height_at_l0_0_01() {
     let r = run(&case_8(), 0.01);
     assert!(height_change(&r) >= -0.1, "{}", height_change(&r));
