@@ -8,19 +8,25 @@ use overtop_mps::validation::still_water::StillWaterCase;
 use overtop_mps::{MpsError, ParticleKind, Particles, PressureSolver, Simulation, SolverParams};
 
 fn dam_break_state(threads: usize, solver: PressureSolver) -> Particles {
-    dam_break_state_with(threads, solver, Preconditioner::default())
-}
-
-fn dam_break_state_with(
-    threads: usize,
-    solver: PressureSolver,
-    preconditioner: Preconditioner,
-) -> Particles {
     dam_break_run(
         threads,
         30.0,
         SolverParams {
             pressure_solver: solver,
+            ..Default::default()
+        },
+    )
+}
+
+/// The dam break at l0 = a/45 with the conjugate gradient and `preconditioner`: 4 054 unknowns,
+/// enough for the conjugate gradient's team to take a second member on two threads (a/30 has
+/// 1 803, below the 2 × [`overtop_mps::linear::UNKNOWNS_PER_MEMBER`] that it needs).
+fn dam_break_team(threads: usize, preconditioner: Preconditioner) -> Particles {
+    dam_break_run(
+        threads,
+        45.0,
+        SolverParams {
+            pressure_solver: PressureSolver::ConjugateGradient,
             pressure_preconditioner: preconditioner,
             ..Default::default()
         },
@@ -93,8 +99,8 @@ fn every_preconditioner_is_bit_identical_on_one_and_two_threads() {
         Preconditioner::BlockIncompleteCholesky,
         Preconditioner::Multigrid,
     ] {
-        let one = dam_break_state_with(1, PressureSolver::ConjugateGradient, preconditioner);
-        let two = dam_break_state_with(2, PressureSolver::ConjugateGradient, preconditioner);
+        let one = dam_break_team(1, preconditioner);
+        let two = dam_break_team(2, preconditioner);
         assert_eq!(bits(&one.x), bits(&two.x), "{preconditioner:?}");
         assert_eq!(
             bits(&one.pressure),
@@ -119,14 +125,7 @@ fn a_carried_multigrid_hierarchy_is_bit_identical_on_one_and_two_threads() {
     assert_eq!(bits(&one.x), bits(&two.x));
     assert_eq!(bits(&one.pressure), bits(&two.pressure));
     // It is a different preconditioner, so other bits than the hierarchy built every step.
-    let built = dam_break_run(
-        1,
-        45.0,
-        SolverParams {
-            pressure_solver: PressureSolver::ConjugateGradient,
-            ..Default::default()
-        },
-    );
+    let built = dam_break_team(1, Preconditioner::Multigrid);
     assert_ne!(bits(&one.pressure), bits(&built.pressure));
 }
 
