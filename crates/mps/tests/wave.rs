@@ -136,7 +136,7 @@ fn gentle_wave_keeps_its_height_at_l0_0_02() {
 /// foot and +2.9 … +3.5 % without. `numerics.6`'s scheme: 77 % of Biesel, −60 %. About 80 s on
 /// two threads.
 #[test]
-#[ignore = "not met by numerics.8: the gentle wave at l0 = 0.01 m falls 9.7, 11.5, 12.5, 13.9 % by the fit from 1 to 4.5 m with the paddle's foot (replicates 0-3), 10.2, 10.5, 11.8, 8.0 % without it; at 0.005 m 11.5 and 5.9 % (replicates 0-1)"]
+#[ignore = "not met by numerics.8: the gentle wave at l0 = 0.01 m falls 9.7, 11.5, 12.5, 13.9 % by the fit from 1 to 4.5 m with the paddle's foot (replicates 0-3), 10.2, 10.5, 11.8, 8.0 % without it; at 0.005 m 11.5, 5.9 and 8.8 % (replicates 0-2)"]
 fn gentle_wave_keeps_its_height_at_l0_0_01() {
     let r = run(&WaveCase::default(), 0.01);
     assert!(height_change(&r) >= -0.1, "{}", height_change(&r));

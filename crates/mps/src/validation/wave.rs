@@ -191,11 +191,11 @@
 //! not what the wave loses (bottom friction of a laminar boundary layer would take 1 % over the
 //! stretch), and neither is the solver's residual at 0.01 m. At
 //! l0 = 0.005 m (about 96 000 fluid particles in the 12 m flume, 22–29 minutes a run on one
-//! thread) the gentle wave falls by −11.5 and −5.9 % (replicates 0–1: −8.7 ± 4.0 %), and by
+//! thread) the gentle wave falls by −11.5, −5.9 and −8.8 % (replicates 0–2: −8.8 ± 2.8 %), and by
 //! −7.3 % for replicate 0 with the conjugate gradient to 1e-8 instead of 1e-6; its celerity is
-//! +1.5 … +2.0 % against linear theory. So by the fit the change goes −21.3, −11.9 and −8.7 % at
+//! +1.5 … +2.0 % against linear theory. So by the fit the change goes −21.3, −11.9 and −8.8 % at
 //! 0.02, 0.01 and 0.005 m: it shrinks with the spacing, more slowly than in proportion to it,
-//! and the replicates scatter no less at 0.005 m. Each 0.005 m run takes 64–69 steps again for
+//! and the replicates scatter no less at 0.005 m. Each 0.005 m run takes 54–69 steps again for
 //! the Courant limit (Δt down to 3e-5 s; its largest Courant number 0.49–0.50 at t = 0.5–6.2 s),
 //! and loses nothing.
 //!
