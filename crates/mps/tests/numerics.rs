@@ -47,6 +47,22 @@ fn default_numerics_and_replicate_leave_the_settings_as_they_were() {
     let text = serde_json::to_string(&higher).unwrap();
     assert!(text.contains(r#""laplacian":"higher_order""#), "{text}");
     assert_eq!(serde_json::from_str::<SolverParams>(&text).unwrap(), higher);
+    // So is the multigrid's pairing interval at 1, every step (what every stored run did).
+    let default_text = serde_json::to_string(&SolverParams::default()).unwrap();
+    assert!(
+        !default_text.contains("multigrid_pairing_steps"),
+        "{default_text}"
+    );
+    let carried = SolverParams {
+        multigrid_pairing_steps: 10,
+        ..Default::default()
+    };
+    let text = serde_json::to_string(&carried).unwrap();
+    assert!(text.contains(r#""multigrid_pairing_steps":10"#), "{text}");
+    assert_eq!(
+        serde_json::from_str::<SolverParams>(&text).unwrap(),
+        carried
+    );
     let bad = SolverParams {
         numerics: Numerics {
             shifting_coefficient: -1.0,

@@ -402,26 +402,9 @@ impl MultigridWorkspace {
             }
             level.aggregate[i] = best;
         }
-        // Regroup; unknowns still without an aggregate restrict to nothing and get no correction.
-        level.member_start.clear();
-        level.member_start.resize(count + 1, 0);
-        for &a in &level.aggregate {
-            if a != FREE {
-                level.member_start[a as usize + 1] += 1;
-            }
-        }
-        for c in 0..count {
-            level.member_start[c + 1] += level.member_start[c];
-        }
-        level.members.clear();
-        level.members.resize(level.member_start[count] as usize, 0);
-        let mut next = level.member_start.clone();
-        for (i, &a) in level.aggregate.iter().enumerate() {
-            if a != FREE {
-                level.members[next[a as usize] as usize] = i as u32;
-                next[a as usize] += 1;
-            }
-        }
+        // Regroup (the sort leaves out the unknowns still without an aggregate, FREE: they
+        // restrict to nothing and get no correction).
+        level.group(count);
         self.vectors[0].fit(system);
     }
 

@@ -300,7 +300,8 @@ impl Simulation {
             if !work.cg.carried_multigrid() {
                 hierarchy.paired_at = Some(step);
             }
-            parallel::serial(|| hierarchy.unknown.clone_from(&work.unknown));
+            // The next assembly numbers every particle anew, so the map can be taken, not copied.
+            std::mem::swap(&mut hierarchy.unknown, &mut work.unknown);
         }
         parallel::serial(|| {
             p.pressure.fill(0.0);
