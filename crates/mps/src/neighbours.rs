@@ -43,6 +43,22 @@ impl NeighbourList {
         self.len() == 0
     }
 
+    /// The same lists for the particles renumbered so that particle `order[a]` is now `a`
+    /// (`rank[order[a]] == a`): row `a` is the old row `order[a]`, its entries renumbered, in the
+    /// same order. The cell grid is left as it was: only [`Self::rebuild`] reads it.
+    pub fn permute(&mut self, order: &[u32], rank: &[u32]) {
+        debug_assert_eq!(order.len(), self.len());
+        let mut offsets = Vec::with_capacity(self.offsets.len());
+        let mut indices = Vec::with_capacity(self.indices.len());
+        offsets.push(0);
+        for &o in order {
+            indices.extend(self.of(o as usize).iter().map(|&j| rank[j as usize]));
+            offsets.push(indices.len() as u32);
+        }
+        self.offsets = offsets;
+        self.indices = indices;
+    }
+
     /// Rebuilds the list for the particles at (`x`, `y`) for which `active[i]` is true; inactive
     /// particles get an empty list and appear in no other list.
     pub fn rebuild(&mut self, x: &[f64], y: &[f64], active: &[bool], radius: f64) {
@@ -306,7 +322,49 @@ pub fn naive_neighbours(x: &[f64], y: &[f64], active: &[bool], radius: f64) -> V
 
 #[cfg(test)]
 mod tests {
-    use super::counting_sort;
+    use super::{NeighbourList, counting_sort};
+
+    #[test]
+    fn a_permuted_list_is_the_list_of_the_permuted_particles() {
+        // A jittered 9 × 7 lattice, one particle inactive.
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        for k in 0..63 {
+            let jitter = ((k * 37) % 11) as f64 * 0.01;
+            x.push((k % 9) as f64 + jitter);
+            y.push((k / 9) as f64 - jitter);
+        }
+        let mut active = vec![true; 63];
+        active[20] = false;
+        let mut list = NeighbourList::default();
+        list.rebuild(&x, &y, &active, 2.1);
+        // Reversed, with the odd particles first.
+        let order: Vec<u32> = (0..63u32)
+            .rev()
+            .filter(|k| k % 2 == 1)
+            .chain((0..63).rev().filter(|k| k % 2 == 0))
+            .collect();
+        let mut rank = vec![0u32; 63];
+        for (a, &o) in order.iter().enumerate() {
+            rank[o as usize] = a as u32;
+        }
+        list.permute(&order, &rank);
+        let moved = |v: &[f64]| order.iter().map(|&o| v[o as usize]).collect::<Vec<_>>();
+        let moved_active: Vec<bool> = order.iter().map(|&o| active[o as usize]).collect();
+        let mut rebuilt = NeighbourList::default();
+        rebuilt.rebuild(&moved(&x), &moved(&y), &moved_active, 2.1);
+        let sets = |l: &NeighbourList| {
+            (0..63)
+                .map(|i| {
+                    let mut js = l.of(i).to_vec();
+                    js.sort_unstable();
+                    js
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(sets(&list), sets(&rebuilt));
+        assert!(list.of(rank[20] as usize).is_empty());
+        assert!(list.indices.len() > 63 * 8, "{}", list.indices.len());
+    }
 
     #[test]
     fn counting_sort_is_stable_and_leaves_out_unkeyed_indices() {

@@ -263,6 +263,14 @@ pub struct SolverParams {
     /// out of the serialised settings at `index`.
     #[serde(skip_serializing_if = "crate::linear::MultigridPairing::is_index")]
     pub multigrid_pairing: crate::linear::MultigridPairing,
+    /// Steps between two sortings of the particle storage by place (column by column of cells
+    /// of side re_max, bottom to top within a column), so that neighbours
+    /// are near in memory and the multigrid pairs the unknowns in an order that follows the
+    /// water. 0 (the default, and the only choice before it) keeps the order in which the
+    /// scenario built the particles. It changes the order of every sum, so the results at
+    /// round-off level. Left out of the serialised settings at 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub reorder_steps: u32,
     /// The discretisation scheme (pressure gradient, shifting). Left out of the serialised
     /// settings while it is the default, so that a spec that leaves it out keeps its canonical
     /// JSON (its hash changes with the solver version, which it includes).
@@ -335,6 +343,7 @@ impl Default for SolverParams {
             pressure_max_iterations: 5000,
             multigrid_pairing_steps: 1,
             multigrid_pairing: crate::linear::MultigridPairing::Index,
+            reorder_steps: 0,
             numerics: Numerics::default(),
             replicate: 0,
         }
@@ -465,6 +474,12 @@ impl SolverParams {
                     "must be in [1, 1000000], got {}",
                     self.pressure_max_iterations
                 ),
+            ));
+        }
+        if self.reorder_steps > 1_000_000 {
+            return Err(MpsError::parameter(
+                "reorder_steps",
+                format!("must be in [0, 1000000], got {}", self.reorder_steps),
             ));
         }
         if !(1..=1000).contains(&self.multigrid_pairing_steps) {

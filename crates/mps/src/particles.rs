@@ -104,6 +104,30 @@ impl Particles {
         index
     }
 
+    /// Puts particle `order[a]` at index `a` in every array: `order` is a permutation of
+    /// `0..len()`. The ids go with their particles, so that whoever follows a particle over a run
+    /// follows its [`Particles::id`], not its index.
+    pub fn permute(&mut self, order: &[u32]) {
+        debug_assert_eq!(order.len(), self.len());
+        fn gather<T: Copy>(values: &mut Vec<T>, order: &[u32]) {
+            let moved: Vec<T> = order.iter().map(|&o| values[o as usize]).collect();
+            *values = moved;
+        }
+        for values in [
+            &mut self.x,
+            &mut self.y,
+            &mut self.vx,
+            &mut self.vy,
+            &mut self.pressure,
+            &mut self.number_density,
+        ] {
+            gather(values, order);
+        }
+        gather(&mut self.kind, order);
+        gather(&mut self.group, order);
+        gather(&mut self.id, order);
+    }
+
     /// Number of particles of `kind`.
     pub fn count(&self, kind: ParticleKind) -> usize {
         self.kind.iter().filter(|&&k| k == kind).count()

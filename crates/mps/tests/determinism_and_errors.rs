@@ -143,6 +143,51 @@ fn the_fewest_options_pairing_is_bit_identical_on_one_and_two_threads() {
 }
 
 #[test]
+fn a_storage_sorted_by_place_is_bit_identical_on_one_and_two_threads() {
+    assert_multigrid_variant_is_bit_identical(|p| p.reorder_steps = 7);
+}
+
+/// Largest distance (m) between the same particles (by id) of two runs.
+fn largest_move_by_id(a: &Particles, b: &Particles) -> f64 {
+    let mut at = vec![[f64::NAN; 2]; b.len()];
+    for k in 0..b.len() {
+        at[b.id[k] as usize] = [b.x[k], b.y[k]];
+    }
+    (0..a.len())
+        .map(|k| {
+            let [x, y] = at[a.id[k] as usize];
+            (a.x[k] - x).hypot(a.y[k] - y)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Sorting the storage changes the order of the sums, nothing else: after 0.04 s of the dam break
+/// (sorted every 7 steps), every particle is where the unsorted run has it, to round-off with a
+/// direct solver and to the solver's tolerance with the conjugate gradient (whose multigrid pairs
+/// the unknowns in the new order). A particle given another's state would be l0 away.
+#[test]
+fn sorting_the_storage_by_place_moves_no_particle() {
+    for (solver, bound) in [
+        (PressureSolver::Envelope, 1e-12),
+        (PressureSolver::ConjugateGradient, 1e-8),
+    ] {
+        let run = |reorder_steps| {
+            let params = SolverParams {
+                pressure_solver: solver,
+                reorder_steps,
+                ..Default::default()
+            };
+            dam_break_run(1, 45.0, params)
+        };
+        let (unsorted, sorted) = (run(0), run(7));
+        assert_ne!(unsorted.id, sorted.id, "the sort renumbered the particles");
+        let worst = largest_move_by_id(&sorted, &unsorted);
+        println!("{solver:?}: largest distance sorted vs unsorted after 0.04 s: {worst:e} m");
+        assert!(worst < bound, "{solver:?}: {worst:e} m");
+    }
+}
+
+#[test]
 fn cholesky_and_conjugate_gradient_give_the_same_flow() {
     let cg = dam_break_state(2, PressureSolver::ConjugateGradient);
     let direct = dam_break_state(2, PressureSolver::Cholesky);
@@ -211,6 +256,13 @@ fn bad_parameters_are_typed_errors_that_name_the_field() {
                 ..Default::default()
             },
             "multigrid_pairing_steps",
+        ),
+        (
+            SolverParams {
+                reorder_steps: 2_000_000,
+                ..Default::default()
+            },
+            "reorder_steps",
         ),
     ] {
         let checked = params.check().and_then(|params| {

@@ -86,6 +86,16 @@ fn default_numerics_and_replicate_leave_the_settings_as_they_were() {
             .to_string()
             .contains("unknown variant `random`")
     );
+    // And the storage's order as built (no sorting by place); a sorting interval is written and
+    // read back.
+    assert!(!default_text.contains("reorder_steps"), "{default_text}");
+    let sorted = SolverParams {
+        reorder_steps: 100,
+        ..Default::default()
+    };
+    let text = serde_json::to_string(&sorted).unwrap();
+    assert!(text.contains(r#""reorder_steps":100"#), "{text}");
+    assert_eq!(serde_json::from_str::<SolverParams>(&text).unwrap(), sorted);
     let bad = SolverParams {
         numerics: Numerics {
             shifting_coefficient: -1.0,

@@ -24,6 +24,7 @@ use crate::scenario::{BoundaryMotion, Domain, Scenario};
 mod correction;
 mod explicit;
 mod laplacian;
+mod order;
 mod outcome;
 mod pressure;
 mod source;
@@ -390,6 +391,10 @@ impl Simulation {
     /// [`SolverParams::courant_limit`], a step that ends above it is taken again from its start
     /// with half the Δt, up to [`MAX_REDOS`] times (counted in [`RunStats::redone_steps`]).
     pub fn step_with(&mut self, dt: f64) -> Result<()> {
+        let sort_steps = u64::from(self.params.reorder_steps);
+        if sort_steps > 0 && self.stats.steps % sort_steps == 0 {
+            self.sort_by_place();
+        }
         let mut dt = dt;
         let mut redos = 0;
         let courant = loop {
