@@ -392,7 +392,7 @@ impl Simulation {
     /// with half the Δt, up to [`MAX_REDOS`] times (counted in [`RunStats::redone_steps`]).
     pub fn step_with(&mut self, dt: f64) -> Result<()> {
         let sort_steps = u64::from(self.params.reorder_steps);
-        if sort_steps > 0 && self.stats.steps % sort_steps == 0 {
+        if sort_steps > 0 && self.stats.steps.is_multiple_of(sort_steps) {
             self.sort_by_place();
         }
         let mut dt = dt;
