@@ -268,7 +268,10 @@ pub struct SolverParams {
     /// are near in memory and the multigrid pairs the unknowns in an order that follows the
     /// water. 0 (the default, and the only choice before it) keeps the order in which the
     /// scenario built the particles. It changes the order of every sum, so the results at
-    /// round-off level. Left out of the serialised settings at 0.
+    /// round-off level. Measured (`docs/performance.md`): the multigrid takes 17–22 % fewer
+    /// iterations early in a run, but a step costs the same over case 8's 8 s at 46 k particles
+    /// and 3–6 % less at 172 k. Each sort allocates copies of the particles and the neighbour
+    /// list. Left out of the serialised settings at 0.
     #[serde(skip_serializing_if = "is_zero")]
     pub reorder_steps: u32,
     /// The discretisation scheme (pressure gradient, shifting). Left out of the serialised

@@ -73,7 +73,7 @@ pub fn write_result(dir: &Path, run: &FlumeRun, result: &FlumeResult) -> io::Res
 }
 
 /// One ParaView frame (VTK XML unstructured grid, ASCII) of the particles still in the domain:
-/// vertices with pressure, velocity, number density and kind (0 fluid, 1 wall, 2 dummy).
+/// vertices with pressure, velocity, number density, kind (0 fluid, 1 wall, 2 dummy) and id.
 pub fn vtu(p: &Particles) -> String {
     let keep: Vec<usize> = (0..p.len())
         .filter(|&i| p.kind[i] != ParticleKind::Outside)
@@ -116,6 +116,12 @@ pub fn vtu(p: &Particles) -> String {
     s.push_str("\n</DataArray><DataArray type=\"UInt8\" Name=\"kind\" format=\"ascii\">\n");
     for &i in &keep {
         let _ = write!(s, "{} ", p.kind[i] as u8);
+    }
+    // The storage order is not the particles' identity (particles outside are left out, and
+    // `solver.reorder_steps` sorts the storage): a particle is followed from frame to frame by id.
+    s.push_str("\n</DataArray><DataArray type=\"UInt32\" Name=\"id\" format=\"ascii\">\n");
+    for &i in &keep {
+        let _ = write!(s, "{} ", p.id[i]);
     }
     s.push_str("\n</DataArray></PointData>\n</Piece></UnstructuredGrid>\n</VTKFile>\n");
     s
@@ -628,6 +634,7 @@ mod tests {
         assert!(s.contains("NumberOfPoints=\"2\""));
         assert!(s.contains("0.1 0.2 0"));
         assert!(!s.contains("9 9 0"));
+        assert!(s.contains("Name=\"id\" format=\"ascii\">\n0 1 \n"), "{s}");
         let index = pvd(&[(0.5, "frames/f0000.vtu".into())]);
         assert!(index.contains("timestep=\"0.5\" file=\"frames/f0000.vtu\""));
     }
