@@ -52,17 +52,11 @@ fn measure(params: SolverParams, time: f64, window: f64) {
             .filter(|&i| p.kind[i] == ParticleKind::Fluid)
             .collect();
         if median == 0.0 {
-            let mut n: Vec<f64> = fluid.iter().map(|&i| p.number_density[i]).collect();
-            n.sort_by(f64::total_cmp);
-            median = n[n.len() / 2];
+            median = common::fluid_median_density(p);
         }
         let dt = t - last;
         last = t;
-        let k = (t / window) as usize;
-        if windows.len() <= k {
-            windows.resize_with(k + 1, Window::default);
-        }
-        let w = &mut windows[k];
+        let w = common::window_at(&mut windows, t, window);
         w.steps += 1;
         w.dt_sum += dt;
         let mut faster = 0;

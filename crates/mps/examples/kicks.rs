@@ -74,20 +74,11 @@ fn measure(params: SolverParams, time: f64, window: f64, threshold: f64) {
         let (list, surface) = (sim.neighbours(), sim.surface());
         if before.is_empty() {
             before = vec![[0.0; 2]; p.len()];
-            let mut n: Vec<f64> = (0..p.len())
-                .filter(|&i| p.kind[i] == ParticleKind::Fluid)
-                .map(|i| p.number_density[i])
-                .collect();
-            n.sort_by(f64::total_cmp);
-            median = n[n.len() / 2];
+            median = common::fluid_median_density(p);
         }
         let dt = t - last;
         last = t;
-        let k = (t / window) as usize;
-        if windows.len() <= k {
-            windows.resize_with(k + 1, Window::default);
-        }
-        let w = &mut windows[k];
+        let w = common::window_at(&mut windows, t, window);
         w.steps += 1;
         for i in 0..p.len() {
             let id = p.id[i] as usize;

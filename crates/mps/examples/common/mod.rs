@@ -42,3 +42,22 @@ pub fn pairing(fewest: bool) -> overtop_mps::linear::MultigridPairing {
         MultigridPairing::Index
     }
 }
+
+/// The median number density of the fluid particles.
+pub fn fluid_median_density(p: &overtop_mps::Particles) -> f64 {
+    let mut n: Vec<f64> = (0..p.len())
+        .filter(|&i| p.kind[i] == overtop_mps::ParticleKind::Fluid)
+        .map(|i| p.number_density[i])
+        .collect();
+    n.sort_by(f64::total_cmp);
+    n[n.len() / 2]
+}
+
+/// The entry of `windows` (each `window` seconds long) that holds time `t` (s), added as needed.
+pub fn window_at<W: Default>(windows: &mut Vec<W>, t: f64, window: f64) -> &mut W {
+    let k = (t / window) as usize;
+    if windows.len() <= k {
+        windows.resize_with(k + 1, W::default);
+    }
+    &mut windows[k]
+}
