@@ -263,10 +263,10 @@ pub struct SolverParams {
     /// out of the serialised settings at `index`.
     #[serde(skip_serializing_if = "crate::linear::MultigridPairing::is_index")]
     pub multigrid_pairing: crate::linear::MultigridPairing,
-    /// Steps between two sortings of the particle storage by place (column by column of cells
-    /// of side re_max, bottom to top within a column), so that neighbours
-    /// are near in memory and the multigrid pairs the unknowns in an order that follows the
-    /// water. 0 (the default, and the only choice before it) keeps the order in which the
+    /// Steps between two sortings of the particle storage by place, the first before the first
+    /// step (column by column of cells of side re_max, bottom to top within a column), so that
+    /// neighbours are near in memory and the multigrid pairs the unknowns in an order that
+    /// follows the water. 0 (the default, and the only choice before it) keeps the order in which the
     /// scenario built the particles. It changes the order of every sum, so the results at
     /// round-off level. Measured (`docs/performance.md`): the multigrid takes 17–22 % fewer
     /// iterations early in a run, but a step costs the same over case 8's 8 s at 46 k particles
