@@ -43,11 +43,15 @@ impl NeighbourList {
         self.len() == 0
     }
 
-    /// The same lists for the particles renumbered so that particle `order[a]` is now `a`
-    /// (`rank[order[a]] == a`): row `a` is the old row `order[a]`, its entries renumbered, in the
-    /// same order. The cell grid is left as it was: only [`Self::rebuild`] reads it.
-    pub fn permute(&mut self, order: &[u32], rank: &[u32]) {
+    /// The same lists for the particles renumbered so that particle `order[a]` is now `a`: row
+    /// `a` is the old row `order[a]`, its entries renumbered, in the same order. The cell grid is
+    /// left as it was: only [`Self::rebuild`] reads it.
+    pub fn permute(&mut self, order: &[u32]) {
         debug_assert_eq!(order.len(), self.len());
+        let mut rank = vec![0u32; order.len()];
+        for (a, &o) in order.iter().enumerate() {
+            rank[o as usize] = a as u32;
+        }
         let mut offsets = Vec::with_capacity(self.offsets.len());
         let mut indices = Vec::with_capacity(self.indices.len());
         offsets.push(0);
@@ -343,11 +347,7 @@ mod tests {
             .filter(|k| k % 2 == 1)
             .chain((0..63).rev().filter(|k| k % 2 == 0))
             .collect();
-        let mut rank = vec![0u32; 63];
-        for (a, &o) in order.iter().enumerate() {
-            rank[o as usize] = a as u32;
-        }
-        list.permute(&order, &rank);
+        list.permute(&order);
         let moved = |v: &[f64]| order.iter().map(|&o| v[o as usize]).collect::<Vec<_>>();
         let moved_active: Vec<bool> = order.iter().map(|&o| active[o as usize]).collect();
         let mut rebuilt = NeighbourList::default();
@@ -362,7 +362,8 @@ mod tests {
                 .collect::<Vec<_>>()
         };
         assert_eq!(sets(&list), sets(&rebuilt));
-        assert!(list.of(rank[20] as usize).is_empty());
+        let inactive = order.iter().position(|&o| o == 20).unwrap();
+        assert!(list.of(inactive).is_empty());
         assert!(list.indices.len() > 63 * 8, "{}", list.indices.len());
     }
 

@@ -271,7 +271,7 @@ pub struct SolverParams {
     /// round-off level. Measured (`docs/performance.md`): the multigrid takes 17–22 % fewer
     /// iterations early in a run, but a step costs the same over case 8's 8 s at 46 k particles
     /// and 3–6 % less at 172 k. Each sort allocates copies of the particles and the neighbour
-    /// list. Left out of the serialised settings at 0.
+    /// list; its time counts in the neighbours stage. Left out of the serialised settings at 0.
     #[serde(skip_serializing_if = "is_zero")]
     pub reorder_steps: u32,
     /// The discretisation scheme (pressure gradient, shifting). Left out of the serialised

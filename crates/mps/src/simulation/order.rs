@@ -20,38 +20,29 @@ impl Simulation {
         let n = p.len();
         let inverse_cell = 1.0 / self.params.re_max();
         let active = |i: usize| p.kind[i].is_active();
-        let (mut x0, mut y0, mut y1) = (f64::MAX, f64::MAX, f64::MIN);
+        let [mut x0, mut y0, mut x1, mut y1] = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
         for i in (0..n).filter(|&i| active(i)) {
-            x0 = x0.min(p.x[i]);
-            y0 = y0.min(p.y[i]);
-            y1 = y1.max(p.y[i]);
+            [x0, y0] = [x0.min(p.x[i]), y0.min(p.y[i])];
+            [x1, y1] = [x1.max(p.x[i]), y1.max(p.y[i])];
         }
+        let columns = ((x1 - x0) * inverse_cell) as usize + 1;
         let rows = ((y1 - y0) * inverse_cell) as usize + 1;
-        let cell = |i: usize| {
-            let column = ((p.x[i] - x0) * inverse_cell) as usize;
-            let row = (((p.y[i] - y0) * inverse_cell) as usize).min(rows - 1);
-            column * rows + row
-        };
-        // The cells of the active particles, then one bucket after them for those outside.
-        let mut keys: Vec<u32> = (0..n)
-            .map(|i| if active(i) { cell(i) as u32 } else { u32::MAX })
+        // Each active particle's cell; those outside share one bucket after every cell.
+        let outside = (columns * rows) as u32;
+        let keys: Vec<u32> = (0..n)
+            .map(|i| {
+                if !active(i) {
+                    return outside;
+                }
+                let column = (((p.x[i] - x0) * inverse_cell) as usize).min(columns - 1);
+                let row = (((p.y[i] - y0) * inverse_cell) as usize).min(rows - 1);
+                (column * rows + row) as u32
+            })
             .collect();
-        let outside = keys
-            .iter()
-            .filter(|&&k| k != u32::MAX)
-            .max()
-            .map_or(0, |&k| k + 1);
-        for key in keys.iter_mut().filter(|k| **k == u32::MAX) {
-            *key = outside;
-        }
         let (mut start, mut order) = (Vec::new(), Vec::new());
         counting_sort(&keys, outside as usize + 1, &mut start, &mut order);
-        let mut rank = vec![0u32; n];
-        for (a, &o) in order.iter().enumerate() {
-            rank[o as usize] = a as u32;
-        }
         self.particles.permute(&order);
-        self.neighbours.permute(&order, &rank);
+        self.neighbours.permute(&order);
         let carried = &mut self.work.hierarchy.unknown;
         if carried.len() == n {
             *carried = order.iter().map(|&o| carried[o as usize]).collect();
