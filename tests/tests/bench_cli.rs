@@ -41,8 +41,8 @@ fn bench_json_reports_each_run_and_the_independent_runs() {
 }
 
 /// `bench --case scaling`: one report per spacing (coarse to fine) and thread count, each with
-/// its particles, its cost per particle-step against the coarsest one-thread run, and the peak
-/// memory; a bad spacing is refused.
+/// its particles, its cost per particle-step and per fluid particle-step against the coarsest
+/// one-thread run, and the peak memory; a bad spacing is refused.
 #[test]
 fn the_scaling_bench_reports_each_spacing() {
     let reports = overtop_json(&[
@@ -69,8 +69,19 @@ fn the_scaling_bench_reports_each_spacing() {
         .collect();
     assert!(particles[1] > 2 * particles[0], "{particles:?}");
     assert_eq!(reports[0]["relative_to_coarsest_one_thread"], 1.0);
+    assert_eq!(reports[0]["fluid_relative_to_coarsest_one_thread"], 1.0);
     for r in reports {
         assert!(r["ns_per_particle_step"].as_f64().unwrap() > 0.0, "{r}");
+        // The walls and dummies are among the particles, not the fluid: each fluid
+        // particle-step costs more, by the particles' share that is fluid.
+        let (all, fluid) = (&r["report"]["particles"], &r["report"]["fluid"]);
+        let share = fluid.as_f64().unwrap() / all.as_f64().unwrap();
+        let per_fluid = r["ns_per_fluid_particle_step"].as_f64().unwrap();
+        let per_particle = r["ns_per_particle_step"].as_f64().unwrap();
+        assert!(
+            share < 1.0 && (per_fluid * share - per_particle).abs() <= 1e-9 * per_particle,
+            "{r}"
+        );
         assert!(r["report"]["steps"].as_u64().unwrap() > 0);
     }
     let out = overtop_e2e::overtop()

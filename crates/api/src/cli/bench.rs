@@ -103,6 +103,10 @@ pub(super) fn peak_rss() -> Option<f64> {
 /// `bench --case scaling`: case 8 at each spacing (coarse to fine) and thread count, the cost
 /// per particle-step and per stage against the coarsest one-thread run, and the process's peak
 /// memory per particle after each run (a high-water mark: the runs go from small to large).
+/// Beside the cost per particle (every kind) it gives the cost per fluid particle: the walls
+/// and dummies, which do little work in a step, are a line along the flume's boundary while
+/// the fluid fills its area, so they are 36 % of the particles at l0 = 0.02 m and 12 % at
+/// 0.005 m, and the cost per particle grows by that share alone (1.37× from 0.02 to 0.005 m).
 pub(super) fn scaling(
     args: &BenchArgs,
     params: &SolverParams,
@@ -115,7 +119,8 @@ pub(super) fn scaling(
     );
     spacings.sort_by(|a, b| b.total_cmp(a));
     let mut reports = Vec::new();
-    let mut reference: Option<f64> = None;
+    // The coarsest one-thread run's cost per particle-step and per fluid particle-step.
+    let mut reference: Option<(f64, f64)> = None;
     for &l0 in &spacings {
         let params = SolverParams {
             particle_spacing: l0,
@@ -126,25 +131,31 @@ pub(super) fn scaling(
             let rss = peak_rss();
             let ns = |seconds: f64| 1e9 * seconds / (report.particles as f64 * report.steps as f64);
             let per_particle_step = ns(report.wall_seconds);
+            let per_fluid_step =
+                1e9 * report.wall_seconds / (report.fluid as f64 * report.steps as f64);
             if threads == 1 && reference.is_none() {
-                reference = Some(per_particle_step);
+                reference = Some((per_particle_step, per_fluid_step));
             }
             let s = &report.stages;
             if !args.json {
                 // Without a one-thread run yet (--threads 2 alone) there is nothing to compare with.
-                let relative = reference.map_or(String::new(), |r| {
-                    format!(
-                        " ({:.2}× the coarsest on one thread)",
-                        per_particle_step / r
-                    )
-                });
+                let relative = |ours: f64, coarsest: f64| {
+                    reference.map_or(String::new(), |_| {
+                        format!(" ({:.2}× the coarsest on one thread)", ours / coarsest)
+                    })
+                };
+                let (coarsest, coarsest_fluid) = reference.unwrap_or((1.0, 1.0));
                 println!(
-                    "case 8, l0 = {l0} m, {} particles, {} steps, {threads} thread(s): {:.0} particle-steps/s, \
-                     {per_particle_step:.0} ns per particle-step{relative}, \
+                    "case 8, l0 = {l0} m, {} particles ({} fluid), {} steps, {threads} thread(s): {:.0} particle-steps/s, \
+                     {per_particle_step:.0} ns per particle-step{}, \
+                     {per_fluid_step:.0} ns per fluid particle-step{}, \
                      {:.1} CG iterations/step (0: envelope solves), wall {:.1} s",
                     report.particles,
+                    report.fluid,
                     report.steps,
                     report.particle_steps_per_second,
+                    relative(per_particle_step, coarsest),
+                    relative(per_fluid_step, coarsest_fluid),
                     report.ppe_iterations_per_step,
                     report.wall_seconds
                 );
@@ -166,7 +177,9 @@ pub(super) fn scaling(
             reports.push(serde_json::json!({
                 "case": "scaling", "spacing": l0, "report": report,
                 "ns_per_particle_step": per_particle_step,
-                "relative_to_coarsest_one_thread": reference.map(|r| per_particle_step / r),
+                "relative_to_coarsest_one_thread": reference.map(|(r, _)| per_particle_step / r),
+                "ns_per_fluid_particle_step": per_fluid_step,
+                "fluid_relative_to_coarsest_one_thread": reference.map(|(_, r)| per_fluid_step / r),
                 "peak_rss_bytes": rss,
             }));
         }
