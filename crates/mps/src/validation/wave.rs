@@ -208,6 +208,35 @@
 //! 0.21–0.27 instead of 0.10, three times the wall time). None comes out better than the
 //! default, so the loss of the gentle wave is neither the time step's nor the collision guard's.
 //!
+//! **Session 22: the corrective matrix's conditioning, the source's γ, a consistent gradient,
+//! and whether the windows mix later waves** (l0 = 0.01 m, `numerics.8`, one binary, by the
+//! fit; the default gives −9.7 and −11.5 % for replicates 0 and 1). None of these is kept:
+//! * The smallest eigenvalue of the corrective matrix's moment matrix clipped to 0.3 of the full
+//!   lattice's n0/d (a flat free surface has 0.5, a fluid corner 0.35, and a particle resting on
+//!   the surface with all its neighbours below it 0.15, whose correction multiplies the normal
+//!   gradient by 6.7): the gentle wave (replicate 0) −13.9 %, and 24.1 mm at 1 m (default
+//!   23.0 mm). Case 8 at 0.01 m over 8 s took 6 536 steps (replicates of the default took
+//!   6 711–6 995), with B 124 (113–121) and a largest Courant number of 0.28 (0.29). So the
+//!   near-singular corrections are not what kicks the broken wave's particles.
+//! * The mixed source's γ at 0.003 instead of 0.01: −13.0 and −9.4 %. At 0.05: −12.7 and −12.3 %.
+//! * A consistent corrective-matrix gradient, with the particle's own pressure as the reference
+//!   instead of the neighbourhood's minimum: the flume blows up, 23 546 of its particles lost.
+//!   With Fickian shifting (A = 0.2) it blows up the same way (23 538 lost). The minimum pressure
+//!   is what keeps the particles apart.
+//! * **The loss is spatial: the windows do not mix in later waves.** A gauge's window runs from
+//!   the group's front to the reflection's return, so the 1 m gauge averages the waves made over
+//!   6 s and the 4.5 m gauge those made over the first 3 s. A wave made higher later would then
+//!   read as a decay. So the heights were fitted period by period, following the group
+//!   (t − x/c_g). The first full period falls from 23.3 to 19.9 mm between 1 and 4.5 m (−14.5 %)
+//!   for replicate 0, and from 24.0 to 19.7 mm (−17.9 %) for replicate 1. The lossless linear
+//!   wave rises 25.9 → 26.6 mm through the same windows. At 1 m the three periods read 23.3, 23.5
+//!   and 22.6 mm: the paddle makes a steady wave, and the wave loses its height as it travels.
+//!
+//! As an equivalent viscosity (Lamb's energy decay 4 ν k², an order of magnitude only at
+//! kh = 0.64), the decay of 0.036 1/m at 0.01 m and the group velocity of 1.17 m/s make
+//! ν ≈ 2·10⁻³ m²/s, two thousand times water's. That is about 4 |u| l0 for the wave's orbital
+//! velocity of 0.05 m/s. At 0.02 and 0.005 m it is about 4·10⁻³ and 1.5·10⁻³ m²/s.
+//!
 //! Case 8 at 0.01 m, replicate 1: crest to trough −27.0 % (replicate 0: −17.6 %), first
 //! harmonic −49.4 %, celerity −5.1 % against cnoidal, largest Courant 0.40, nothing lost.
 //!
