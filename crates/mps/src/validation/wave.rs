@@ -216,8 +216,9 @@
 //!   the surface with all its neighbours below it 0.15, whose correction multiplies the normal
 //!   gradient by 6.7): the gentle wave (replicate 0) −13.9 %, and 24.1 mm at 1 m (default
 //!   23.0 mm). Case 8 at 0.01 m over 8 s took 6 536 steps (replicates of the default took
-//!   6 711–6 995), with B 124 (113–121) and a largest Courant number of 0.28 (0.29). So the
-//!   near-singular corrections are not what kicks the broken wave's particles.
+//!   6 711–6 995), with B 124 (113–121) and a largest Courant number of 0.28 (0.29): a few per
+//!   cent of the steps at most, against the 57 % more that the kicks cost. So the near-singular
+//!   corrections are not what kicks the broken wave's particles.
 //! * The mixed source's γ at 0.003 instead of 0.01: −13.0 and −9.4 %. At 0.05: −12.7 and −12.3 %.
 //! * A consistent corrective-matrix gradient, with the particle's own pressure as the reference
 //!   instead of the neighbourhood's minimum: the flume blows up, 23 546 of its particles lost.
