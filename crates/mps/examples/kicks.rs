@@ -60,9 +60,10 @@ struct Window {
 fn measure(params: SolverParams, time: f64, window: f64, threshold: f64) {
     let l0 = params.particle_spacing;
     let g = params.gravity;
-    let pressure_scale = params.density * g * 0.2;
     let collision = params.collision_distance * l0;
     let case = overtop_mps::bench::flume_case_8(time, &params);
+    // ρ g h of the flume's still water.
+    let pressure_scale = params.density * g * case.flume.depth;
     let mut run = overtop_mps::flume::FlumeRun::new(&case.check().expect("case")).expect("flume");
     let mut windows: Vec<Window> = Vec::new();
     let (mut last, mut median) = (0.0, 0.0);

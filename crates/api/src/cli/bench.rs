@@ -129,22 +129,22 @@ pub(super) fn scaling(
         for &threads in thread_counts {
             let report = overtop_mps::bench::run_flume(args.scaling_end_time, &params, threads)?;
             let rss = peak_rss();
-            let ns = |seconds: f64| 1e9 * seconds / (report.particles as f64 * report.steps as f64);
+            let per =
+                |seconds: f64, count: usize| 1e9 * seconds / (count as f64 * report.steps as f64);
+            let ns = |seconds: f64| per(seconds, report.particles);
             let per_particle_step = ns(report.wall_seconds);
-            let per_fluid_step =
-                1e9 * report.wall_seconds / (report.fluid as f64 * report.steps as f64);
+            let per_fluid_step = per(report.wall_seconds, report.fluid);
             if threads == 1 && reference.is_none() {
                 reference = Some((per_particle_step, per_fluid_step));
             }
             let s = &report.stages;
             if !args.json {
                 // Without a one-thread run yet (--threads 2 alone) there is nothing to compare with.
-                let relative = |ours: f64, coarsest: f64| {
-                    reference.map_or(String::new(), |_| {
-                        format!(" ({:.2}× the coarsest on one thread)", ours / coarsest)
+                let relative = |ours: f64, coarsest: Option<f64>| {
+                    coarsest.map_or(String::new(), |c| {
+                        format!(" ({:.2}× the coarsest on one thread)", ours / c)
                     })
                 };
-                let (coarsest, coarsest_fluid) = reference.unwrap_or((1.0, 1.0));
                 println!(
                     "case 8, l0 = {l0} m, {} particles ({} fluid), {} steps, {threads} thread(s): {:.0} particle-steps/s, \
                      {per_particle_step:.0} ns per particle-step{}, \
@@ -154,8 +154,8 @@ pub(super) fn scaling(
                     report.fluid,
                     report.steps,
                     report.particle_steps_per_second,
-                    relative(per_particle_step, coarsest),
-                    relative(per_fluid_step, coarsest_fluid),
+                    relative(per_particle_step, reference.map(|r| r.0)),
+                    relative(per_fluid_step, reference.map(|r| r.1)),
                     report.ppe_iterations_per_step,
                     report.wall_seconds
                 );
