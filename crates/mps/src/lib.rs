@@ -84,6 +84,34 @@ pub use simulation::{Departure, RunStats, Simulation, StageTimes};
 /// Version of the solver's numerics. Part of every result and of the spec hash: bump it whenever a
 /// change can alter results.
 ///
+/// `numerics.9`: the pressure gradient's reference weighs the neighbourhood's minimum by
+/// θ = 0.3 (`numerics.minimum_weight`; p_ref = p_i − θ (p_i − p̂_i)) away from walls, keeps the
+/// full minimum for a fluid particle with a wall or dummy particle within re
+/// (`numerics.full_minimum_at_walls`), and the collision guard acts from 0.8 l0 instead of 0.5
+/// (`collision_distance`). The minimum's push, (p_i − p̂_i) C_i Σ r_ij / r² w, was where the
+/// wave lost its height. Measured against `numerics.8` from one binary before the switch
+/// ([`validation::wave`], section "Session 23"; mean ± sd over replicates): the gentle wave's
+/// height from 1 to 4.5 m −2.4 ± 1.7 % against −11.9 ± 1.8 % at l0 = 0.01 m and −7.2 ± 3.5 %
+/// against −21.3 ± 6.5 % at 0.02 m, its celerity within 1.6 % of linear theory; case 8's wave
+/// −18.6, −17.2 % against −16.5, −12.9 % at 0.02 m, celerity −3.3, −3.6 % of cnoidal against
+/// −4.8, −4.9 %, and at 0.01 m −25.1, −34.9 % against −17.6, −27.0 % (it steepens to H/h 0.78
+/// and breaks with either scheme); the study's case 8 B 23.0 ± 1.5 against 24.2 ± 2.4 at
+/// 0.02 m, within the spread at 0.01 and 0.005 m, 9–13 % fewer steps at 0.01 m and 16–34 % at
+/// 0.005 m at a lower Courant number, nothing lost; still water and the dam break as before
+/// (−2.7 against −2.9 %, 7.2–7.4 against 7.3–7.5 %). Every result changes. With the wave kept,
+/// the absorbing paddle (`wave.absorption`) needs more room: its correction's bound,
+/// `wave.stroke_reserve`, is 2 paddle amplitudes instead of 1 ([`flume::absorption::STROKE_RESERVE`]:
+/// a returning train is sent back by 0.029 ± 0.006 instead of the 0.11 ± 0.04 that the bound of
+/// one amplitude gives with `numerics.9`'s full-height wave; `numerics.8` with it: 0.09 ± 0.05).
+/// [`params::SolverParams::numerics_8`] (in a spec `{"collision_distance": 0.5, "numerics":
+/// {"minimum_weight": 1, "full_minimum_at_walls": false}}`, and with absorption
+/// `"wave": {"stroke_reserve": 1}`) gives `numerics.8`'s results bit for bit. A canonical spec
+/// stored by `numerics.8` names its `collision_distance` (0.5) but not the two `numerics`
+/// fields (at their defaults then); resubmitted as it is it would get θ = 0.3 with the narrow
+/// guard, which loses the flume (1 023 particles of the study's case 8 at 0.02 m), so that
+/// combination is refused ([`params::WEAK_MINIMUM_WEIGHT`]) with an error that names the
+/// `numerics` above.
+///
 /// `numerics.8`: the flume's paddle has its foot ([`flume::geometry::PADDLE_FOOT`],
 /// `flume.paddle_foot` now defaults to true): one wall particle half a spacing over the bottom
 /// closes the corner under the paddle's face, where water slipped under the paddle and was thrown
@@ -124,4 +152,4 @@ pub use simulation::{Departure, RunStats, Simulation, StageTimes};
 /// step that ends above `courant_limit` (0.5) is taken again with half the Δt; spray above the
 /// side walls stays in the domain (its top is at four times their height). Flume results change;
 /// the dam break and still water do not.
-pub const SOLVER_VERSION: &str = concat!("overtop-mps ", env!("CARGO_PKG_VERSION"), "+numerics.8");
+pub const SOLVER_VERSION: &str = concat!("overtop-mps ", env!("CARGO_PKG_VERSION"), "+numerics.9");

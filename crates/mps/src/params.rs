@@ -181,20 +181,24 @@ pub struct Numerics {
     pub laplacian: Laplacian,
     /// Weight θ of the neighbourhood's minimum pressure p̂_i in the reference of the `minimum` and
     /// `corrective_matrix` gradients, Σ (p_j − p_ref) r_ij / r² w with p_ref = p_i − θ (p_i − p̂_i),
-    /// in [0, 1]. At 1 (the default, and the only choice before it; left out of the serialised
-    /// scheme then) the reference is p̂_i (Koshizuka, Nobe & Oka 1998), whose term
+    /// in [0, 1] (not used by `corrected`, whose pair term has its own reference). At 1 (the only
+    /// choice until `numerics.9`) the reference is p̂_i (Koshizuka, Nobe & Oka 1998), whose term
     /// (p_i − p̂_i) Σ r_ij / r² w pushes every particle away from its crowded side, more the more
-    /// the pressure varies around it. At 0 the reference is p_i, the gradient consistent but
-    /// without that push. Measured in [`crate::validation::wave`].
-    #[serde(skip_serializing_if = "is_full_weight")]
+    /// the pressure varies around it; that push is where the wave loses its height. At 0 the
+    /// reference is p_i, the gradient consistent but without that push. Default
+    /// [`DEFAULT_MINIMUM_WEIGHT`] (0.3, from `numerics.9`; left out of the serialised scheme then),
+    /// with `full_minimum_at_walls` and a `collision_distance` of 0.8. Measured in
+    /// [`crate::validation::wave`].
+    #[serde(skip_serializing_if = "is_default_weight")]
     pub minimum_weight: f64,
     /// With a `minimum_weight` below 1: keep the full minimum (θ = 1) for a fluid particle with
     /// a wall or dummy particle within the gradient's radius, where the minimum's push is what
-    /// keeps the fluid off the wall. Default false (left out of the serialised scheme then):
-    /// θ everywhere, as `minimum_weight` was measured first. Measured in
+    /// keeps the fluid off the wall. Default true from `numerics.9` (left out of the serialised
+    /// scheme then); false is θ everywhere, as `minimum_weight` was measured first. Measured in
     /// [`crate::validation::wave`] (session 23): with θ = 0.3 everywhere the bottom row slips
-    /// under the paddle at l0 = 0.005 m and the study's B at 0.02 m falls by a fifth.
-    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    /// under the paddle at l0 = 0.005 m and the study's B at 0.02 m falls by a fifth. A no-op at
+    /// θ = 1.
+    #[serde(skip_serializing_if = "is_true")]
     pub full_minimum_at_walls: bool,
     /// The mixed source's velocity divergence. Default `standard` (left out of the serialised
     /// scheme then, as `laplacian`).
@@ -202,8 +206,27 @@ pub struct Numerics {
     pub divergence: Divergence,
 }
 
-fn is_full_weight(value: &f64) -> bool {
-    *value == 1.0
+/// The default `numerics.minimum_weight` θ (from `numerics.9`; 1 before).
+pub const DEFAULT_MINIMUM_WEIGHT: f64 = 0.3;
+
+/// The default `collision_distance` (from `numerics.9`; 0.5 before), as a multiple of l0, and
+/// the least one allowed with a `numerics.minimum_weight` below [`WEAK_MINIMUM_WEIGHT`].
+pub const DEFAULT_COLLISION_DISTANCE: f64 = 0.8;
+
+/// The least `numerics.minimum_weight` measured to keep the flume whole with the collision
+/// guard at 0.5 l0 (θ = 0.5: the study's case 8 at 0.02 and 0.01 m, session 23). Below it the
+/// guard must be at least [`DEFAULT_COLLISION_DISTANCE`]: θ = 0.3 with the guard at 0.5 l0 loses
+/// 23 075 particles of the gentle wave's flume (θ everywhere) and 1 023 of the study's case 8 at
+/// l0 = 0.02 m (the full minimum next to walls) — what a canonical spec stored by `numerics.8`,
+/// which names its guard but not its θ, would get.
+pub const WEAK_MINIMUM_WEIGHT: f64 = 0.5;
+
+fn is_default_weight(value: &f64) -> bool {
+    *value == DEFAULT_MINIMUM_WEIGHT
+}
+
+fn is_true(value: &bool) -> bool {
+    *value
 }
 
 impl Divergence {
@@ -232,8 +255,8 @@ impl Default for Numerics {
             shifting: Shifting::default(),
             shifting_coefficient: 2.0,
             laplacian: Laplacian::Standard,
-            minimum_weight: 1.0,
-            full_minimum_at_walls: false,
+            minimum_weight: DEFAULT_MINIMUM_WEIGHT,
+            full_minimum_at_walls: true,
             divergence: Divergence::Standard,
         }
     }
@@ -271,7 +294,9 @@ pub struct SolverParams {
     /// Optional second criterion: also surface where the neighbour count is below this fraction of the
     /// lattice count. Default none.
     pub surface_neighbour_ratio: Option<f64>,
-    /// Collision guard distance as a multiple of l0. Default 0.5.
+    /// Collision guard distance as a multiple of l0. Default [`DEFAULT_COLLISION_DISTANCE`] (0.8
+    /// from `numerics.9`, where the weaker minimum of `numerics.minimum_weight` no longer keeps
+    /// the particles apart on its own; 0.5 before).
     pub collision_distance: f64,
     /// Coefficient of restitution e of the collision guard. Default 0.2.
     pub restitution: f64,
@@ -385,7 +410,7 @@ impl Default for SolverParams {
             compressibility: 0.45e-9,
             surface_beta: 0.97,
             surface_neighbour_ratio: None,
-            collision_distance: 0.5,
+            collision_distance: DEFAULT_COLLISION_DISTANCE,
             restitution: 0.2,
             courant: 0.2,
             courant_limit: Some(0.5),
@@ -445,6 +470,22 @@ impl std::ops::Deref for CheckedParams {
 }
 
 impl SolverParams {
+    /// The defaults of `numerics.8`, whose results they give bit for bit: the minimum pressure
+    /// at full weight everywhere (`numerics.minimum_weight` 1, `full_minimum_at_walls` false)
+    /// and the collision guard at 0.5 l0. In a spec:
+    /// `{"collision_distance": 0.5, "numerics": {"minimum_weight": 1, "full_minimum_at_walls": false}}`.
+    pub fn numerics_8() -> Self {
+        Self {
+            collision_distance: 0.5,
+            numerics: Numerics {
+                minimum_weight: 1.0,
+                full_minimum_at_walls: false,
+                ..Numerics::default()
+            },
+            ..Self::default()
+        }
+    }
+
     /// γ in effect.
     pub fn gamma(&self) -> f64 {
         self.source_gamma
@@ -549,14 +590,21 @@ impl SolverParams {
             1.0,
             false,
         )?;
-        if self.numerics.minimum_weight != 1.0
-            && self.numerics.pressure_gradient == PressureGradient::Corrected
+        if self.numerics.minimum_weight < WEAK_MINIMUM_WEIGHT
+            && self.numerics.pressure_gradient != PressureGradient::Corrected
+            && self.collision_distance < DEFAULT_COLLISION_DISTANCE
         {
             return Err(MpsError::parameter(
-                "numerics.minimum_weight",
-                "must be 1 with `pressure_gradient` `corrected`, whose pair term has its own \
-                 reference"
-                    .to_string(),
+                "collision_distance",
+                format!(
+                    "must be at least {DEFAULT_COLLISION_DISTANCE} with a \
+                     `numerics.minimum_weight` below {WEAK_MINIMUM_WEIGHT} (got {} with {}): \
+                     the weak minimum no longer keeps the particles apart, and with the guard \
+                     at 0.5 l0 the study's case 8 loses 1023 particles at l0 = 0.02 m. \
+                     `numerics.8`'s scheme is `{{\"collision_distance\": 0.5, \"numerics\": \
+                     {{\"minimum_weight\": 1, \"full_minimum_at_walls\": false}}}}`",
+                    self.collision_distance, self.numerics.minimum_weight
+                ),
             ));
         }
         if self.numerics.divergence != Divergence::Standard && self.source != SourceTerm::Mixed {

@@ -15,6 +15,10 @@
 //! | absorbing, `minimum` gradient, replicates 0–3 | 0.80 … 1.22 | 0.204, 0.091, 0.295, 0.197: 0.20 ± 0.08 |
 //! | absorbing, with the paddle's foot (`numerics.8`), replicates 0–3 | (the test's 15 % holds) | 0.247, 0.296, 0.107, 0.157: 0.20 ± 0.09 |
 //! | the same paddle, measured on a returning finite train (below) | — | 0.061, 0.124, 0.140, 0.033: 0.09 ± 0.05; mean K 0.033 |
+//! | absorbing, `numerics.9` (the wave keeps its height), stroke reserve 1 A | 0.89 … 1.09 | 0.101, 0.448, … (replicate 1 sends back more than half of the reflecting paddle's 0.818: the correction sat at its bound, 0.030 m) |
+//! | the same, on a returning finite train | — | 0.107, 0.053, 0.152, 0.134: 0.11 ± 0.04; mean K 0.100 |
+//! | absorbing, `numerics.9`, stroke reserve 2 A (its default) | 0.96 … 1.13 | 0.129, 0.088, 0.104, 0.197: 0.13 ± 0.05 (largest correction 1.4–1.7 A) |
+//! | the same, on a returning finite train | — | 0.023, 0.036, 0.025, 0.033: 0.029 ± 0.006; mean K 0.006 |
 //!
 //! The calibration of the paddle's own wave (α, β) moves with the replicate too (α 0.82–0.90,
 //! β −0.16 … −0.06; `minimum`: 0.89–1.05, 0.13–0.31), and fitting it only after the start-up
@@ -29,6 +33,12 @@
 //! train (`wave.periods`) goes out to the end wall and comes back to a resting, absorbing paddle
 //! (`finite_train`). There it sends back 0.09 ± 0.05 of the returning wave per replicate, 0.03
 //! in the replicates' mean K, against 0.89 for a reflecting paddle: the 0.1 holds.
+//!
+//! With `numerics.9` the returning wave arrives with its full height (|R| 14–15 mm against
+//! 6–7.5 mm), and taking it in needs a full stroke more: with the reserve of one amplitude
+//! (`numerics.8`'s) the correction sat at its bound and the paddle sent back 0.11 ± 0.04 of the
+//! returning train, beyond the 0.1. With two (`wave.stroke_reserve`, the default from
+//! `numerics.9`) it sends back 0.029 ± 0.006, 0.006 in the mean K.
 
 use overtop_mps::flume::gauges::{harmonic_fit, incident_and_reflected};
 use overtop_mps::flume::result::AbsorptionReport;
@@ -158,8 +168,8 @@ fn the_paddle_absorbs_what_the_end_wall_reflects() {
         grown.iter().any(|&r| r > 1.3),
         "no build-up to prevent: {grown:?}"
     );
-    // A reflecting paddle sends back all that arrives; the absorbing one about a quarter
-    // (measured 0.27 over the replicates).
+    // A reflecting paddle sends back all that arrives; the absorbing one about a quarter or
+    // less (measured 0.27 over the replicates with `numerics.7`, 0.13 with `numerics.9`).
     assert!(k_without > 0.8, "{k_without}");
     let spread = Spread::of(&k_with).unwrap();
     println!("the absorbing paddle's |K| over the replicates: {spread:?}");
@@ -219,11 +229,13 @@ mod finite_train {
     }
 }
 
-/// Measured (`numerics.8`, l0 = 0.02 m, window 13.95–18.42 s): the reflecting paddle sends
-/// back |K| = 0.886 of the returning wave. The absorbing one sends back 0.061, 0.124, 0.140,
-/// 0.033 over replicates 0–3 (0.090 ± 0.051), and 0.033 as the modulus of their mean K: the
-/// part of what comes back that keeps its phase to the arriving wave. The rest is noise at the
-/// gauges, up to 1 mm against |R| = 6–7.5 mm.
+/// Measured (`numerics.9`, l0 = 0.02 m, window 13.95–18.42 s): the reflecting paddle sends
+/// back |K| = 0.895 of the returning wave (|R| 15.1 mm). The absorbing one sends back 0.023,
+/// 0.036, 0.025, 0.033 over replicates 0–3 (0.029 ± 0.006), and 0.006 as the modulus of their
+/// mean K: the part of what comes back that keeps its phase to the arriving wave. The rest is
+/// noise at the gauges. (`numerics.8`: 0.886; 0.061, 0.124, 0.140, 0.033, 0.090 ± 0.051, mean K
+/// 0.033, with |R| = 6–7.5 mm; `numerics.9` with `numerics.8`'s stroke reserve of one
+/// amplitude: 0.11 ± 0.04, mean K 0.100.)
 #[test]
 fn the_paddle_sends_back_a_tenth_or_less_of_a_returning_train() {
     let (without, with) = std::thread::scope(|s| {

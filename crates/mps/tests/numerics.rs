@@ -10,13 +10,27 @@ use overtop_mps::{
     SolverParams,
 };
 
+/// `numerics.8`'s scheme with `numerics` changed (its guard, 0.5 l0, and its minimum at full
+/// weight unless `numerics` sets them): the options measured before `numerics.9`, as they were.
+fn before_numerics_9(numerics: Numerics) -> SolverParams {
+    SolverParams {
+        numerics,
+        ..SolverParams::numerics_8()
+    }
+}
+
+/// `numerics.8`'s scheme.
+fn numerics_8() -> Numerics {
+    SolverParams::numerics_8().numerics
+}
+
 /// Fickian shifting (A = 0.2) on `numerics.6`'s gradient, as it was measured.
 fn shifting() -> Numerics {
     Numerics {
         pressure_gradient: PressureGradient::Minimum,
         shifting: Shifting::Fickian,
         shifting_coefficient: 0.2,
-        ..Default::default()
+        ..numerics_8()
     }
 }
 
@@ -77,9 +91,11 @@ fn default_numerics_and_replicate_leave_the_settings_as_they_were() {
         err.contains("numerics.divergence") && err.contains("mixed"),
         "{err}"
     );
-    // And the minimum pressure's full weight; a blend is written, and refused outside [0, 1] or
-    // with the CMPS gradient.
+    // And the minimum pressure's weight, 0.3 from `numerics.9`: another blend is written, as are
+    // `numerics.8`'s full weight and its θ everywhere, so that they round-trip; θ is refused
+    // outside [0, 1], and the CMPS gradient, whose pair term has its own reference, ignores it.
     assert!(!default_text_of_numerics().contains("minimum_weight"));
+    assert!(!default_text_of_numerics().contains("full_minimum_at_walls"));
     let blended = SolverParams {
         numerics: Numerics {
             minimum_weight: 0.5,
@@ -95,20 +111,22 @@ fn default_numerics_and_replicate_leave_the_settings_as_they_were() {
     );
     blended.validate().unwrap();
     assert!(!text.contains("full_minimum_at_walls"), "{text}");
-    let walls = SolverParams {
-        numerics: Numerics {
-            full_minimum_at_walls: true,
-            ..blended.numerics
-        },
-        ..Default::default()
-    };
-    let text = serde_json::to_string(&walls).unwrap();
-    assert!(text.contains(r#""full_minimum_at_walls":true"#), "{text}");
-    assert_eq!(serde_json::from_str::<SolverParams>(&text).unwrap(), walls);
+    let old = SolverParams::numerics_8();
+    let text = serde_json::to_string(&old).unwrap();
+    assert!(
+        text.contains(r#""minimum_weight":1.0"#)
+            && text.contains(r#""full_minimum_at_walls":false"#)
+            && text.contains(r#""collision_distance":0.5"#),
+        "{text}"
+    );
+    assert_eq!(serde_json::from_str::<SolverParams>(&text).unwrap(), old);
+    let written = r#"{"collision_distance": 0.5,
+        "numerics": {"minimum_weight": 1, "full_minimum_at_walls": false}}"#;
+    assert_eq!(serde_json::from_str::<SolverParams>(written).unwrap(), old);
     for (weight, gradient) in [
         (1.5, PressureGradient::CorrectiveMatrix),
         (-0.1, PressureGradient::Minimum),
-        (0.5, PressureGradient::Corrected),
+        (f64::NAN, PressureGradient::Corrected),
     ] {
         let bad = SolverParams {
             numerics: Numerics {
@@ -121,6 +139,36 @@ fn default_numerics_and_replicate_leave_the_settings_as_they_were() {
         let err = bad.validate().unwrap_err().to_string();
         assert!(err.contains("numerics.minimum_weight"), "{err}");
     }
+    let cmps = SolverParams {
+        numerics: Numerics {
+            pressure_gradient: PressureGradient::Corrected,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    cmps.validate().unwrap();
+    // The weak minimum needs the wide guard: `numerics.8`'s guard with `numerics.9`'s θ (what a
+    // canonical spec stored by `numerics.8` would get) is refused, naming the field and the
+    // bound, where `numerics.8`'s scheme and θ = 0.5 with that guard are not.
+    let narrow = SolverParams {
+        collision_distance: 0.5,
+        ..Default::default()
+    };
+    let err = narrow.validate().unwrap_err().to_string();
+    assert!(
+        err.contains("collision_distance") && err.contains("at least 0.8"),
+        "{err}"
+    );
+    old.validate().unwrap();
+    SolverParams {
+        numerics: Numerics {
+            minimum_weight: 0.5,
+            ..Default::default()
+        },
+        ..narrow
+    }
+    .validate()
+    .unwrap();
     // So is the multigrid's pairing interval at 1, every step (what every stored run did).
     let default_text = serde_json::to_string(&SolverParams::default()).unwrap();
     assert!(
@@ -237,16 +285,10 @@ fn shifting_keeps_still_water_still() {
     still_water_stays_still(shifting(), "shifting");
 }
 
-/// Runs still water with `numerics` and checks it stays hydrostatic (within 5 % of ρgh), flat
-/// (within one spacing) and whole.
+/// Runs still water with `numerics` on `numerics.8`'s guard and checks it stays hydrostatic
+/// (within 5 % of ρgh), flat (within one spacing) and whole.
 fn still_water_stays_still(numerics: Numerics, label: &str) {
-    still_water_stays_still_with(
-        SolverParams {
-            numerics,
-            ..Default::default()
-        },
-        label,
-    );
+    still_water_stays_still_with(before_numerics_9(numerics), label);
 }
 
 /// [`still_water_stays_still`] with every setting given.
@@ -271,8 +313,7 @@ fn shifting_dam_break_follows_martin_and_moyce_without_a_fitted_lag() {
     let case = DamBreakCase::default();
     let params = SolverParams {
         particle_spacing: case.column_width / 45.0,
-        numerics: shifting(),
-        ..Default::default()
+        ..before_numerics_9(shifting())
     };
     let r = case.run(&params, |_| {}).unwrap();
     println!(
@@ -294,49 +335,51 @@ fn shifting_dam_break_follows_martin_and_moyce_without_a_fitted_lag() {
 fn the_minimum_gradient_keeps_still_water_still() {
     let minimum = Numerics {
         pressure_gradient: PressureGradient::Minimum,
-        ..Default::default()
+        ..numerics_8()
     };
     still_water_stays_still(minimum, "the minimum gradient");
 }
 
 /// The first candidate of session 23 (`validation::wave`): the minimum pressure at a weight of
-/// 0.3 in the gradient's reference, with the collision guard at 0.8 l0 instead of 0.5, which
-/// keeps the particles apart where the weaker push no longer does. (The candidate for the next
-/// default keeps the full minimum next to walls, `full_minimum_at_walls`.)
-fn weak_minimum_wide_guard() -> SolverParams {
+/// 0.3 in the gradient's reference everywhere, with the collision guard at 0.8 l0 instead of
+/// 0.5, which keeps the particles apart where the weaker push no longer does. (The default
+/// from `numerics.9` keeps the full minimum next to walls, `full_minimum_at_walls`, where this
+/// one lets the bottom row slip under the paddle at l0 = 0.005 m.)
+fn weak_minimum_everywhere() -> SolverParams {
     SolverParams {
-        collision_distance: 0.8,
         numerics: Numerics {
-            minimum_weight: 0.3,
+            full_minimum_at_walls: false,
             ..Default::default()
         },
         ..Default::default()
     }
 }
 
-/// With the full minimum next to walls, the variant that keeps the fluid off the paddle's foot
-/// at l0 = 0.005 m: it keeps still water hydrostatic too. Measured (l0 = 0.02 m, 3 s,
-/// replicates 0–2): bottom pressure −2.73, −2.62, −2.65 %, gauge std 438, 207, 236 Pa.
+/// `numerics.8`'s scheme, the default until `numerics.9`, still keeps still water hydrostatic.
+/// Measured (l0 = 0.02 m, 3 s, replicates 0–2): bottom pressure −2.93, −2.81, −2.81 %, gauge
+/// std 356, 204, 270 Pa (`numerics.9`: −2.73, −2.62, −2.65 %; 438, 207, 236 Pa).
 #[test]
-fn a_weak_minimum_away_from_walls_keeps_still_water_still() {
-    let mut params = weak_minimum_wide_guard();
-    params.numerics.full_minimum_at_walls = true;
-    still_water_stays_still_with(params, "θ = 0.3 away from walls, guard 0.8 l0");
+fn numerics_8_keeps_still_water_still() {
+    still_water_stays_still_with(SolverParams::numerics_8(), "numerics.8");
 }
 
-/// It keeps still water hydrostatic. Measured (l0 = 0.02 m, 3 s, replicates 0–2): bottom
-/// pressure −1.66, −1.69, −1.68 % (default −2.93, −2.81, −2.81 %), gauge std 509, 413, 435 Pa
-/// (356, 204, 270).
+/// θ = 0.3 everywhere keeps still water hydrostatic. Measured (l0 = 0.02 m, 3 s, replicates
+/// 0–2): bottom pressure −1.66, −1.69, −1.68 % (`numerics.8` −2.93, −2.81, −2.81 %), gauge std
+/// 509, 413, 435 Pa (356, 204, 270).
 #[test]
-fn a_weak_minimum_with_a_wide_guard_keeps_still_water_still() {
-    still_water_stays_still_with(weak_minimum_wide_guard(), "θ = 0.3, guard 0.8 l0");
+fn a_weak_minimum_everywhere_keeps_still_water_still() {
+    still_water_stays_still_with(
+        weak_minimum_everywhere(),
+        "θ = 0.3 everywhere, guard 0.8 l0",
+    );
 }
 
-/// And its dam-break front follows Martin & Moyce closer than the default's at the conventional
-/// lag: measured 7.07, 6.58, 6.58 % against 7.50, 7.29, 7.49 % (replicates 0–2, a/45); issue
-/// 15's 5 % is met by neither.
+/// The default's dam-break front, and that of θ = 0.3 everywhere, follow Martin & Moyce closer
+/// than `numerics.8`'s at the conventional lag: measured 7.21, 7.44, 7.37 % and 7.07, 6.58,
+/// 6.58 % against 7.50, 7.29, 7.49 % (replicates 0–2, a/45; this test runs replicate 0);
+/// issue 15's 5 % is met by none.
 #[test]
-fn a_weak_minimum_with_a_wide_guard_follows_the_dam_break_closer() {
+fn the_weak_minimum_follows_the_dam_break_closer() {
     let case = DamBreakCase::default();
     let run = |params: SolverParams| {
         let params = SolverParams {
@@ -345,16 +388,21 @@ fn a_weak_minimum_with_a_wide_guard_follows_the_dam_break_closer() {
         };
         case.run(&params, |_| {}).unwrap()
     };
-    let (default, candidate) = (run(SolverParams::default()), run(weak_minimum_wide_guard()));
-    println!(
-        "dam break: default {:.2} %, θ = 0.3 with the guard at 0.8 l0 {:.2} % (fitted {:.2} % at \
-         {:.3}), lost {}",
-        100.0 * default.mean_relative_deviation,
-        100.0 * candidate.mean_relative_deviation,
-        100.0 * candidate.deviation_at_fitted_shift,
-        candidate.fitted_time_shift,
-        candidate.particles_lost
-    );
-    assert!(candidate.mean_relative_deviation < default.mean_relative_deviation);
-    assert_eq!(candidate.particles_lost, 0);
+    let old = run(SolverParams::numerics_8());
+    for (label, params) in [
+        ("the default", SolverParams::default()),
+        ("θ = 0.3 everywhere", weak_minimum_everywhere()),
+    ] {
+        let r = run(params);
+        println!(
+            "dam break: numerics.8 {:.2} %, {label} {:.2} % (fitted {:.2} % at {:.3}), lost {}",
+            100.0 * old.mean_relative_deviation,
+            100.0 * r.mean_relative_deviation,
+            100.0 * r.deviation_at_fitted_shift,
+            r.fitted_time_shift,
+            r.particles_lost
+        );
+        assert!(r.mean_relative_deviation < old.mean_relative_deviation);
+        assert_eq!(r.particles_lost, 0);
+    }
 }

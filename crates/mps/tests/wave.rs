@@ -1,8 +1,9 @@
 //! Wave propagation in an empty flume (`validation::wave`, issue 15): H(x), its decay and the
-//! celerity against theory. The default scheme (`numerics.8`: the corrective-matrix gradient and
-//! the paddle's foot) meets the height target for case 8 at l0 = 0.02 m; the gentle wave's, at
-//! 0.02 m (about one spacing high and ruled by chaos) and at 0.01 m (where the foot costs it
-//! height), and case 8's at 0.01 m are kept as ignored tests with their figures.
+//! celerity against theory. The default scheme (`numerics.9`: the corrective-matrix gradient, the
+//! minimum pressure at a weight of 0.3 away from walls, the collision guard at 0.8 l0, the
+//! paddle's foot) meets the height targets for the gentle wave at l0 = 0.02 and 0.01 m and for
+//! case 8 at 0.02 m; case 8's at 0.01 m, where the wave steepens until it breaks, is kept as an
+//! ignored test with its figures.
 
 use overtop_mps::SolverParams;
 use overtop_mps::validation::wave::{DECAY_TO, WaveCase, WaveReport};
@@ -119,74 +120,48 @@ fn height_change(r: &WaveReport) -> f64 {
 }
 
 /// Issue 15's target at l0 = 0.02 m for the gentle wave: H falls by at most 20 % from 1 to
-/// 4.5 m, C within 5 % of theory. Not met reliably: the 15–20 mm wave is about one spacing high
-/// and chaotic. With `numerics.7` (replicates 0–4) the change is −13.3, −45.2, +1.6, −22.6 and
-/// −12.2 % (3 of 5 meet it; decay 0.074 ± 0.045 1/m against `numerics.6`'s 0.38 ± 0.14), the
-/// celerity +5.2, +3.1, +3.8, +3.7, +3.3 % (replicate 0, the one run here, misses by 0.2 points).
-/// With the paddle's foot (`numerics.8`, replicates 0–4) the change is −21 ± 4 % between the end
-/// gauges, −20.0, −18.8, −16.0, −19.3 and −32.5 % by the fit (−21.3 ± 6.5 %), and the celerity
-/// +6.1, +3.6, +3.0, +3.9, +5.8 % (`validation::wave`'s tables).
+/// 4.5 m, C within 5 % of theory. Met by `numerics.9` (`validation::wave`, session 23, measured
+/// before the switch over replicates 0–4): −3.1, −7.2, −6.8, −6.1 and −12.6 % by the fit
+/// (−7.2 ± 3.5 %), mean H 22.3–25.1 mm (Biesel 25.4), C −0.6 … +0.9 % against linear theory.
+/// Not met by `numerics.8`, whose 15–20 mm wave was about one spacing high and chaotic: −20.0,
+/// −18.8, −16.0, −19.3 and −32.5 % (−21.3 ± 6.5 %), C +3.0 … +6.1 % (`numerics.7`: −13.3,
+/// −45.2, +1.6, −22.6, −12.2 %). Replicate 0 is run here, about 30 s.
 #[test]
-#[ignore = "not met at l0 = 0.02 m: the gentle wave falls -20.0, -18.8, -16.0, -19.3, -32.5 % by the fit over replicates 0-4 (numerics.8; the end gauges alone -21 +- 4 %)"]
 fn gentle_wave_keeps_its_height_at_l0_0_02() {
     let r = run(&WaveCase::default(), 0.02);
-    assert!(height_change(&r) >= -0.2, "{}", height_change(&r));
-    assert!(r.celerity_vs_theory.unwrap().abs() <= 0.05);
-}
-
-/// The same target met by the candidate for the next default (`validation::wave`, session 23):
-/// the minimum pressure at a weight of 0.3 in the gradient's reference, the full minimum next to
-/// walls, and the collision guard at 0.8 l0. Measured over replicates 0–4: −3.1, −7.2, −6.8,
-/// −6.1 and −12.6 % by the fit (−7.2 ± 3.5 %), mean H 22.3–25.1 mm (Biesel 25.4), C −0.6 …
-/// +0.9 % against linear theory (with the weight of 0.3 next to walls too: −3.7 ± 3.3 %).
-/// Replicate 0 is run here, about 30 s.
-#[test]
-fn gentle_wave_keeps_its_height_at_l0_0_02_with_a_weak_minimum_and_a_wide_guard() {
-    let params = SolverParams {
-        particle_spacing: 0.02,
-        collision_distance: 0.8,
-        numerics: overtop_mps::Numerics {
-            minimum_weight: 0.3,
-            full_minimum_at_walls: true,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
-    let r = run_with(&WaveCase::default(), params);
     assert_eq!(r.particles_lost, 0);
     assert!(height_change(&r) >= -0.2, "{}", height_change(&r));
     assert!(r.celerity_vs_theory.unwrap().abs() <= 0.05);
 }
 
 /// Issue 15's target at l0 = 0.01 m for the gentle wave: H falls by at most 10 % from 1 to
-/// 4.5 m, C within 5 % of theory. Not met by `numerics.8`: with the paddle's foot the change by
-/// the fit is −9.7, −11.5, −12.5 and −13.9 % over replicates 0–3 (−11.9 ± 1.8 %; it arrives at
-/// 1 m with 23.4 mm, 92 % of Biesel), where the paddle without it (`numerics.7`,
-/// `flume.paddle_foot = false`) gives −10.2, −10.5, −11.8 and −8.0 % (−10.1 ± 1.6 %), one of
-/// them losing a particle under the paddle. By the two end gauges alone, −15.1 ± 3.2 % and
-/// −8.5 ± 3.5 %. The celerity is +2.7 … +3.1 % with the
-/// foot and +2.9 … +3.5 % without. `numerics.6`'s scheme: 77 % of Biesel, −60 %. About 80 s on
-/// two threads. The candidate for the next default (θ = 0.3 away from walls with the collision
-/// guard at 0.8 l0, `validation::wave`, session 23) meets it: −2.6, −0.0, −2.6 and −4.2 %
-/// (replicates 0–3), C +0.8 … +1.6 % (θ = 0.3 next to walls too: −0.9, +3.3, −2.4, +2.3 %).
+/// 4.5 m, C within 5 % of theory. Met by `numerics.9` (session 23, before the switch): −2.6,
+/// −0.0, −2.6 and −4.2 % by the fit over replicates 0–3, C +0.8 … +1.6 % (θ = 0.3 next to
+/// walls too: −0.9, +3.3, −2.4, +2.3 %). Not met by `numerics.8`: −9.7, −11.5, −12.5 and
+/// −13.9 % (−11.9 ± 1.8 %; it arrived at 1 m with 23.4 mm, 92 % of Biesel), C +2.7 … +3.1 %;
+/// without the paddle's foot (`numerics.7`) −10.2, −10.5, −11.8 and −8.0 %, one of them losing
+/// a particle under the paddle. `numerics.6`'s scheme: 77 % of Biesel, −60 %. Replicate 0 is
+/// run here, about 80 s on two threads.
 #[test]
-#[ignore = "not met by numerics.8: the gentle wave at l0 = 0.01 m falls 9.7, 11.5, 12.5, 13.9 % by the fit from 1 to 4.5 m with the paddle's foot (replicates 0-3), 10.2, 10.5, 11.8, 8.0 % without it; at 0.005 m 11.5, 5.9 and 8.8 % (replicates 0-2)"]
 fn gentle_wave_keeps_its_height_at_l0_0_01() {
     let r = run(&WaveCase::default(), 0.01);
+    assert_eq!(r.particles_lost, 0);
     assert!(height_change(&r) >= -0.1, "{}", height_change(&r));
     assert!(r.celerity_vs_theory.unwrap().abs() <= 0.05);
 }
 
-/// Issue 15's target at l0 = 0.01 m for case 8: not met by `numerics.8`. Its crest-to-trough
-/// height grows from 121 mm at 1 m to 154 mm at 2 m (H/h = 0.77, near the 0.78 at which a
-/// solitary wave breaks) and falls to 99.6 mm by 4.5 m (−17.6 %); the celerity is −5.9 % against
-/// cnoidal theory (1.450 against 1.541 m/s); nothing is lost, the largest Courant number 0.37
-/// (one run, 388 s on two threads). Without the paddle's foot (`numerics.7`) the same wave
-/// steepened to 162 mm (H/h 0.81) and fell 34.5 % to 83 mm, at −5.0 %, and two particles left
-/// behind the paddle (the first at t = 0.83 s). The wave that `numerics.6`'s scheme made lost
-/// height before it could steepen that far (−3.9 %, −2.1 %; `numerics.5`).
+/// Issue 15's target at l0 = 0.01 m for case 8: met by neither `numerics.9` nor `numerics.8`.
+/// The wave steepens until it breaks. With `numerics.9` (session 23, before the switch,
+/// replicates 0–1) its crest-to-trough height reaches 155 and 150 mm at 1.5 m (H/h 0.78, the
+/// height at which a solitary wave breaks) and falls 25.1 and 34.9 % by 4.5 m; the celerity is
+/// −4.1 and −3.9 % against cnoidal theory. `numerics.8`, whose wave lost more height before it
+/// could steepen, gave −17.6 and −27.0 % (121 mm at 1 m, 154 mm at 2 m), C −5.9, −5.1 %;
+/// without the paddle's foot (`numerics.7`) 162 mm (H/h 0.81), −34.5 %, two particles lost
+/// behind the paddle. The wave that `numerics.6`'s scheme made lost height before it could
+/// steepen that far (−3.9 %, −2.1 %; `numerics.5`). Nothing is lost with either; about 7
+/// minutes on two threads.
 #[test]
-#[ignore = "not met by numerics.8: case 8 steepens to H/h 0.77 at 2 m and its crest-to-trough height falls 17.6 and 27.0 % by 4.5 m at l0 = 0.01 m (replicates 0-1; numerics.7: 34.5 %); C -5.9, -5.1 %; about 7 minutes"]
+#[ignore = "not met: case 8 at l0 = 0.01 m steepens to H/h 0.78 at 1.5 m and breaks; its crest-to-trough height falls 25.1 and 34.9 % by 4.5 m with numerics.9 (replicates 0-1), 17.6 and 27.0 % with numerics.8; C -4.1, -3.9 %; about 7 minutes"]
 fn case_8_keeps_its_crest_to_trough_height_at_l0_0_01() {
     let r = run(&case_8(), 0.01);
     assert!(height_change(&r) >= -0.1, "{}", height_change(&r));

@@ -49,9 +49,16 @@ use serde::{Deserialize, Serialize};
 use super::wavemaker::{PistonWaveMaker, linear_wavenumber, piston_wave_height};
 use crate::scenario::BoundaryMotion;
 
-/// Room for the correction, in paddle amplitudes A: taking in a fully reflected wave needs up to
-/// one more stroke, so the flume's floor reaches (1 + this) A behind the paddle's rest face.
-pub const STROKE_RESERVE: f64 = 1.0;
+/// The default room for the correction (`wave.stroke_reserve`), in paddle amplitudes A: the
+/// flume's floor reaches (1 + this) A behind the paddle's rest face. Taking in a returning wave
+/// of the made wave's height needs one more stroke, A, and the correction's offsets and the
+/// returning wave's harmonics need more: 2 from `numerics.9`, 1 before. Measured
+/// (`tests/absorption.rs`, `numerics.9`, A = 0.03 m, T = 2 s, l0 = 0.02 m): once the scheme let
+/// the wave come back with its full height (|R| 14–15 mm against 6–7.5 mm with `numerics.8`),
+/// a reserve of one A held the correction at its bound and the paddle sent back 0.11 ± 0.04 of
+/// a returning train (0.100 in the replicates' mean K); with two A it reaches at most 1.4–1.7 A
+/// and sends back 0.029 ± 0.006 (0.006 in the mean K).
+pub const STROKE_RESERVE: f64 = 2.0;
 
 /// Half-width of the paddle's gauge and its distance from the face, in particle spacings.
 pub const GAUGE_OFFSET: f64 = 4.0;
@@ -146,13 +153,15 @@ pub struct Absorber {
 impl Absorber {
     /// The absorber of `wave`'s paddle in water of `depth` (m), at particle spacing `l0` (m),
     /// that fits what its gauge reads of the paddle's own wave until `calibrate_until` (s), the
-    /// earliest return of a reflection.
+    /// earliest return of a reflection, and keeps its correction within `reserve` paddle
+    /// amplitudes ([`STROKE_RESERVE`] by default).
     pub fn new(
         wave: &PistonWaveMaker,
         depth: f64,
         gravity: f64,
         l0: f64,
         calibrate_until: f64,
+        reserve: f64,
     ) -> Self {
         let (a, t) = (wave.amplitude, wave.period);
         let omega = 2.0 * std::f64::consts::PI / t;
@@ -167,7 +176,7 @@ impl Absorber {
             smoothing: 2.0 * gauge_offset / celerity,
             period: t,
             relaxation: 1.0 / (DRIFT_PERIODS * t),
-            limit: STROKE_RESERVE * a,
+            limit: reserve * a,
             calibrate_until,
             normal: [[0.0; 3]; 3],
             rhs: [0.0; 3],
@@ -291,13 +300,13 @@ mod tests {
 
     #[test]
     fn the_gain_is_the_inverse_piston_transfer_and_the_shallow_water_limit() {
-        let a = Absorber::new(&wave(), 0.2, 9.81, 0.02, 3.0);
+        let a = Absorber::new(&wave(), 0.2, 9.81, 0.02, 3.0, STROKE_RESERVE);
         assert!((a.gain() - 6.775).abs() < 0.001, "{}", a.gain());
         let long = PistonWaveMaker {
             period: 60.0,
             ..wave()
         };
-        let shallow = Absorber::new(&long, 0.2, 9.81, 0.02, 3.0).gain();
+        let shallow = Absorber::new(&long, 0.2, 9.81, 0.02, 3.0, STROKE_RESERVE).gain();
         assert!(
             (shallow / (9.81f64 / 0.2).sqrt() - 1.0).abs() < 1e-3,
             "{shallow}"
@@ -310,7 +319,7 @@ mod tests {
         // the first 3 s, leaves the paddle alone; once it also reads an arriving wave the paddle
         // moves against that wave's elevation with the gain G / α.
         let w = wave();
-        let mut quiet = Absorber::new(&w, 0.2, 9.81, 0.02, 3.0);
+        let mut quiet = Absorber::new(&w, 0.2, 9.81, 0.02, 3.0, STROKE_RESERVE);
         let mut arriving = quiet.clone();
         let (x_g, dt) = (0.08, 1e-3);
         let (c, g) = (quiet.celerity, quiet.gain);
@@ -343,7 +352,7 @@ mod tests {
         // The correction stops at its stroke reserve.
         let limit = STROKE_RESERVE * w.amplitude;
         // No fit (nothing read before 0 s): Biesel's wave is the target, and the gauge reads it.
-        let mut held = Absorber::new(&w, 0.2, 9.81, 0.02, 0.0);
+        let mut held = Absorber::new(&w, 0.2, 9.81, 0.02, 0.0, STROKE_RESERVE);
         let biesel = |t: f64| w.speed(t - x_g / c) / g;
         for k in 1..3000 {
             let t = k as f64 * dt;

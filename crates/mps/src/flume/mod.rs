@@ -219,6 +219,7 @@ impl FlumeRun {
                 g,
                 params.particle_spacing,
                 2.0 * reflector(case) / c_max,
+                case.wave.stroke_reserve,
             );
             (Box::new(SteeredPaddle::new(paddle)), Some(absorber))
         } else {

@@ -72,6 +72,17 @@ pub struct WaveSpec {
     /// the waves that come back from the flume. Default off (and then left out of the spec).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub absorption: bool,
+    /// With `absorption`: the room for the paddle's correction, in paddle amplitudes A, in
+    /// [0.5, 4]; the flume's floor reaches (1 + this) A behind the paddle's rest face. Default
+    /// [`super::absorption::STROKE_RESERVE`] (2, from `numerics.9`; left out of the spec then);
+    /// 1 is `numerics.8`'s.
+    #[serde(skip_serializing_if = "is_default_reserve")]
+    #[schemars(range(min = 0.5, max = 4.0))]
+    pub stroke_reserve: f64,
+}
+
+fn is_default_reserve(reserve: &f64) -> bool {
+    *reserve == super::absorption::STROKE_RESERVE
 }
 
 impl Default for WaveSpec {
@@ -83,6 +94,7 @@ impl Default for WaveSpec {
             ramp_periods: 1.0,
             periods: None,
             absorption: false,
+            stroke_reserve: super::absorption::STROKE_RESERVE,
         }
     }
 }
@@ -119,7 +131,7 @@ impl WaveSpec {
     pub fn retreat(&self) -> Result<f64> {
         let (a, _) = self.amplitude_period()?;
         let reserve = if self.absorption {
-            super::absorption::STROKE_RESERVE
+            self.stroke_reserve
         } else {
             0.0
         };
@@ -132,6 +144,7 @@ impl WaveSpec {
         check_range("wave.amplitude", a, 0.0, 1.0, true)?;
         check_range("wave.period", t, 0.3, 20.0, false)?;
         check_range("wave.ramp_periods", self.ramp_periods, 0.0, 10.0, false)?;
+        check_range("wave.stroke_reserve", self.stroke_reserve, 0.5, 4.0, false)?;
         match self.periods {
             Some(n) if n.is_finite() && n < 2.0 * self.ramp_periods => Err(MpsError::parameter(
                 "wave.periods",
@@ -649,6 +662,13 @@ mod tests {
         let mut c = case8();
         c.wave.case = Some(9);
         assert_eq!(field_of(&c), "wave.case");
+        let mut c = case8();
+        c.wave.stroke_reserve = 0.2;
+        let err = c.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("wave.stroke_reserve") && err.contains("[0.5, 4]"),
+            "{err}"
+        );
         let mut c = case8();
         c.breakwater.toe_depth = 0.25;
         assert_eq!(field_of(&c), "breakwater.toe_depth");

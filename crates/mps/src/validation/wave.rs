@@ -360,6 +360,26 @@
 //! wave at 0.01 m worse: −14.2 and −15.6 % (replicates 0 and 1, against −9.7 and −11.5 %), and
 //! it arrives lower (22.0 and 20.6 mm mean H). It stays an option.
 //!
+//! **`numerics.9`: the candidate made the default** (session 24, 25 Dec 2026). In session 23's
+//! tables above, "default" is `numerics.8` and "θ = 0.3 away from walls, guard 0.8 l0" is
+//! `numerics.9`. Weighed before the switch: it wins the gentle wave at both spacings (issue 15's
+//! targets met, where `numerics.8` met neither), both celerities, still water and the dam break
+//! by a little, keeps B within the spread and loses nothing, and takes fewer steps at a lower
+//! Courant number. It loses one figure: case 8's wave at 0.01 m, which keeps more of its height
+//! early, steepens to H/h 0.78 by 1.5 m and breaks, and then arrives at 4.5 m lower than
+//! `numerics.8`'s (−25.1, −34.9 % against −17.6, −27.0 %). A wave that breaks in a constant
+//! depth loses its height to the breaking, which no scheme should prevent; `numerics.8`'s kept
+//! more at 4.5 m because it reached the breaking height later. Issue 15's 10 % for that wave is
+//! met by neither, and stays an ignored test.
+//!
+//! Checked after the switch, from the `numerics.9` binary: the study's case 8 at 0.02 m
+//! (replicate 0) gives 4 083 steps and B 22, session 23's candidate figures; the spec fragment
+//! `{"collision_distance": 0.5, "numerics": {"minimum_weight": 1, "full_minimum_at_walls":
+//! false}}` ([`crate::params::SolverParams::numerics_8`]) gives `numerics.8`'s 4 245 steps, B 26
+//! and H 0.11258 m. θ = 0.3 with the guard at 0.5 l0 (the full minimum next to walls), which a
+//! canonical spec stored by `numerics.8` would get, loses 1 023 particles of that run and counts
+//! B = 321; it is refused ([`crate::params::WEAK_MINIMUM_WEIGHT`]).
+//!
 use serde::{Deserialize, Serialize};
 
 use crate::error::{MpsError, Result};
