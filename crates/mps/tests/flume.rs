@@ -23,6 +23,14 @@ fn transmissive(toe_depth: f64) -> FlumeCase {
     ))
 }
 
+/// Gives `c` `numerics.8`'s scheme ([`overtop_mps::SolverParams::numerics_8`]), for the
+/// regressions whose event that scheme made and `numerics.9`'s does not.
+fn with_numerics_8(c: &mut FlumeCase) {
+    let old = overtop_mps::SolverParams::numerics_8();
+    c.solver.params.collision_distance = old.collision_distance;
+    c.solver.params.numerics = old.numerics;
+}
+
 /// Closest pair distance but for the particles `skip`, by brute force over a sort on x.
 fn closest_pair(p: &Particles, skip: &[usize]) -> f64 {
     let mut order: Vec<usize> = (0..p.len()).filter(|i| !skip.contains(i)).collect();
@@ -499,13 +507,14 @@ fn strip_gauge_reads_a_known_surface() {
 /// step at t = 6.89 s ended at Courant 0.605 and threw a particle out through the top of the
 /// flume at 7.7 m/s (left_domain = 1). Under the default Courant limit that step is taken again
 /// with half the Δt: nothing leaves and no step ends above the limit. The spike is that of
-/// `numerics.6`'s scheme (the `minimum` gradient and the paddle without its foot), which the
-/// test therefore asks for; with the corrective matrix, or with the foot, this run has no step
-/// to redo.
+/// `numerics.6`'s scheme (the `minimum` gradient at full weight, the guard at 0.5 l0, the paddle
+/// without its foot), which the test therefore asks for; with the corrective matrix, or with the
+/// foot, or with `numerics.9`'s weak minimum, this run has no step to redo.
 #[test]
 fn a_pressure_spike_does_not_throw_water_out_of_the_flume() {
     let mut c = transmissive(0.15);
     c.breakwater.crest_height = 0.04;
+    with_numerics_8(&mut c);
     c.solver.params.numerics.pressure_gradient = overtop_mps::PressureGradient::Minimum;
     c.flume.paddle_foot = false;
     let limit = c.solver.params.courant_limit.expect("on by default");
@@ -533,12 +542,15 @@ fn a_pressure_spike_does_not_throw_water_out_of_the_flume() {
 /// the walls' height five particles counted as lost in the first 2.7 s (at 1.81–2.65 s). Spray over
 /// the flume falls back in (3 of the 4 particles that rise above the walls by 2.7 s). One particle, thrown up at 7.7 m/s by a pressure kick at the surface
 /// (the mechanism of issue 22.3, which the Courant limit does not remove here), still leaves,
-/// through the domain's top at four times the walls' height at 2.62 s.
+/// through the domain's top at four times the walls' height at 2.62 s. That spray is
+/// `numerics.8`'s, whose scheme the test therefore asks for: with `numerics.9`'s no particle
+/// rises above the walls in these 2.7 s, and none is lost.
 #[test]
 fn spray_above_the_walls_falls_back_into_the_flume() {
     let mut c = reflective();
     c.wave.case = Some(2);
     c.breakwater.toe_depth = 0.0;
+    with_numerics_8(&mut c);
     c.solver.end_time = 2.7;
     let wall_height = c.flume.wall_height;
     let mut run = FlumeRun::new(&c.clone().check().unwrap()).unwrap();

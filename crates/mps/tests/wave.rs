@@ -60,8 +60,11 @@ fn case_8() -> WaveCase {
 
 /// The gentle wave at the study's spacing: every gauge to 4.5 m has a window, nothing is lost, and
 /// the measured celerity is a gravity wave's (between 0.9 of linear theory and the solitary
-/// wave's). Today's figures (`numerics.8`): H 21.6 mm at 1 m (85 % of Biesel's 25.4 mm), 17.8 mm
-/// at 4.5 m (−17.7 %), decay 0.064 1/m; C = 1.397 m/s, +6.1 % against linear theory (1.317).
+/// wave's). Today's figures (`numerics.9`): H 23.4 mm at 1 m (92 % of Biesel's 25.4 mm), 21.7 mm
+/// at 4.5 m (−7.4 %; −3.1 % by the fit), decay 0.009 ± 0.019 1/m; C = 1.309 m/s, −0.6 % against
+/// linear theory (1.317). Its Ursell number, 12 as made and 11 as measured, makes it a Stokes
+/// wave (whose celerity is linear theory's to second order); `numerics.8`'s wave arrived lower
+/// (21.6 mm at 1 m, 17.8 mm at 4.5 m, −17.7 %, 0.064 1/m, C +6.1 %) and read as linear.
 /// (`numerics.7`: 17.7 mm, 15.4 mm, −13.3 %, 0.057 1/m, +5.2 %; `numerics.6`'s scheme: 14.8 mm,
 /// 1.4 mm, −91 %, 0.60 1/m, +8.5 %.)
 #[test]
@@ -69,7 +72,7 @@ fn gentle_wave_is_measured_along_the_flume() {
     let case = WaveCase::default();
     let r = run(&case, 0.02);
     assert_eq!(r.particles_lost, 0);
-    assert_eq!(r.theory, "linear");
+    assert!(r.theory == "linear" || r.theory == "stokes", "{}", r.theory);
     let windows = r.gauges.iter().filter(|g| g.x <= DECAY_TO + 1e-9);
     assert!(windows.clone().count() == 8 && windows.clone().all(|g| g.fit.is_some()));
     let (h0, x0) = r.h_first.unwrap();
@@ -81,7 +84,8 @@ fn gentle_wave_is_measured_along_the_flume() {
 
 /// The study's case 8 at its spacing: a cnoidal wave (Ursell 165 as measured), whose celerity
 /// is first-order cnoidal theory's to within 5 % — the celerity target of issue 15, met
-/// (`numerics.8`: 1.460 m/s against 1.534, −4.8 %; linear theory's 1.380 is 5.8 % off;
+/// (`numerics.9`: −3.3 % in session 23's measurement of it; `numerics.8`: 1.460 m/s against
+/// 1.534, −4.8 %; linear theory's 1.380 is 5.8 % off;
 /// `numerics.7`: −4.3 %; `numerics.6`'s scheme: 1.518 against 1.513). Its first harmonic loses
 /// far more than its crest-to-trough height (−49 % against −17 % from 1 to 4.5 m; the
 /// crest-to-trough height steepens from 123 to 150 mm at 2 m and arrives with 102 mm): much of
@@ -89,8 +93,9 @@ fn gentle_wave_is_measured_along_the_flume() {
 /// shallow wave made by a sinusoidal piston does.
 ///
 /// And issue 15's height target at l0 = 0.02 m for case 8, met: its crest-to-trough height
-/// falls by 16.5 % from 1 to 4.5 m (`numerics.7`: 10.9 %, replicate 1 16.0 %; `numerics.6`'s
-/// scheme −24 %), at most 20 %.
+/// falls by 18.6 % from 1 to 4.5 m (`numerics.9`, session 23; replicate 1 17.2 %; `numerics.8`
+/// 16.5 and 12.9 %; `numerics.7`: 10.9 %, replicate 1 16.0 %; `numerics.6`'s scheme −24 %), at
+/// most 20 %.
 #[test]
 fn case_8_travels_at_the_cnoidal_celerity_and_keeps_its_height() {
     let r = run(&case_8(), 0.02);
