@@ -262,15 +262,33 @@ pub fn neighbourhood_minimum(
     phi: &[f64],
     include: impl Fn(usize) -> bool,
 ) -> f64 {
+    neighbourhood_minimum_and_any(at, i, neighbours, c, phi, include, |_| false).0
+}
+
+/// [`neighbourhood_minimum`], and in the same pass whether any neighbour within re (included
+/// or not) is `marked`.
+#[inline]
+pub fn neighbourhood_minimum_and_any(
+    at: Positions<'_>,
+    i: usize,
+    neighbours: &[u32],
+    c: &LatticeConstants,
+    phi: &[f64],
+    include: impl Fn(usize) -> bool,
+    marked: impl Fn(usize) -> bool,
+) -> (f64, bool) {
     let re2 = c.re * c.re;
-    let mut minimum = phi[i];
+    let (mut minimum, mut any) = (phi[i], false);
     for &j in neighbours {
         let j = j as usize;
-        if include(j) && at.offset(i, j).2 < re2 {
-            minimum = minimum.min(phi[j]);
+        if at.offset(i, j).2 < re2 {
+            if include(j) {
+                minimum = minimum.min(phi[j]);
+            }
+            any |= marked(j);
         }
     }
-    minimum
+    (minimum, any)
 }
 
 /// ⟨∇·u⟩_i.

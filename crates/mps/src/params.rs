@@ -475,14 +475,20 @@ impl SolverParams {
     /// and the collision guard at 0.5 l0. In a spec:
     /// `{"collision_distance": 0.5, "numerics": {"minimum_weight": 1, "full_minimum_at_walls": false}}`.
     pub fn numerics_8() -> Self {
+        Self::default().with_numerics_8()
+    }
+
+    /// These settings with the three that `numerics.9` changed set back to `numerics.8`'s
+    /// ([`Self::numerics_8`]), every other kept.
+    pub fn with_numerics_8(self) -> Self {
         Self {
             collision_distance: 0.5,
             numerics: Numerics {
                 minimum_weight: 1.0,
                 full_minimum_at_walls: false,
-                ..Numerics::default()
+                ..self.numerics
             },
-            ..Self::default()
+            ..self
         }
     }
 

@@ -23,14 +23,6 @@ fn transmissive(toe_depth: f64) -> FlumeCase {
     ))
 }
 
-/// Gives `c` `numerics.8`'s scheme ([`overtop_mps::SolverParams::numerics_8`]), for the
-/// regressions whose event that scheme made and `numerics.9`'s does not.
-fn with_numerics_8(c: &mut FlumeCase) {
-    let old = overtop_mps::SolverParams::numerics_8();
-    c.solver.params.collision_distance = old.collision_distance;
-    c.solver.params.numerics = old.numerics;
-}
-
 /// Closest pair distance but for the particles `skip`, by brute force over a sort on x.
 fn closest_pair(p: &Particles, skip: &[usize]) -> f64 {
     let mut order: Vec<usize> = (0..p.len()).filter(|i| !skip.contains(i)).collect();
@@ -514,7 +506,7 @@ fn strip_gauge_reads_a_known_surface() {
 fn a_pressure_spike_does_not_throw_water_out_of_the_flume() {
     let mut c = transmissive(0.15);
     c.breakwater.crest_height = 0.04;
-    with_numerics_8(&mut c);
+    c.solver.params = c.solver.params.with_numerics_8();
     c.solver.params.numerics.pressure_gradient = overtop_mps::PressureGradient::Minimum;
     c.flume.paddle_foot = false;
     let limit = c.solver.params.courant_limit.expect("on by default");
@@ -550,7 +542,7 @@ fn spray_above_the_walls_falls_back_into_the_flume() {
     let mut c = reflective();
     c.wave.case = Some(2);
     c.breakwater.toe_depth = 0.0;
-    with_numerics_8(&mut c);
+    c.solver.params = c.solver.params.with_numerics_8();
     c.solver.end_time = 2.7;
     let wall_height = c.flume.wall_height;
     let mut run = FlumeRun::new(&c.clone().check().unwrap()).unwrap();

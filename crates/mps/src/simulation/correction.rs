@@ -23,7 +23,6 @@ impl Simulation {
         let scheme = self.params.numerics.pressure_gradient;
         let minimum_weight = self.params.numerics.minimum_weight;
         let full_minimum_at_walls = self.params.numerics.full_minimum_at_walls;
-        let re2 = grad.re * grad.re;
         let corrected = scheme == PressureGradient::Corrected;
         let minima = &mut self.work.minimum;
         if corrected {
@@ -60,17 +59,31 @@ impl Simulation {
                 let neighbours = list.of(i);
                 // The gradient's reference: the neighbourhood's minimum p̂_i, or with a weight
                 // θ < 1 the blend p_i − θ (p_i − p̂_i) (at θ = 1 the minimum itself, bit for bit),
-                // unless `full_minimum_at_walls` and a wall or dummy particle is within re.
-                let next_to_wall = || {
-                    neighbours.iter().any(|&j| {
-                        let j = j as usize;
-                        p.kind[j] != ParticleKind::Fluid && at.offset(i, j).2 < re2
-                    })
-                };
+                // unless `full_minimum_at_walls` and a wall or dummy particle is within re (found
+                // in the same pass over the neighbours as the minimum).
                 let minimum = || {
-                    let m =
-                        neighbourhood_minimum(at, i, neighbours, &grad, clipped, carries_pressure);
-                    if minimum_weight == 1.0 || (full_minimum_at_walls && next_to_wall()) {
+                    if minimum_weight == 1.0 {
+                        return neighbourhood_minimum(
+                            at,
+                            i,
+                            neighbours,
+                            &grad,
+                            clipped,
+                            carries_pressure,
+                        );
+                    }
+                    let is_wall =
+                        |j: usize| full_minimum_at_walls && p.kind[j] != ParticleKind::Fluid;
+                    let (m, next_to_wall) = neighbourhood_minimum_and_any(
+                        at,
+                        i,
+                        neighbours,
+                        &grad,
+                        clipped,
+                        carries_pressure,
+                        is_wall,
+                    );
+                    if next_to_wall {
                         m
                     } else {
                         clipped[i] - minimum_weight * (clipped[i] - m)

@@ -12,7 +12,7 @@ use crate::neighbours::NeighbourList;
 use crate::operators::{
     DIM, Positions, Weights, add_strain_pair, corrected_divergence, corrected_gradient_with,
     gradient_with, laplacian_vector, matrix_gradient_with, neighbourhood_minimum,
-    number_density_and_weights,
+    neighbourhood_minimum_and_any, number_density_and_weights,
 };
 use crate::parallel;
 use crate::params::{
